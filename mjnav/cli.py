@@ -1,0 +1,127 @@
+"""Command line: `mjnav run | validate | export`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from mjnav import compose, metrics, scenario
+from mjnav.render import VideoOptions, VideoRecorder
+from mjnav.simulation import simulate
+
+EXIT_BAD_INPUT = 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.handler(args)
+    except scenario.ScenarioError as err:
+        print(f"mjnav: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ValueError as err:  # bad option values found after parsing (e.g. --follow)
+        print(f"mjnav: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mjnav", description="Decentralized safe navigation of differential-drive robots in MuJoCo."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="simulate a scenario; write video, recording and metrics")
+    run.add_argument("scene", type=Path, help="scenario XML file")
+    out = run.add_mutually_exclusive_group()
+    out.add_argument("--video", type=Path, help="video path (default videos/<scenario>.mp4)")
+    out.add_argument("--no-video", action="store_true", help="do not render a video")
+    run.add_argument("--out", type=Path, help="directory for the recording (<scenario>.npz)")
+    run.add_argument("--metrics", type=Path, help="write the metrics as JSON to this file")
+    run.add_argument("--duration", type=_positive_float, help="simulated seconds (overrides the scenario)")
+    run.add_argument("--width", type=_positive_int, default=640, help="video width (px)")
+    run.add_argument("--height", type=_positive_int, default=480, help="video height (px)")
+    run.add_argument("--fps", type=_positive_int, default=30, help="video frame rate")
+    run.add_argument("--follow", metavar="ROBOT", help="camera follows this robot")
+    run.add_argument("--sensing-circles", action="store_true", help="draw each robot's sensing range")
+    run.add_argument("--no-trails", action="store_true", help="do not draw trails")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(handler=_run)
+
+    validate = sub.add_parser("validate", help="parse and compile scenarios, report problems")
+    validate.add_argument("scenes", type=Path, nargs="+", help="scenario XML files")
+    validate.set_defaults(handler=_validate)
+
+    export = sub.add_parser("export", help="write the composed MJCF (loads in plain MuJoCo)")
+    export.add_argument("scene", type=Path, help="scenario XML file")
+    export.add_argument("-o", "--output", type=Path, required=True, help="MJCF file to write")
+    export.set_defaults(handler=_export)
+    return parser
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return value
+
+
+def _run(args: argparse.Namespace) -> int:
+    scn = scenario.load(args.scene)
+    options = VideoOptions(args.width, args.height, args.fps, not args.no_trails,
+                           args.sensing_circles, args.follow)
+    scene = compose.compile_scene(scn, offscreen=(options.width, options.height))
+    progress = not args.quiet
+    if args.no_video:
+        recording = simulate(scene, duration=args.duration, progress=progress)
+        video_path = None
+    else:
+        video_path = args.video or Path("videos") / f"{scn.name}.mp4"
+        with VideoRecorder(scene, video_path, options) as video:
+            recording = simulate(scene, duration=args.duration, frames=video, progress=progress)
+    result = metrics.compute(recording)
+    print(metrics.table(result))
+    if video_path is not None:
+        print(f"video: {video_path}")
+    if args.out is not None:
+        print(f"recording: {recording.save(args.out / f'{scn.name}.npz')}")
+    if args.metrics is not None:
+        print(f"metrics: {metrics.write_json(result, args.metrics)}")
+    return 0
+
+
+def _validate(args: argparse.Namespace) -> int:
+    failed = 0
+    for path in args.scenes:
+        try:
+            scn = scenario.load(path)
+            scene = compose.compile_scene(scn)
+        except scenario.ScenarioError as err:
+            print(f"mjnav: error: {err}", file=sys.stderr)
+            failed += 1
+            continue
+        m = scene.model
+        print(f"{path}: ok: {len(scn.robots)} robots, {m.nbody} bodies, {m.ngeom} geoms, "
+              f"{m.nu} actuators, control {scn.control_rate:g} Hz / physics {1 / scn.timestep:g} Hz")
+    return EXIT_BAD_INPUT if failed else 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    scene = compose.compile_scene(scenario.load(args.scene))
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(scene.to_xml())
+    print(f"wrote {args.output}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,164 @@
+"""Validated `Scenario` -> one compiled MuJoCo model holding the world and every robot.
+
+The world's MJCF is parsed by MuJoCo itself; each robot is a fresh copy of its model file,
+sized by `robot_model.build_robot` and attached at its start pose under the prefix "name/".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from lxml import etree
+
+from mjnav import constants as C
+from mjnav.robot_model import RobotModelError, build_robot
+from mjnav.scenario import Scenario, ScenarioError
+
+INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+}
+
+
+@dataclass(frozen=True)
+class RobotIndex:
+    """Where each robot lives inside the compiled model (arrays over robots, in scenario order)."""
+
+    names: tuple[str, ...]
+    base_body: np.ndarray
+    qpos_adr: np.ndarray  # free joint: x y z qw qx qy qz
+    qvel_adr: np.ndarray  # free joint: vx vy vz (world) wx wy wz (local)
+    actuator_right: np.ndarray
+    actuator_left: np.ndarray
+    wheel_dof_right: np.ndarray
+    wheel_dof_left: np.ndarray
+    geom_robot: np.ndarray  # (ngeom,) robot index of each geom, -1 for the world
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+@dataclass
+class CompiledScene:
+    scenario: Scenario
+    spec: mujoco.MjSpec
+    model: mujoco.MjModel
+    robots: RobotIndex
+
+    def to_xml(self) -> str:
+        return self.spec.to_xml()
+
+
+def compile_scene(scenario: Scenario, offscreen: tuple[int, int] = (640, 480)) -> CompiledScene:
+    spec = world_spec(scenario)
+    lookahead = [s.controller.get("lookahead") for s in scenario.robots]
+    for k, robot in enumerate(scenario.robots):
+        rgba = C.ROBOT_COLORS[k % len(C.ROBOT_COLORS)]
+        try:
+            child = build_robot(robot.body, rgba, lookahead[k])
+        except RobotModelError as err:
+            raise ScenarioError(str(err), path=scenario.path, line=robot.line,
+                                element=f"robot name='{robot.name}'", attribute="model") from None
+        frame = spec.worldbody.add_frame(pos=[*robot.start, 0.0], quat=_yaw_quat(robot.yaw))
+        spec.attach(child, frame=frame, prefix=f"{robot.name}/")
+    width, height = offscreen
+    spec.visual.global_.offwidth = max(width, spec.visual.global_.offwidth)
+    spec.visual.global_.offheight = max(height, spec.visual.global_.offheight)
+    try:
+        model = spec.compile()
+    except ValueError as err:
+        raise ScenarioError(f"MuJoCo cannot compile the scene: {err}", path=scenario.path) from None
+    return CompiledScene(scenario, spec, model, _index(model, scenario))
+
+
+def world_spec(scenario: Scenario) -> mujoco.MjSpec:
+    """The world of the scenario, with physics options, a floor and a light if it has none."""
+    spec = _parse_world(scenario)
+    spec.modelname = scenario.name
+    spec.option.timestep = scenario.timestep
+    spec.option.integrator = INTEGRATORS[scenario.integrator]
+    if not any(g.type == mujoco.mjtGeom.mjGEOM_PLANE for g in spec.geoms):
+        _add_floor(spec)
+    if not spec.lights:
+        spec.worldbody.add_light(pos=[0, 0, 6], dir=[0, 0, -1], diffuse=[0.45, 0.45, 0.45],
+                                 specular=[0, 0, 0], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
+    spec.visual.headlight.ambient = [0.3, 0.3, 0.3]
+    spec.visual.headlight.diffuse = [0.25, 0.25, 0.25]
+    spec.visual.headlight.specular = [0, 0, 0]
+    return spec
+
+
+def _parse_world(scenario: Scenario) -> mujoco.MjSpec:
+    try:
+        return mujoco.MjSpec.from_string(_wrap(scenario.world_xml))
+    except ValueError as err:
+        line = _failing_child_line(scenario) or scenario.world_line
+        raise ScenarioError(f"invalid MJCF: {err}", path=scenario.path, line=line,
+                            element="world") from None
+
+
+def _wrap(worldbody: str) -> str:
+    return f"<mujoco><worldbody>{worldbody}</worldbody></mujoco>"
+
+
+def _failing_child_line(scenario: Scenario) -> int | None:
+    """Line of the first <world> child MuJoCo rejects on its own (None if only the whole fails)."""
+    if scenario.path is None or scenario.world_line is None:
+        return None
+    root = etree.parse(str(scenario.path)).getroot()
+    world = root.find("world")
+    for child in world if world is not None else ():
+        if not isinstance(child.tag, str):
+            continue
+        try:
+            mujoco.MjSpec.from_string(_wrap(etree.tostring(child, encoding="unicode")))
+        except ValueError:
+            return child.sourceline
+    return None
+
+
+def _add_floor(spec: mujoco.MjSpec) -> None:
+    spec.add_texture(name="mjnav_grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, mark=mujoco.mjtMark.mjMARK_EDGE,
+                     rgb1=[0.93, 0.93, 0.93], rgb2=[0.88, 0.88, 0.88], markrgb=[0.75, 0.75, 0.75],
+                     width=200, height=200)
+    spec.add_material(name="mjnav_floor", texrepeat=[1, 1], texuniform=True,
+                      textures=["", "mjnav_grid"])
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
+                            material="mjnav_floor")
+
+
+def _yaw_quat(yaw: float) -> list[float]:
+    return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+
+
+def _index(model: mujoco.MjModel, scenario: Scenario) -> RobotIndex:
+    def ids(kind: mujoco.mjtObj, local: str) -> np.ndarray:
+        return np.array([mujoco.mj_name2id(model, kind, f"{r.name}/{local}") for r in scenario.robots])
+
+    base = ids(mujoco.mjtObj.mjOBJ_BODY, C.BASE_BODY)
+    root = ids(mujoco.mjtObj.mjOBJ_JOINT, C.ROOT_JOINT)
+    wheel_l, wheel_r = (ids(mujoco.mjtObj.mjOBJ_JOINT, j) for j in C.WHEEL_JOINTS)
+    act_l, act_r = (ids(mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in C.WHEEL_ACTUATORS)
+    body_robot = np.full(model.nbody, -1)
+    for k, b in enumerate(base):
+        body_robot[b] = k
+    for b in range(1, model.nbody):  # bodies come after their parents
+        if body_robot[b] < 0 and model.body_parentid[b] > 0:
+            body_robot[b] = body_robot[model.body_parentid[b]]
+    return RobotIndex(
+        names=tuple(r.name for r in scenario.robots),
+        base_body=base,
+        qpos_adr=model.jnt_qposadr[root],
+        qvel_adr=model.jnt_dofadr[root],
+        actuator_right=act_r,
+        actuator_left=act_l,
+        wheel_dof_right=model.jnt_dofadr[wheel_r],
+        wheel_dof_left=model.jnt_dofadr[wheel_l],
+        geom_robot=body_robot[model.geom_bodyid],
+    )

@@ -1,0 +1,41 @@
+"""Names and paths shared across mjnav: one place, so the model file and the code agree."""
+
+from pathlib import Path
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+REPO_DIR = PACKAGE_DIR.parent
+MODELS_DIR = REPO_DIR / "models"
+SCENES_DIR = REPO_DIR / "scenes"
+DEFAULT_ROBOT_MODEL = MODELS_DIR / "diffdrive" / "diffdrive.xml"
+
+# Element names inside models/diffdrive/diffdrive.xml (before the per-robot prefix).
+BASE_BODY = "base"
+ROOT_JOINT = "root"
+CHASSIS_GEOM = "chassis"
+CASTER_GEOM = "caster"
+HEADING_GEOM = "heading"
+LOOKAHEAD_SITE = "lookahead"
+SENSOR_SITE = "sensor"
+WHEEL_BODIES = ("wheel_left", "wheel_right")
+WHEEL_JOINTS = ("wheel_left", "wheel_right")
+WHEEL_GEOMS = ("wheel_left", "wheel_right")
+WHEEL_ACTUATORS = ("wheel_left", "wheel_right")
+
+# Fixed proportions of the robot model (fractions of the parametrised sizes).
+WHEEL_HALF_WIDTH = 0.01  # m
+CHASSIS_HALF_HEIGHT = 0.02  # m
+CHASSIS_CLEARANCE = 0.5  # chassis bottom above the floor, in wheel radii
+CASTER_RADIUS = 0.5  # in wheel radii
+CASTER_X = 0.7  # caster behind the axle, in body radii
+COM_X = 0.3  # centre of mass behind the axle, in body radii
+WHEEL_MASS_FRACTION = 0.05  # of the robot's total mass, per wheel
+WHEEL_TIME_CONSTANT = 0.01  # s, sets the velocity actuator gain kv = m R^2 / (2 T)
+
+ROBOT_COLORS = (
+    (0.12, 0.47, 0.71), (1.00, 0.50, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
+    (0.58, 0.40, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.50, 0.50, 0.50),
+    (0.74, 0.74, 0.13), (0.09, 0.75, 0.81),
+)
+
+# Geom group of everything mjnav adds for looks only (markers, headings): never collides.
+VISUAL_GROUP = 2

@@ -1,0 +1,276 @@
+"""MA-CLF-QP (Khan, Baranwal, Sukumar, AAMAS 2024): one small QP per robot per control step.
+
+Decision variable z = (u1, u2, delta) with the paper's inputs u1 = w_r + w_l, u2 = w_r - w_l
+(so the cost ||u||^2 of (5a) is twice the sum of squared wheel speeds) and a CLF slack delta:
+
+    min  u1^2 + u2^2 + rho delta + q_tb u2
+    s.t. (L_g h u + alpha(h)) / |L_g h| <= delta, delta >= 0           CLF (5b), softened
+         |w_r| <= w_max, |w_l| <= w_max                                  input limits
+         lin(||x~_i - x~_j||) >= r_eff        for every sensed j         avoidance (5c), hard
+
+The slack has a linear (exact) penalty: for rho above the CLF row's multiplier (at most about
+2 |u|max, ~113 here) the solution equals the hard-CLF solution whenever that is feasible, and
+minimises the violation otherwise. A quadratic penalty rho delta^2 needs a huge rho for the same
+effect and makes OSQP take thousands of iterations at the saturated vertex (measured: 30 us vs
+0.5-25 ms per solve).
+
+alpha(h) = alpha h + kappa sign(h) sqrt|h| is an extended class-K-infinity function. With the
+paper's linear alpha h alone, h decays exponentially and the look-ahead point only approaches
+the goal ellipse without ever entering it (h <= 0 is the arrival test); the square-root term
+(`finite_time_gain` kappa, 0 disables it) makes arrival happen in finite time.
+
+h is the ellipse CLF of the look-ahead point X_p = X_r + l (cos phi, sin phi). The avoidance
+rows compare propagated positions x~ = x + g(x) u tau (own) and p_j + v_j tau (neighbour, from
+its sensed position and velocity), linearised around the previous solution as in (4). Because
+||x~_i(u) - x~_j|| is convex in u, the linearisation never exceeds the true distance: any
+solution of the linearised QP keeps the true propagated distance >= r_eff.
+
+`avoid_point` chooses which of the robot's points is propagated:
+  center    - the paper's literal reading; the centre moves only along the heading, so this
+              constraint can only brake (omega has no first-order effect);
+  lookahead - X_p, whose velocity depends on omega too, so a robot can steer around others.
+              The radius grows by l (r_eff = r + l) so that the centres stay >= r apart.
+The neighbour's propagated point is always its centre (that is all a robot senses).
+
+Tie-breaking (`tie_break="right"`): while a sensed robot is ahead (within 60 degrees of the
+heading and closer than `tie_break_range`), the CLF aims at the goal swung clockwise about X_p by up to
+`tie_break_angle` (weighted continuously by how close and how straight ahead the blocker is).
+The swing keeps |X_p - goal|, so h keeps its value; only the direction of "progress" turns
+right. The robot thus steers to pass on the right while the CLF keeps its full strength, and
+robots that all aim at the same spot (head-on pairs, a circle swap) form a right-hand
+roundabout instead of freezing. The safety rows are untouched, and arrival is always judged
+against the real goal. `tie_break="none"` is the paper's plain formulation.
+
+Infeasibility: the CLF is soft; the safety rows are hard. When they cannot all hold (e.g. a
+neighbour is already closer than r_eff), the fallback re-linearises at u = 0 and asks each
+too-close neighbour only to get no closer than it is now (bound min(r_eff, current distance)):
+u = 0 satisfies that, so the fallback always has a solution; the step is reported RELAXED.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mjnav import kinematics
+from mjnav.controllers import register
+from mjnav.controllers.base import FAILED, RELAXED, SOLVED, Controller, Decision, Observation
+from mjnav.controllers.qp import QPWorkspace
+from mjnav.params import Param, at_least, non_negative, positive
+
+if TYPE_CHECKING:
+    from mjnav.scenario import RobotBody
+
+PARAMS: dict[str, Param] = {
+    "lookahead": Param("float", 0.1, "look-ahead distance l of the CLF point (m)", positive),
+    "alpha": Param("float", 1.0, "CLF decay rate alpha (1/s)", positive),
+    "finite_time_gain": Param("float", 4.0, "kappa of alpha(h) = alpha h + kappa sqrt(h)", non_negative),
+    "goal_axes": Param("vec2", (0.05, 0.05), "goal ellipse semi-axes a b (m)", positive),
+    "scp_iterations": Param("int", 1, "SCP re-linearisations per step", at_least(1)),
+    "scp_tolerance": Param("float", 1e-3, "SCP stops when the input moves less (rad/s)", positive),
+    "horizon": Param(
+        "float", None, "propagation time of the avoidance constraint (s); default the control period",
+        positive,
+    ),
+    "avoid_point": Param("str", "lookahead", "propagated point", choices=("center", "lookahead")),
+    "tie_break": Param("str", "right", "symmetry breaking rule", choices=("right", "none")),
+    "tie_break_angle": Param("float", 1.2, "largest right swing of the CLF goal when blocked (rad)",
+                             non_negative),
+    "tie_break_range": Param("float", 1.5, "a robot ahead closer than this blocks (m)", positive),
+    "slack_weight": Param("float", 1e3, "CLF slack penalty rho (linear)", positive),
+    "max_neighbors": Param("int", 32, "avoidance rows; the nearest sensed robots are kept", at_least(1)),
+}
+
+BLOCKING_COS = 0.5  # tie-breaking: a neighbour within 60 degrees of the heading is "ahead"
+ROW_CLF, ROW_WHEEL_R, ROW_WHEEL_L, ROW_SLACK, FIRST_AVOID = range(5)
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """What the controller knows of its own robot."""
+
+    wheel_radius: float
+    track_width: float
+    max_wheel_speed: float
+
+
+def clf(point: np.ndarray, goal: np.ndarray, axes: tuple[float, float]) -> tuple[float, np.ndarray]:
+    """h(X_p) = (x_p-x_G)^2/a^2 + (y_p-y_G)^2/b^2 - 1 and its gradient with respect to X_p."""
+    inv_sq = 1.0 / np.square(axes)
+    error = point - goal
+    return float(error @ (inv_sq * error) - 1.0), 2.0 * inv_sq * error
+
+
+def class_k(h: float, alpha: float, kappa: float) -> float:
+    """alpha(h) = alpha h + kappa sign(h) sqrt|h|."""
+    return alpha * h + kappa * np.copysign(np.sqrt(abs(h)), h)
+
+
+def clf_row(pose: np.ndarray, goal: np.ndarray, cfg: dict[str, Any], geo: Geometry):
+    """(L_g h, -alpha(h), h): the CLF condition reads L_g h . u <= -alpha(h) (L_f h = 0 here)."""
+    yaw = pose[2]
+    point = kinematics.lookahead_point(pose, cfg["lookahead"])
+    h, grad = clf(point, goal, cfg["goal_axes"])
+    g = kinematics.input_matrix(yaw, geo.wheel_radius, geo.track_width)
+    lg_h = grad @ kinematics.point_jacobian(yaw, cfg["lookahead"]) @ g
+    return lg_h, -class_k(h, cfg["alpha"], cfg["finite_time_gain"]), h
+
+
+def propagation(obs: Observation, cfg: dict[str, Any], geo: Geometry, tau: float):
+    """Own propagated point x~(u) = p0 + J u, and the radius it must keep from neighbour centres."""
+    lookahead = cfg["lookahead"] if cfg["avoid_point"] == "lookahead" else 0.0
+    yaw = obs.pose[2]
+    p0 = kinematics.lookahead_point(obs.pose, lookahead)
+    g = kinematics.input_matrix(yaw, geo.wheel_radius, geo.track_width)
+    jac = tau * kinematics.point_jacobian(yaw, lookahead) @ g
+    return p0, jac, cfg["safety_radius"] + lookahead
+
+
+def avoidance_rows(
+    p0: np.ndarray, jac: np.ndarray, others: np.ndarray, u_lin: np.ndarray, bound: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Equation (4): rows a_j u >= b_j with ||x~_i(u_lin) - x~_j|| + n_j' J (u - u_lin) >= bound_j.
+
+    Rows are scaled to unit norm; a row whose direction vanishes keeps its sign only in b
+    (b <= 0: always satisfied, b > 0: cannot be satisfied).
+    """
+    delta = (p0 + jac @ u_lin) - others
+    dist = np.linalg.norm(delta, axis=1)
+    fallback = p0 - others  # coincident propagated points: push along the current offset
+    delta = np.where(dist[:, None] > 1e-9, delta, fallback)
+    normal = delta / np.maximum(np.linalg.norm(delta, axis=1, keepdims=True), 1e-12)
+    coef = normal @ jac
+    rhs = bound - dist + coef @ u_lin
+    scale = np.linalg.norm(coef, axis=1)
+    ok = scale > 1e-12
+    coef = np.where(ok[:, None], coef / np.where(ok, scale, 1.0)[:, None], 0.0)
+    rhs = np.where(ok, rhs / np.where(ok, scale, 1.0), np.where(rhs > 0, np.inf, -np.inf))
+    return coef, rhs
+
+
+def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float) -> np.ndarray:
+    """The goal the CLF aims at: the real one, swung right around X_p while a robot blocks ahead.
+
+    Blocking weight of neighbour j: (distance closeness) x (bearing closeness to the heading),
+    each ramping linearly from 0 to 1, so the swing angle changes continuously.
+    """
+    if cfg["tie_break"] == "none" or len(obs.neighbor_ids) == 0:
+        return obs.goal
+    heading = np.array([np.cos(obs.pose[2]), np.sin(obs.pose[2])])
+    offset = obs.neighbor_positions - obs.pose[:2]
+    dist = np.maximum(np.linalg.norm(offset, axis=1), 1e-9)
+    reach = cfg["tie_break_range"]
+    near = np.clip((reach - dist) / max(reach - r_eff, 1e-9), 0.0, 1.0)
+    ahead = np.clip((offset @ heading / dist - BLOCKING_COS) / (1 - BLOCKING_COS), 0.0, 1.0)
+    angle = -cfg["tie_break_angle"] * float(np.max(near * ahead))
+    if angle == 0.0:
+        return obs.goal
+    point = kinematics.lookahead_point(obs.pose, cfg["lookahead"])
+    c, s = np.cos(angle), np.sin(angle)
+    return point + np.array([[c, -s], [s, c]]) @ (obs.goal - point)
+
+
+@register("ma-clf-qp")
+class MaClfQp(Controller):
+    PARAMS = PARAMS
+
+    def __init__(self, body: RobotBody, config: dict[str, Any], period: float) -> None:
+        super().__init__(body, config, period)
+        self.geo = Geometry(body.wheel_radius, body.track_width, body.max_wheel_speed)
+        self.tau = config["horizon"] if config["horizon"] is not None else period
+        self.capacity = config["max_neighbors"]
+        rows = FIRST_AVOID + self.capacity
+        pattern = np.zeros((rows, 3), dtype=bool)
+        pattern[ROW_CLF] = True
+        pattern[ROW_WHEEL_R, :2] = pattern[ROW_WHEEL_L, :2] = True
+        pattern[ROW_SLACK, 2] = True
+        pattern[FIRST_AVOID:, :2] = True
+        # 1/2 z'Pz: u1^2 + u2^2, and a tiny quadratic on the slack for strict convexity
+        self.qp = QPWorkspace(np.diag([2.0, 2.0, 1e-6]), pattern)
+        self.slack_cost = config["slack_weight"]
+        self.reset()
+
+    def reset(self) -> None:
+        self.u_prev = np.zeros(2)
+        self.first_step = True
+
+    @classmethod
+    def reached(cls, pose: np.ndarray, goal: np.ndarray, config: dict[str, Any]) -> bool:
+        point = kinematics.lookahead_point(pose, config["lookahead"])
+        return clf(point, goal, config["goal_axes"])[0] <= 0.0
+
+    def decide(self, obs: Observation) -> Decision:
+        cfg, geo = self.config, self.geo
+        p0, jac, r_eff = propagation(obs, cfg, geo, self.tau)
+        lg_h, clf_rhs, _ = clf_row(obs.pose, detour_goal(obs, cfg, r_eff), cfg, geo)
+        others = self.nearest(obs, p0)
+        q = np.array([0.0, 0.0, self.slack_cost])
+        # Algorithm 1, line 3: the very first solve has no avoidance constraints.
+        bound = np.full(0 if self.first_step else len(others), r_eff)
+        others = others[: len(bound)]
+        self.first_step = False
+
+        u_lin, solved, total_us, iterations, x = self.u_prev, None, 0.0, 0, None
+        for iterations in range(1, cfg["scp_iterations"] + 1):
+            rows = avoidance_rows(p0, jac, others, u_lin, bound)
+            result = self.qp.solve(*self.assemble(lg_h, clf_rhs, rows), q)
+            total_us += result.run_time_us
+            if not result.solved:
+                break
+            x, solved = result.x, result.x[:2]
+            moved = np.linalg.norm(solved - u_lin)
+            u_lin = solved
+            if moved < cfg["scp_tolerance"]:
+                break
+        status = SOLVED
+        if solved is None:
+            status, x, extra_us = self.fallback(lg_h, clf_rhs, p0, jac, others, r_eff, q)
+            total_us += extra_us
+        u = self.limit(x[:2])
+        self.u_prev = u
+        v, omega = kinematics.paper_inputs_to_unicycle(u[0], u[1], geo.wheel_radius, geo.track_width)
+        return Decision(float(v), float(omega), status, total_us, iterations, float(max(x[2], 0.0)))
+
+    def nearest(self, obs: Observation, p0: np.ndarray) -> np.ndarray:
+        """Propagated neighbour centres p_j + v_j tau, nearest first, at most max_neighbors."""
+        others = obs.neighbor_positions + self.tau * obs.neighbor_velocities
+        if len(others) > self.capacity:
+            order = np.argsort(np.linalg.norm(others - p0, axis=1))[: self.capacity]
+            others = others[order]
+        return others
+
+    def assemble(self, lg_h: np.ndarray, clf_rhs: float, rows: tuple[np.ndarray, np.ndarray]):
+        coef, rhs = rows
+        m = FIRST_AVOID + self.capacity
+        A = np.zeros((m, 3))
+        lower, upper = np.full(m, -np.inf), np.full(m, np.inf)
+        scale = max(float(np.linalg.norm(lg_h)), 1e-12)
+        A[ROW_CLF] = [*(lg_h / scale), -1.0]
+        upper[ROW_CLF] = clf_rhs / scale
+        w = self.geo.max_wheel_speed
+        A[ROW_WHEEL_R, :2] = [0.5, 0.5]  # w_r = (u1 + u2) / 2
+        A[ROW_WHEEL_L, :2] = [0.5, -0.5]  # w_l = (u1 - u2) / 2
+        lower[ROW_WHEEL_R:ROW_SLACK], upper[ROW_WHEEL_R:ROW_SLACK] = -w, w
+        A[ROW_SLACK, 2], lower[ROW_SLACK] = 1.0, 0.0
+        k = len(rhs)
+        A[FIRST_AVOID:FIRST_AVOID + k, :2] = coef
+        lower[FIRST_AVOID:FIRST_AVOID + k] = rhs
+        return A, lower, upper
+
+    def fallback(self, lg_h, clf_rhs, p0, jac, others, r_eff, q):
+        """Re-linearise at u = 0; too-close neighbours: get no closer than now. u = 0 is feasible."""
+        zero = np.zeros(2)
+        current = np.linalg.norm(p0 - others, axis=1)
+        rows = avoidance_rows(p0, jac, others, zero, np.minimum(r_eff, current))
+        result = self.qp.solve(*self.assemble(lg_h, clf_rhs, rows), q)
+        if result.solved:
+            return RELAXED, result.x, result.run_time_us
+        return FAILED, np.zeros(3), result.run_time_us
+
+    def limit(self, u: np.ndarray) -> np.ndarray:
+        """Clip solver round-off so the wheel speeds never exceed the limit."""
+        w = self.geo.max_wheel_speed
+        w_r, w_l = np.clip([(u[0] + u[1]) / 2, (u[0] - u[1]) / 2], -w, w)
+        return np.array([w_r + w_l, w_r - w_l])

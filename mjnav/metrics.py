@@ -1,0 +1,74 @@
+"""Metrics of a run, computed from its `Recording` alone."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mjnav.controllers.base import SOLVED
+from mjnav.recorder import Recording
+
+VIOLATION_TOLERANCE = 0.01  # m: a pair violates safety when closer than r - 1 cm
+
+
+def compute(rec: Recording) -> dict[str, Any]:
+    n = rec.n_robots
+    reached = ~np.isnan(rec.reach_time)
+    times = rec.reach_time[reached]
+    solve = rec.solve_us.ravel()
+    decide = rec.decide_us.ravel()
+    upper = np.triu_indices(n, 1)
+    # a pair's radius: the smaller of the two robots' own safety radii
+    pair_radius = np.minimum(rec.safety_radius[:, None], rec.safety_radius[None, :])[upper]
+    pair_gap = rec.pair_min_gap[upper]
+    sim_only_s = max(rec.wall_s - rec.render_s, 1e-9)
+    return {
+        "scenario": rec.scenario,
+        "n_robots": n,
+        "n_reached": int(reached.sum()),
+        "success_rate": float(reached.mean()),
+        "collisions": int(len(rec.contact_pairs)),
+        "safety_violations": int(np.sum(pair_gap < pair_radius - VIOLATION_TOLERANCE)),
+        "min_separation": _float(pair_gap.min()) if len(pair_gap) else None,
+        "mean_time_to_goal": _float(times.mean()) if len(times) else None,
+        "makespan": _float(times.max()) if reached.all() else None,
+        "qp_solve_us_median": _float(np.median(solve)) if len(solve) else None,
+        "qp_solve_us_p99": _float(np.percentile(solve, 99)) if len(solve) else None,
+        "control_us_median": _float(np.median(decide)) if len(decide) else None,
+        "infeasible_steps": int(np.sum(rec.status != SOLVED)),
+        "control_steps": int(rec.status.size),
+        "wall_s": round(rec.wall_s, 3),
+        "render_s": round(rec.render_s, 3),
+        "sim_s": round(rec.sim_s, 6),
+        "realtime_factor": round(rec.sim_s / sim_only_s, 3),
+        "mujoco_warnings": dict(rec.warnings),
+    }
+
+
+def _float(value: float) -> float:
+    return round(float(value), 6)
+
+
+def write_json(metrics: dict[str, Any], path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(metrics, indent=2) + "\n")
+    return path
+
+
+def table(metrics: dict[str, Any]) -> str:
+    """The metrics as an aligned two-column text table."""
+    width = max(len(k) for k in metrics)
+    lines = []
+    for key, value in metrics.items():
+        if isinstance(value, float):
+            text = f"{value:.4g}"
+        elif isinstance(value, dict):
+            text = ", ".join(f"{k}={v}" for k, v in value.items()) or "none"
+        else:
+            text = "-" if value is None else str(value)
+        lines.append(f"{key:<{width}}  {text}")
+    return "\n".join(lines)

@@ -1,0 +1,169 @@
+"""Off-screen video of a run (EGL), written with mediapy as frames arrive.
+
+A top-down free camera framed to fit starts, goals and the world; or a tracking camera that
+follows one robot. Goal markers, trails and sensing circles are drawn as extra scene geoms.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+
+import imageio_ffmpeg
+import mediapy
+import mujoco
+import numpy as np
+
+from mjnav import constants as C
+from mjnav.compose import CompiledScene
+from mjnav.physics import World
+
+TRAIL_SECONDS = 6.0
+RING_SEGMENTS = 32
+
+
+@dataclass(frozen=True)
+class VideoOptions:
+    width: int = 640
+    height: int = 480
+    fps: int = 30
+    trails: bool = True
+    sensing_circles: bool = False
+    follow: str | None = None  # robot name for a tracking camera
+
+    def __post_init__(self) -> None:
+        if self.width < 16 or self.height < 16:
+            raise ValueError(f"video size must be at least 16x16, got {self.width}x{self.height}")
+        if self.fps <= 0:
+            raise ValueError(f"fps must be > 0, got {self.fps}")
+
+
+class VideoRecorder:
+    """A `FrameSink` for `simulation.simulate`: renders and encodes at its own frame rate."""
+
+    def __init__(self, scene: CompiledScene, path: str | Path, options: VideoOptions = VideoOptions()) -> None:
+        self.scene, self.path, self.options = scene, Path(path), options
+        self.next_time = 0.0
+        self.frames = 0
+        robots = scene.scenario.robots
+        self._colors = [C.ROBOT_COLORS[k % len(C.ROBOT_COLORS)] for k in range(len(robots))]
+        self._goals = np.array([r.goal for r in robots])
+        self._goal_axes = [r.controller.get("goal_axes", (0.05, 0.05)) for r in robots]
+        self._sensing = np.array([r.controller["sensing_radius"] for r in robots])
+        self._trails: list[deque] = [deque(maxlen=int(TRAIL_SECONDS * options.fps)) for _ in robots]
+        self.camera = self._camera(scene, options)
+        if options.follow is not None and options.follow not in scene.robots.names:
+            raise ValueError(f"--follow: no robot named {options.follow!r}")
+
+    def __enter__(self) -> VideoRecorder:
+        mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        o = self.options
+        self._renderer = mujoco.Renderer(self.scene.model, o.height, o.width, max_geom=20000)
+        flags = self._renderer.scene.flags
+        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+        flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
+        self._writer = mediapy.VideoWriter(self.path, shape=(o.height, o.width), fps=o.fps)
+        self._writer.__enter__()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._writer.__exit__(*exc)
+        self._renderer.close()
+
+    def capture(self, world: World) -> None:
+        positions = world.positions()
+        for trail, p in zip(self._trails, positions):
+            trail.append(p.copy())
+        self._renderer.update_scene(world.data, camera=self.camera)
+        self._decorate(self._renderer.scene, positions)
+        self._writer.add_image(self._renderer.render())
+        self.frames += 1
+        self.next_time = self.frames / self.options.fps
+
+    # -- camera ---------------------------------------------------------------------------
+
+    def _camera(self, scene: CompiledScene, options: VideoOptions) -> mujoco.MjvCamera:
+        cam = mujoco.MjvCamera()
+        cam.elevation, cam.azimuth = -90.0, 90.0  # top-down, +x to the right, +y up
+        if options.follow is not None:
+            cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            k = scene.robots.names.index(options.follow)
+            cam.trackbodyid = int(scene.robots.base_body[k])
+            cam.distance = 4.0
+            return cam
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        lo, hi = _scene_bounds(scene)
+        cam.lookat[:] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0]
+        half_fov = math.radians(scene.model.vis.global_.fovy) / 2
+        aspect = options.width / options.height
+        half_h = max((hi[1] - lo[1]) / 2, (hi[0] - lo[0]) / 2 / aspect)
+        cam.distance = half_h / math.tan(half_fov)
+        return cam
+
+    # -- markers --------------------------------------------------------------------------
+
+    def _decorate(self, scn: mujoco.MjvScene, positions: np.ndarray) -> None:
+        for k, color in enumerate(self._colors):
+            a, b = self._goal_axes[k]
+            self._add(scn, mujoco.mjtGeom.mjGEOM_CYLINDER, [max(a, b), 0, 0.002],
+                      [*self._goals[k], 0.002], [*color, 0.55], size_xy=(a, b))
+            self._add(scn, mujoco.mjtGeom.mjGEOM_SPHERE, [0.025, 0, 0], [*self._goals[k], 0.01],
+                      [*color, 1.0])
+            if self.options.trails:
+                self._trail(scn, self._trails[k], color)
+            if self.options.sensing_circles:
+                self._ring(scn, positions[k], self._sensing[k], color)
+
+    def _add(self, scn, kind, size, pos, rgba, size_xy=None) -> mujoco.MjvGeom | None:
+        if scn.ngeom >= scn.maxgeom:
+            return None
+        geom = scn.geoms[scn.ngeom]
+        if size_xy is not None:
+            size = [size_xy[0], size_xy[1], size[2]]
+        mujoco.mjv_initGeom(geom, kind, np.asarray(size, float), np.asarray(pos, float),
+                            np.eye(3).ravel(), np.asarray(rgba, np.float32))
+        geom.category = mujoco.mjtCatBit.mjCAT_DECOR
+        scn.ngeom += 1
+        return geom
+
+    def _segment(self, scn, start, end, rgba, width: float) -> None:
+        if scn.ngeom >= scn.maxgeom:
+            return
+        geom = scn.geoms[scn.ngeom]
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3),
+                            np.eye(3).ravel(), np.asarray(rgba, np.float32))
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width,
+                             np.array([start[0], start[1], 0.005]), np.array([end[0], end[1], 0.005]))
+        scn.ngeom += 1
+
+    def _trail(self, scn, trail: deque, color) -> None:
+        points = list(trail)[::2] + ([trail[-1]] if trail else [])
+        for start, end in zip(points[:-1], points[1:]):
+            self._segment(scn, start, end, [*color, 0.8], 2.0)
+
+    def _ring(self, scn, center, radius: float, color) -> None:
+        angles = np.linspace(0, 2 * np.pi, RING_SEGMENTS + 1)
+        ring = center + radius * np.column_stack([np.cos(angles), np.sin(angles)])
+        for start, end in zip(ring[:-1], ring[1:]):
+            self._segment(scn, start, end, [*color, 0.5], 1.0)
+
+
+def _scene_bounds(scene: CompiledScene) -> tuple[np.ndarray, np.ndarray]:
+    """x-y box holding every start and goal (with a robot-size margin) and the world's objects."""
+    robots = scene.scenario.robots
+    pts = np.array([p for r in robots for p in (r.start, r.goal)])
+    margin = max(r.body.body_radius for r in robots) + 0.4
+    lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
+    m = scene.model
+    static = (m.body_weldid[m.geom_bodyid] == 0) & (m.geom_type != mujoco.mjtGeom.mjGEOM_PLANE)
+    if static.any():
+        data = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, data)
+        centres, reach = data.geom_xpos[static, :2], m.geom_rbound[static, None]
+        lo = np.minimum(lo, (centres - reach).min(axis=0))
+        hi = np.maximum(hi, (centres + reach).max(axis=0))
+    return lo, hi

@@ -1,0 +1,107 @@
+"""Load the differential-drive MJCF model and size it for one robot through MjSpec.
+
+Every size that depends on the robot's parameters (wheel radius R, track width L, body radius,
+mass, wheel-speed limit, acceleration limit) is written here, so the compiled model holds
+exactly what the scenario asked for.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+
+from mjnav import constants as C
+from mjnav.scenario import RobotBody
+
+
+class RobotModelError(Exception):
+    pass
+
+
+def load_spec(path: Path) -> mujoco.MjSpec:
+    try:
+        return mujoco.MjSpec.from_file(str(path))
+    except Exception as err:  # MuJoCo raises ValueError with its parser's message
+        raise RobotModelError(f"{path}: cannot load robot model: {err}") from None
+
+
+def build_robot(body: RobotBody, rgba: tuple[float, float, float] | None = None,
+                lookahead: float | None = None) -> mujoco.MjSpec:
+    """A fresh robot spec sized for `body` (its own copy: attach it once)."""
+    spec = load_spec(body.model)
+    try:
+        _resize(spec, body)
+    except (KeyError, AttributeError) as err:
+        raise RobotModelError(
+            f"{body.model}: not a diffdrive model mjnav can size ({err}); it must name body "
+            f"{C.BASE_BODY!r}, geoms {C.CHASSIS_GEOM!r}/{C.CASTER_GEOM!r}, wheel bodies, joints, "
+            f"geoms and actuators {C.WHEEL_JOINTS}"
+        ) from None
+    if rgba is not None:
+        spec.geom(C.CHASSIS_GEOM).rgba = [*rgba, 1.0]
+    if lookahead is not None:
+        spec.site(C.LOOKAHEAD_SITE).pos[0] = lookahead
+    return spec
+
+
+def _require(element, what: str):
+    if element is None:
+        raise KeyError(what)
+    return element
+
+
+def _resize(spec: mujoco.MjSpec, body: RobotBody) -> None:
+    R, L, rb, m = body.wheel_radius, body.track_width, body.body_radius, body.mass
+    base = _require(spec.body(C.BASE_BODY), C.BASE_BODY)
+    base.pos = [0.0, 0.0, R]  # origin on the axle
+    wheel_mass = C.WHEEL_MASS_FRACTION * m
+    chassis_mass = m - 2 * wheel_mass
+    hc = C.CHASSIS_HALF_HEIGHT
+    chassis = _require(spec.geom(C.CHASSIS_GEOM), C.CHASSIS_GEOM)
+    chassis.size = [rb, hc, 0.0]
+    chassis.pos = [0.0, 0.0, C.CHASSIS_CLEARANCE * R + hc - R]
+    rc = C.CASTER_RADIUS * R
+    caster = _require(spec.geom(C.CASTER_GEOM), C.CASTER_GEOM)
+    caster.size = [rc, 0.0, 0.0]
+    caster.pos = [-C.CASTER_X * rb, 0.0, rc - R]
+    base.mass = chassis_mass
+    base.ipos = [-C.COM_X * rb, 0.0, 0.0]
+    base.inertia = _cylinder_inertia(chassis_mass, rb, 2 * hc)
+    base.explicitinertial = True
+    heading = spec.geom(C.HEADING_GEOM)
+    if heading is not None:
+        heading.pos = [0.6 * rb, 0.0, chassis.pos[2] + hc + 0.004]
+        heading.size = [0.3 * rb, 0.12 * rb, 0.004]
+    for site_name in (C.LOOKAHEAD_SITE, C.SENSOR_SITE):
+        site = spec.site(site_name)
+        if site is not None:
+            site.pos[2] = chassis.pos[2] + hc + 0.005
+    for side, body_name, geom_name in zip((1.0, -1.0), C.WHEEL_BODIES, C.WHEEL_GEOMS):
+        _require(spec.body(body_name), body_name).pos = [0.0, side * L / 2, 0.0]
+        wheel = _require(spec.geom(geom_name), geom_name)
+        wheel.size = [R, R, C.WHEEL_HALF_WIDTH]
+        wheel.mass = wheel_mass
+    kv, torque = wheel_kv(body), max_wheel_torque(body)
+    for name in C.WHEEL_ACTUATORS:
+        act = _require(spec.actuator(name), name)
+        act.set_to_velocity(kv=kv)
+        act.ctrllimited = True
+        act.ctrlrange = [-body.max_wheel_speed, body.max_wheel_speed]
+        act.forcelimited = True
+        act.forcerange = [-torque, torque]
+
+
+def _cylinder_inertia(mass: float, radius: float, height: float) -> list[float]:
+    side = mass * (3 * radius**2 + height**2) / 12
+    return [side, side, mass * radius**2 / 2]
+
+
+def wheel_kv(body: RobotBody) -> float:
+    """Velocity-actuator gain for a wheel-speed time constant of WHEEL_TIME_CONSTANT."""
+    return body.mass * body.wheel_radius**2 / (2 * C.WHEEL_TIME_CONSTANT)
+
+
+def max_wheel_torque(body: RobotBody) -> float:
+    """Torque per wheel that accelerates the robot at max_acceleration."""
+    return body.max_acceleration * body.mass * body.wheel_radius / 2
