@@ -144,6 +144,7 @@ class _Parser:
         sections = self.sections(root)
         physics = self.attributes(sections.get("physics"), config.PHYSICS_PARAMS)
         body_defaults = self.attributes(sections.get("robot_defaults"), config.ROBOT_PARAMS)
+        self.robot_body(body_defaults, sections.get("robot_defaults", root))  # checked where written
         ctrl_el = sections.get("controller")
         ctrl_defaults = self.controller_attributes(ctrl_el, {}, config.CONTROLLER_PARAMS)
         self.check_rate(ctrl_defaults["rate"], physics["timestep"], ctrl_el)

@@ -2,9 +2,10 @@
 <scenario name="crossing" duration="60">
   <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
-  <controller type="ma-clf-qp" rate="50" sensing_radius="1.5" safety_radius="0.3"/>
+  <controller type="ma-clf-qp" rate="50" sensing_radius="1.5" safety_radius="0.3"
+              horizon="0.3"/>
   <robots>
-    <line count="8" from="-3.5 -1.75" to="-3.5 1.75" shift="7 0" prefix="east"/>
-    <line count="8" from="-1.75 -3.5" to="1.75 -3.5" shift="0 7" prefix="north"/>
+    <line count="8" from="-4.5 -2.45" to="-4.5 2.45" shift="9 0" prefix="east"/>
+    <line count="8" from="-2.45 -4.5" to="2.45 -4.5" shift="0 9" prefix="north"/>
   </robots>
 </scenario>

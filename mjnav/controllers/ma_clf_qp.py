@@ -128,25 +128,31 @@ def propagation(obs: Observation, cfg: dict[str, Any], geo: Geometry, tau: float
     return p0, jac, cfg["safety_radius"] + lookahead
 
 
+def linearise(p0: np.ndarray, jac: np.ndarray, others: np.ndarray, u_lin: np.ndarray):
+    """Equation (4): ||x~_i(u) - x~_j|| ~ dist_j + grad_j . (u - u_lin), exact at u = u_lin."""
+    delta = (p0 + jac @ u_lin) - others
+    dist = np.linalg.norm(delta, axis=1)
+    # coincident propagated points: take the direction of the current offset instead
+    delta = np.where(dist[:, None] > 1e-9, delta, p0 - others)
+    normal = delta / np.maximum(np.linalg.norm(delta, axis=1, keepdims=True), 1e-12)
+    return dist, normal @ jac
+
+
 def avoidance_rows(
     p0: np.ndarray, jac: np.ndarray, others: np.ndarray, u_lin: np.ndarray, bound: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Equation (4): rows a_j u >= b_j with ||x~_i(u_lin) - x~_j|| + n_j' J (u - u_lin) >= bound_j.
+    """Rows a_j . u >= b_j equivalent to the linearised distance >= bound_j, scaled to unit norm.
 
-    Rows are scaled to unit norm; a row whose direction vanishes keeps its sign only in b
-    (b <= 0: always satisfied, b > 0: cannot be satisfied).
+    A row whose direction vanishes keeps only its sign in b (b = -inf: always satisfied,
+    b = +inf: cannot be satisfied).
     """
-    delta = (p0 + jac @ u_lin) - others
-    dist = np.linalg.norm(delta, axis=1)
-    fallback = p0 - others  # coincident propagated points: push along the current offset
-    delta = np.where(dist[:, None] > 1e-9, delta, fallback)
-    normal = delta / np.maximum(np.linalg.norm(delta, axis=1, keepdims=True), 1e-12)
-    coef = normal @ jac
+    dist, coef = linearise(p0, jac, others, u_lin)
     rhs = bound - dist + coef @ u_lin
     scale = np.linalg.norm(coef, axis=1)
     ok = scale > 1e-12
-    coef = np.where(ok[:, None], coef / np.where(ok, scale, 1.0)[:, None], 0.0)
-    rhs = np.where(ok, rhs / np.where(ok, scale, 1.0), np.where(rhs > 0, np.inf, -np.inf))
+    safe = np.where(ok, scale, 1.0)
+    coef = np.where(ok[:, None], coef / safe[:, None], 0.0)
+    rhs = np.where(ok, rhs / safe, np.where(rhs > 0, np.inf, -np.inf))
     return coef, rhs
 
 

@@ -1,0 +1,37 @@
+import os
+import textwrap
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from mjnav import constants  # noqa: E402
+
+MODEL = constants.DEFAULT_ROBOT_MODEL
+
+
+def scenario_xml(robots: str, controller: str = "", world: str = "", head: str = 'duration="10"',
+                 defaults: str = "", physics: str = "") -> str:
+    """A small scenario document around the given <robots> content."""
+    return textwrap.dedent(f"""\
+        <scenario {head}>
+          <physics {physics}/>
+          <robot_defaults model="{MODEL}" {defaults}/>
+          <controller type="ma-clf-qp" {controller}/>
+          <world>{world}</world>
+          <robots>
+            {robots}
+          </robots>
+        </scenario>
+        """)
+
+
+@pytest.fixture
+def write_scene(tmp_path: Path):
+    def write(text: str, name: str = "scene.xml") -> Path:
+        path = tmp_path / name
+        path.write_text(text)
+        return path
+
+    return write

@@ -1,0 +1,40 @@
+"""The command line end to end on a short run."""
+
+import json
+
+import mujoco
+import numpy as np
+
+from mjnav import constants
+from mjnav.cli import main
+
+SWAP = str(constants.SCENES_DIR / "swap_2.xml")
+REQUIRED_KEYS = {
+    "n_robots", "n_reached", "success_rate", "collisions", "safety_violations", "min_separation",
+    "mean_time_to_goal", "makespan", "qp_solve_us_median", "qp_solve_us_p99", "infeasible_steps",
+    "wall_s", "sim_s", "realtime_factor",
+}
+
+
+def test_run_writes_metrics_and_recording(tmp_path, capsys):
+    metrics_path = tmp_path / "m.json"
+    code = main(["run", SWAP, "--no-video", "--quiet", "--duration", "2", "--out", str(tmp_path),
+                 "--metrics", str(metrics_path)])
+    assert code == 0
+    result = json.loads(metrics_path.read_text())
+    assert REQUIRED_KEYS <= set(result)
+    assert result["n_robots"] == 2 and result["sim_s"] == 2.0
+    assert "min_separation" in capsys.readouterr().out
+    rec = np.load(tmp_path / "swap_2.npz")
+    steps = 2.0 / 0.02
+    assert rec["pose"].shape == (steps, 2, 3) and rec["command"].shape == (steps, 2, 2)
+    assert np.all(np.diff(rec["pose"][:, 0, 0]) >= -1e-6)  # robot a drives towards +x
+
+
+def test_validate_and_export(tmp_path, capsys):
+    assert main(["validate", SWAP]) == 0
+    assert "ok: 2 robots" in capsys.readouterr().out
+    out = tmp_path / "swap.xml"
+    assert main(["export", SWAP, "-o", str(out)]) == 0
+    model = mujoco.MjModel.from_xml_path(str(out))
+    assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "a/base") >= 0
