@@ -47,6 +47,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--follow", metavar="ROBOT", help="camera follows this robot")
     run.add_argument("--sensing-circles", action="store_true", help="draw each robot's sensing range")
     run.add_argument("--no-trails", action="store_true", help="do not draw trails")
+    run.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], type=_setting,
+                     help="override a scenario-wide setting, e.g. --set horizon=0.4 (repeatable)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(handler=_run)
 
@@ -75,8 +77,15 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _setting(text: str) -> tuple[str, str]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    return key.strip(), value.strip()
+
+
 def _run(args: argparse.Namespace) -> int:
-    scn = scenario.load(args.scene)
+    scn = scenario.load(args.scene, overrides=dict(args.set))
     options = VideoOptions(args.width, args.height, args.fps, not args.no_trails,
                            args.sensing_circles, args.follow)
     scene = compose.compile_scene(scn, offscreen=(options.width, options.height))

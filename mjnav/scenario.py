@@ -102,7 +102,8 @@ class Scenario:
         raise KeyError(name)
 
 
-def load(path: str | Path) -> Scenario:
+def load(path: str | Path, overrides: dict[str, str] | None = None) -> Scenario:
+    """Parse and validate a scenario file; `overrides` set scenario-wide attributes first."""
     path = Path(path)
     if not path.is_file():
         raise ScenarioError("no such scenario file", path=path)
@@ -110,7 +111,33 @@ def load(path: str | Path) -> Scenario:
         tree = etree.parse(str(path), etree.XMLParser(remove_comments=True))
     except etree.XMLSyntaxError as err:
         raise ScenarioError(f"malformed XML: {err.msg}", path=path, line=err.lineno) from None
-    return _Parser(path, path.parent).scenario(tree.getroot())
+    root = tree.getroot()
+    apply_overrides(root, overrides or {}, path)
+    return _Parser(path, path.parent).scenario(root)
+
+
+def apply_overrides(root: Any, overrides: dict[str, str], path: Path | str) -> None:
+    """Set attributes where they belong: <scenario>, <physics>, <robot_defaults> or <controller>.
+
+    Per-robot attributes in the file still win over these, as they win over the defaults.
+    """
+    owners = {"scenario": config.SCENARIO_PARAMS, "physics": config.PHYSICS_PARAMS,
+              "robot_defaults": config.ROBOT_PARAMS, "controller": _all_controller_params()}
+    for key, value in overrides.items():
+        tag = next((t for t, params in owners.items() if key in params), None)
+        if tag is None:
+            raise ScenarioError(f"--set: unknown setting {key!r}", path=path)
+        el = root if tag == "scenario" else root.find(tag)
+        if el is None:
+            el = etree.SubElement(root, tag)
+        el.set(key, value)
+
+
+def _all_controller_params() -> dict[str, Param]:
+    params = dict(config.CONTROLLER_PARAMS)
+    for name in controller_names():
+        params.update(controller_params(name))
+    return params
 
 
 def loads(text: str, base_dir: str | Path = ".", name: str = "<string>") -> Scenario:
@@ -252,9 +279,7 @@ class _Parser:
     ) -> tuple[dict[str, str], dict[str, str], dict[str, str]]:
         """Split attributes into the element's own, robot-body overrides and controller overrides."""
         mine, body, ctrl = {}, {}, {}
-        ctrl_keys = set(config.CONTROLLER_PARAMS)
-        for name in controller_names():
-            ctrl_keys |= set(controller_params(name))
+        ctrl_keys = set(_all_controller_params())
         for key, text in el.attrib.items():
             if key in own:
                 mine[key] = text
