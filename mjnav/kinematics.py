@@ -51,16 +51,21 @@ def point_jacobian(yaw: float, distance: float) -> np.ndarray:
     )
 
 
-def integrate_arc(pose: np.ndarray, v: float, omega: float, dt: float) -> np.ndarray:
-    """Exact unicycle motion for constant (v, omega) over dt (an arc, or a line when omega = 0)."""
-    x, y, phi = pose
-    if abs(omega) < 1e-9:
-        return np.array([x + v * dt * np.cos(phi), y + v * dt * np.sin(phi), phi])
-    phi1 = phi + omega * dt
-    radius = v / omega
-    return np.array(
-        [x + radius * (np.sin(phi1) - np.sin(phi)), y - radius * (np.cos(phi1) - np.cos(phi)), phi1]
-    )
+def integrate_arc(pose: np.ndarray, v, omega, dt: float) -> np.ndarray:
+    """Exact unicycle motion for constant (v, omega) over dt: an arc, or a line when omega = 0.
+
+    Broadcasts: pose (..., 3), v and omega (...).
+    """
+    pose = np.asarray(pose, dtype=float)
+    v, omega = np.asarray(v, dtype=float), np.asarray(omega, dtype=float)
+    x, y, phi = pose[..., 0], pose[..., 1], pose[..., 2]
+    dphi = omega * dt
+    straight = np.abs(dphi) < 1e-9
+    # chord factor sin(dphi/2)/(dphi/2) -> 1 for straight motion; the chord points mid-turn
+    half = np.where(straight, 1.0, dphi / 2)
+    chord = np.where(straight, 1.0, np.sin(half) / half) * v * dt
+    mid = phi + dphi / 2
+    return np.stack([x + chord * np.cos(mid), y + chord * np.sin(mid), phi + dphi], axis=-1)
 
 
 def wrap_angle(angle):

@@ -24,18 +24,35 @@ class FrameSink(Protocol):
     def capture(self, world: World) -> None: ...
 
 
+class SimWorld(Protocol):
+    """What the loop needs from a world: `physics.World` (MuJoCo) or `UnicycleWorld` (ideal)."""
+
+    @property
+    def time(self) -> float: ...
+    def poses(self) -> np.ndarray: ...
+    def positions(self) -> np.ndarray: ...
+    def velocities(self) -> np.ndarray: ...
+    def wheel_speeds(self) -> np.ndarray: ...
+    def set_wheel_speeds(self, wheels: np.ndarray) -> np.ndarray: ...
+    def step(self) -> None: ...
+    def robot_contacts(self) -> np.ndarray: ...
+    def warnings(self) -> dict[str, int]: ...
+
+
 def simulate(
     scene: CompiledScene,
     *,
     duration: float | None = None,
     frames: FrameSink | None = None,
     progress: bool = False,
+    world: SimWorld | None = None,
 ) -> Recording:
+    """Run `scene` on MuJoCo (default) or on another `world` built from the same scenario."""
     scenario = scene.scenario
     robots = scenario.robots
     duration = scenario.duration if duration is None else duration
     period, substeps = scenario.control_period, scenario.substeps
-    world = World(scene)
+    world = World(scene) if world is None else world
     controllers = [make_controller(r.body, r.controller, period) for r in robots]
     goal_checks = [controller_class(r.controller["type"]).reached for r in robots]
     goals = np.array([r.goal for r in robots], dtype=float)

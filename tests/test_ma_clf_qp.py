@@ -99,29 +99,37 @@ def test_avoidance_rows_are_the_linearised_constraint():
         assert np.array_equal(coef @ u >= rhs, dist + grad @ (u - u_lin) >= bound)
 
 
-def brute_force(ctrl, obs, u_lin, r_eff_bound=None, n=601):
+def avoidance_targets(ctrl, obs, p0, r_eff):
+    """Neighbours propagated one period, and the bound of (5c) with the horizon's margin rate."""
+    horizon = ctrl.config["horizon"] or ctrl.period
+    others = obs.neighbor_positions + ctrl.period * obs.neighbor_velocities
+    margin = np.maximum(np.linalg.norm(p0 - obs.neighbor_positions, axis=1) - r_eff, 0.0)
+    return others, r_eff + (1 - ctrl.period / horizon) * margin
+
+
+def brute_force(ctrl, obs, u_lin, n=601):
     """Minimise the controller's objective over a fine grid of wheel speeds, independently of OSQP."""
     cfg, geo = ctrl.config, ctrl.geo
     w = geo.max_wheel_speed
     w_r, w_l = np.meshgrid(np.linspace(-w, w, n), np.linspace(-w, w, n))
     u = np.stack([w_r + w_l, w_r - w_l], axis=-1).reshape(-1, 2)
-    p0, jac, r_eff = M.propagation(obs, cfg, geo, ctrl.tau)
+    p0, jac, r_eff = M.propagation(obs, cfg, geo, ctrl.period)
     lg_h, clf_rhs, _ = M.clf_row(obs.pose, M.detour_goal(obs, cfg, r_eff), cfg, geo)
     scale = np.linalg.norm(lg_h)
     slack = np.maximum(0.0, (u @ lg_h - clf_rhs) / scale)
     cost = np.sum(u**2, axis=1) + cfg["slack_weight"] * slack
-    others = obs.neighbor_positions + ctrl.tau * obs.neighbor_velocities
+    others, bound = avoidance_targets(ctrl, obs, p0, r_eff)
     if len(others):
         dist, grad = M.linearise(p0, jac, others, u_lin)
         lin = dist[None, :] + (u - u_lin) @ grad.T
-        cost = np.where(np.all(lin >= r_eff - 1e-9, axis=1), cost, np.inf)
+        cost = np.where(np.all(lin >= bound - 1e-9, axis=1), cost, np.inf)
     best = np.argmin(cost)
     return u[best], cost[best], (u, cost)
 
 
 def objective(ctrl, obs, u):
     cfg, geo = ctrl.config, ctrl.geo
-    _, _, r_eff = M.propagation(obs, cfg, geo, ctrl.tau)
+    _, _, r_eff = M.propagation(obs, cfg, geo, ctrl.period)
     lg_h, clf_rhs, _ = M.clf_row(obs.pose, M.detour_goal(obs, cfg, r_eff), cfg, geo)
     slack = max(0.0, (u @ lg_h - clf_rhs) / np.linalg.norm(lg_h))
     return float(u @ u + cfg["slack_weight"] * slack)
@@ -179,17 +187,17 @@ def test_first_step_solves_without_avoidance_rows():
     assert second.status == SOLVED and second.v == pytest.approx(0.25, rel=1e-3)
 
 
-def test_infeasible_avoidance_falls_back_to_no_closer_than_now():
+def test_infeasible_avoidance_falls_back_to_no_closer_than_standing_still():
     ctrl = controller()
     # two robots pinch it from both sides, closer than r + l, and keep coming
     obs = observation([0, 0, 0], [5, 0], [[0.2, 0.25], [0.2, -0.25]], [[0, -0.5], [0, 0.5]])
     decision = ctrl.decide(obs)
     assert decision.status == RELAXED
-    p0, jac, _ = M.propagation(obs, ctrl.config, ctrl.geo, ctrl.tau)
-    others = obs.neighbor_positions + ctrl.tau * obs.neighbor_velocities
+    p0, jac, _ = M.propagation(obs, ctrl.config, ctrl.geo, ctrl.period)
+    others = obs.neighbor_positions + ctrl.period * obs.neighbor_velocities
     u = u_of(decision, ctrl)
     dist0, grad = M.linearise(p0, jac, others, np.zeros(2))
-    assert np.all(dist0 + grad @ u >= dist0 - 1e-6)  # no neighbour gets closer (linearised)
+    assert np.all(dist0 + grad @ u >= dist0 - 1e-6)  # no closer than if it stopped (linearised)
 
 
 def test_commands_never_exceed_the_wheel_speed_limit():
@@ -221,6 +229,19 @@ def test_scp_iterations_converge_to_a_fixed_point():
     decision = ctrl.decide(obs)
     assert 1 < decision.iterations < 20
     u = u_of(decision, ctrl)
-    p0, jac, r_eff = M.propagation(obs, ctrl.config, ctrl.geo, ctrl.tau)
-    true = np.linalg.norm(p0 + jac @ u - (obs.neighbor_positions + ctrl.tau * obs.neighbor_velocities), axis=1)
-    assert np.all(true >= r_eff - 1e-6)  # the converged input keeps the true propagated distance
+    p0, jac, r_eff = M.propagation(obs, ctrl.config, ctrl.geo, ctrl.period)
+    others, bound = avoidance_targets(ctrl, obs, p0, r_eff)
+    true = np.linalg.norm(p0 + jac @ u - others, axis=1)
+    assert np.all(true >= bound - 1e-6)  # the converged input keeps the true propagated distance
+
+
+@pytest.mark.parametrize("horizon", [0.02, 0.2, 0.5])
+def test_horizon_limits_the_closing_speed_to_margin_over_horizon(horizon):
+    """Linearised, (5c) with horizon tau reads d + tau d' >= r_eff: closing speed <= margin / tau."""
+    ctrl = controller(f'horizon="{horizon}" tie_break="none"')
+    d = 0.5  # look-ahead point to the still neighbour's centre: 0.1 m of margin
+    obs = observation([0, 0, 0], [5, 0], [[d + ctrl.config["lookahead"], 0.0]])
+    decision = ctrl.decide(obs)
+    r_eff = ctrl.config["safety_radius"] + ctrl.config["lookahead"]
+    allowed = min((d - r_eff) / horizon, 0.66)
+    assert decision.v == pytest.approx(allowed, rel=1e-3)

@@ -3,7 +3,7 @@
 Decision variable z = (u1, u2, delta) with the paper's inputs u1 = w_r + w_l, u2 = w_r - w_l
 (so the cost ||u||^2 of (5a) is twice the sum of squared wheel speeds) and a CLF slack delta:
 
-    min  u1^2 + u2^2 + rho delta + q_tb u2
+    min  u1^2 + u2^2 + rho delta
     s.t. (L_g h u + alpha(h)) / |L_g h| <= delta, delta >= 0           CLF (5b), softened
          |w_r| <= w_max, |w_l| <= w_max                                  input limits
          lin(||x~_i - x~_j||) >= r_eff        for every sensed j         avoidance (5c), hard
@@ -20,10 +20,24 @@ the goal ellipse without ever entering it (h <= 0 is the arrival test); the squa
 (`finite_time_gain` kappa, 0 disables it) makes arrival happen in finite time.
 
 h is the ellipse CLF of the look-ahead point X_p = X_r + l (cos phi, sin phi). The avoidance
-rows compare propagated positions x~ = x + g(x) u tau (own) and p_j + v_j tau (neighbour, from
-its sensed position and velocity), linearised around the previous solution as in (4). Because
-||x~_i(u) - x~_j|| is convex in u, the linearisation never exceeds the true distance: any
-solution of the linearised QP keeps the true propagated distance >= r_eff.
+rows compare positions propagated one control period dt, x~ = x + g(x) u dt (own) and
+p_j + v_j dt (neighbour, from its sensed position and velocity), linearised as in (4) around
+the previous solution. Because ||x~_i(u) - x~_j|| is convex in u, the linearisation never
+exceeds the true distance: a solution of the linearised QP keeps the true propagated distance
+at least at the bound.
+
+The bound is the paper's r_eff when `horizon` equals the control period. A longer horizon tau
+lets each step use up only the fraction dt/tau of the current margin d - r_eff:
+
+    lin ||x~_i - x~_j|| >= r_eff + (1 - dt/tau) (d - r_eff),    d the distance now,
+
+which to first order is d + tau d' >= r_eff, i.e. "still r_eff apart after tau seconds at the
+present rates" (a discrete-time barrier with rate 1/tau). Robots then brake early and smoothly
+instead of at the last step. Propagating the positions tau ahead instead would linearise at
+points the robots have not reached, and robots crossing each other's path could jump past one
+another in the prediction (measured: pairs at 0 m in the ideal-unicycle world).
+`neighbor_motion="reciprocal"` holds neighbours still and uses half the rate (each robot of a
+pair takes half of the margin); it assumes the neighbour runs the same rule.
 
 `avoid_point` chooses which of the robot's points is propagated:
   center    - the paper's literal reading; the centre moves only along the heading, so this
@@ -71,8 +85,12 @@ PARAMS: dict[str, Param] = {
     "scp_iterations": Param("int", 1, "SCP re-linearisations per step", at_least(1)),
     "scp_tolerance": Param("float", 1e-3, "SCP stops when the input moves less (rad/s)", positive),
     "horizon": Param(
-        "float", None, "propagation time of the avoidance constraint (s); default the control period",
+        "float", None, "look-ahead time of the avoidance constraint (s); default the control period",
         positive,
+    ),
+    "neighbor_motion": Param(
+        "str", "velocity", "neighbour propagation: sensed velocity (paper) or reciprocal split",
+        choices=("velocity", "reciprocal"),
     ),
     "avoid_point": Param("str", "lookahead", "propagated point", choices=("center", "lookahead")),
     "tie_break": Param("str", "right", "symmetry breaking rule", choices=("right", "none")),
@@ -159,8 +177,8 @@ def avoidance_rows(
 def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float) -> np.ndarray:
     """The goal the CLF aims at: the real one, swung right around X_p while a robot blocks ahead.
 
-    Blocking weight of neighbour j: (distance closeness) x (bearing closeness to the heading),
-    each ramping linearly from 0 to 1, so the swing angle changes continuously.
+    Blocking weight of neighbour j: (distance closeness) x (bearing closeness to the heading) x
+    (nearer than the goal), each ramping linearly from 0 to 1, so the swing changes continuously.
     """
     if cfg["tie_break"] == "none" or len(obs.neighbor_ids) == 0:
         return obs.goal
@@ -170,7 +188,9 @@ def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float) -> np.ndarr
     reach = cfg["tie_break_range"]
     near = np.clip((reach - dist) / max(reach - r_eff, 1e-9), 0.0, 1.0)
     ahead = np.clip((offset @ heading / dist - BLOCKING_COS) / (1 - BLOCKING_COS), 0.0, 1.0)
-    angle = -cfg["tie_break_angle"] * float(np.max(near * ahead))
+    # a robot beyond the goal is not in the way
+    before_goal = np.clip((np.linalg.norm(obs.goal - obs.pose[:2]) - dist) / r_eff, 0.0, 1.0)
+    angle = -cfg["tie_break_angle"] * float(np.max(near * ahead * before_goal))
     if angle == 0.0:
         return obs.goal
     point = kinematics.lookahead_point(obs.pose, cfg["lookahead"])
@@ -185,7 +205,12 @@ class MaClfQp(Controller):
     def __init__(self, body: RobotBody, config: dict[str, Any], period: float) -> None:
         super().__init__(body, config, period)
         self.geo = Geometry(body.wheel_radius, body.track_width, body.max_wheel_speed)
-        self.tau = config["horizon"] if config["horizon"] is not None else period
+        horizon = config["horizon"] if config["horizon"] is not None else period
+        reciprocal = config["neighbor_motion"] == "reciprocal"
+        # share of its distance margin a robot may use up in one step; reciprocal robots hold the
+        # neighbour still and take half, the neighbour takes the other half
+        self.margin_rate = min(period / horizon, 1.0) / (2.0 if reciprocal else 1.0)
+        self.neighbor_dt = 0.0 if reciprocal else period
         self.capacity = config["max_neighbors"]
         rows = FIRST_AVOID + self.capacity
         pattern = np.zeros((rows, 3), dtype=bool)
@@ -209,14 +234,16 @@ class MaClfQp(Controller):
 
     def decide(self, obs: Observation) -> Decision:
         cfg, geo = self.config, self.geo
-        p0, jac, r_eff = propagation(obs, cfg, geo, self.tau)
+        p0, jac, r_eff = propagation(obs, cfg, geo, self.period)
         lg_h, clf_rhs, _ = clf_row(obs.pose, detour_goal(obs, cfg, r_eff), cfg, geo)
-        others = self.nearest(obs, p0)
+        now, others = self.nearest(obs, p0)
         q = np.array([0.0, 0.0, self.slack_cost])
         # Algorithm 1, line 3: the very first solve has no avoidance constraints.
-        bound = np.full(0 if self.first_step else len(others), r_eff)
-        others = others[: len(bound)]
+        if self.first_step:
+            others = others[:0]
         self.first_step = False
+        margin = np.maximum(np.linalg.norm(p0 - now[: len(others)], axis=1) - r_eff, 0.0)
+        bound = r_eff + (1.0 - self.margin_rate) * margin
 
         u_lin, solved, total_us, iterations, x = self.u_prev, None, 0.0, 0, None
         for iterations in range(1, cfg["scp_iterations"] + 1):
@@ -232,20 +259,20 @@ class MaClfQp(Controller):
                 break
         status = SOLVED
         if solved is None:
-            status, x, extra_us = self.fallback(lg_h, clf_rhs, p0, jac, others, r_eff, q)
+            status, x, extra_us = self.fallback(lg_h, clf_rhs, p0, jac, others, bound, q)
             total_us += extra_us
         u = self.limit(x[:2])
         self.u_prev = u
         v, omega = kinematics.paper_inputs_to_unicycle(u[0], u[1], geo.wheel_radius, geo.track_width)
         return Decision(float(v), float(omega), status, total_us, iterations, float(max(x[2], 0.0)))
 
-    def nearest(self, obs: Observation, p0: np.ndarray) -> np.ndarray:
-        """Propagated neighbour centres p_j + v_j tau, nearest first, at most max_neighbors."""
-        others = obs.neighbor_positions + self.tau * obs.neighbor_velocities
-        if len(others) > self.capacity:
-            order = np.argsort(np.linalg.norm(others - p0, axis=1))[: self.capacity]
-            others = others[order]
-        return others
+    def nearest(self, obs: Observation, p0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Neighbour centres now and propagated one period, nearest first, at most max_neighbors."""
+        now = obs.neighbor_positions
+        if len(now) > self.capacity:
+            order = np.argsort(np.linalg.norm(now - p0, axis=1))[: self.capacity]
+            return now[order], now[order] + self.neighbor_dt * obs.neighbor_velocities[order]
+        return now, now + self.neighbor_dt * obs.neighbor_velocities
 
     def assemble(self, lg_h: np.ndarray, clf_rhs: float, rows: tuple[np.ndarray, np.ndarray]):
         coef, rhs = rows
@@ -265,11 +292,11 @@ class MaClfQp(Controller):
         lower[FIRST_AVOID:FIRST_AVOID + k] = rhs
         return A, lower, upper
 
-    def fallback(self, lg_h, clf_rhs, p0, jac, others, r_eff, q):
-        """Re-linearise at u = 0; too-close neighbours: get no closer than now. u = 0 is feasible."""
+    def fallback(self, lg_h, clf_rhs, p0, jac, others, bound, q):
+        """Re-linearise at u = 0 and lower each bound only to what u = 0 achieves (so it is feasible)."""
         zero = np.zeros(2)
-        current = np.linalg.norm(p0 - others, axis=1)
-        rows = avoidance_rows(p0, jac, others, zero, np.minimum(r_eff, current))
+        standing = np.linalg.norm(p0 - others, axis=1)  # propagated distance if this robot stops
+        rows = avoidance_rows(p0, jac, others, zero, np.minimum(bound, standing))
         result = self.qp.solve(*self.assemble(lg_h, clf_rhs, rows), q)
         if result.solved:
             return RELAXED, result.x, result.run_time_us
