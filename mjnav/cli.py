@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from mjnav import compose, metrics, scenario
+from mjnav import compose, constants, metrics, scenario
 from mjnav.render import VideoOptions, VideoRecorder
 from mjnav.simulation import simulate
 
@@ -55,6 +55,22 @@ def _parser() -> argparse.ArgumentParser:
     validate = sub.add_parser("validate", help="parse and compile scenarios, report problems")
     validate.add_argument("scenes", type=Path, nargs="+", help="scenario XML files")
     validate.set_defaults(handler=_validate)
+
+    fid = sub.add_parser("fidelity", help="how closely the MuJoCo robot follows the ideal unicycle")
+    mode = fid.add_mutually_exclusive_group()
+    mode.add_argument("--sweep", action="store_true", help="sweep timestep, integrator and robot size")
+    mode.add_argument("--closed-loop", metavar="SCENE", type=Path,
+                      help="run SCENE with MA-CLF-QP on MuJoCo and on ideal unicycles, compare")
+    fid.add_argument("--wheel-radius", type=_positive_float, default=0.033, help="R (m)")
+    fid.add_argument("--track-width", type=_positive_float, default=0.16, help="L (m)")
+    fid.add_argument("--body-radius", type=_positive_float, default=0.1, help="chassis radius (m)")
+    fid.add_argument("--mass", type=_positive_float, default=1.0, help="robot mass (kg)")
+    fid.add_argument("--timestep", type=_positive_float, default=0.002, help="physics step (s)")
+    fid.add_argument("--integrator", default="implicitfast", choices=("euler", "implicitfast", "implicit", "rk4"))
+    fid.add_argument("--duration", type=_positive_float, help="closed loop: simulated seconds")
+    fid.add_argument("--json", type=Path, help="write the figures as JSON")
+    fid.add_argument("--plot", type=Path, help="write a PNG plot")
+    fid.set_defaults(handler=_fidelity)
 
     export = sub.add_parser("export", help="write the composed MJCF (loads in plain MuJoCo)")
     export.add_argument("scene", type=Path, help="scenario XML file")
@@ -122,6 +138,44 @@ def _validate(args: argparse.Namespace) -> int:
         print(f"{path}: ok: {len(scn.robots)} robots, {m.nbody} bodies, {m.ngeom} geoms, "
               f"{m.nu} actuators, control {scn.control_rate:g} Hz / physics {1 / scn.timestep:g} Hz")
     return EXIT_BAD_INPUT if failed else 0
+
+
+def _fidelity(args: argparse.Namespace) -> int:
+    import json
+
+    from tqdm import tqdm
+
+    from mjnav import fidelity, plots
+
+    if args.closed_loop is not None:
+        result = fidelity.closed_loop(scenario.load(args.closed_loop), duration=args.duration)
+        print(fidelity.table(result["robots"], fidelity.CLOSED_LOOP_COLUMNS))
+        summary = {k: v for k, v in result.items() if k not in ("robots", "_paths")}
+        print(metrics.table(summary))
+        payload, plot = {k: v for k, v in result.items() if k != "_paths"}, plots.closed_loop
+        data = result
+    else:
+        setup = fidelity.Setup(args.wheel_radius, args.track_width, args.body_radius, args.mass,
+                               timestep=args.timestep, integrator=args.integrator)
+        if setup.track_width / 2 + constants.WHEEL_HALF_WIDTH > setup.body_radius:
+            raise ValueError("the wheels (track width) must fit inside the body radius")
+        if args.sweep:
+            bar = tqdm(total=28, unit="config", leave=False)
+            data = fidelity.sweep(base=setup, progress=lambda label: (bar.set_description(label), bar.update()))
+            bar.close()
+            print(fidelity.table(data, fidelity.SWEEP_COLUMNS))
+            payload, plot = data, plots.fidelity_sweep
+        else:
+            data = fidelity.report(setup)
+            print(fidelity.table(data))
+            payload, plot = fidelity.without_traces(data), plots.fidelity_report
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(payload, indent=2) + "\n")
+        print(f"json: {args.json}")
+    if args.plot is not None:
+        print(f"plot: {plot(data, args.plot)}")
+    return 0
 
 
 def _export(args: argparse.Namespace) -> int:

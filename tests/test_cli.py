@@ -38,3 +38,19 @@ def test_validate_and_export(tmp_path, capsys):
     assert main(["export", SWAP, "-o", str(out)]) == 0
     model = mujoco.MjModel.from_xml_path(str(out))
     assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "a/base") >= 0
+
+
+def test_fidelity_writes_table_json_and_plot(tmp_path, capsys):
+    out_json, out_png = tmp_path / "f.json", tmp_path / "f.png"
+    assert main(["fidelity", "--json", str(out_json), "--plot", str(out_png)]) == 0
+    rows = json.loads(out_json.read_text())
+    assert {r["manoeuvre"] for r in rows} >= {"straight", "spin", "arc r=0.5", "speed step", "random smooth"}
+    for row in rows:
+        assert {"v_error_pct", "omega_error_pct", "drift_pct", "rise_time_s", "warnings"} <= set(row)
+    assert out_png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "straight" in capsys.readouterr().out
+
+
+def test_fidelity_rejects_wheels_wider_than_the_body(capsys):
+    assert main(["fidelity", "--track-width", "0.5"]) == 2
+    assert "fit inside" in capsys.readouterr().err
