@@ -15,6 +15,7 @@ from lxml import etree
 
 from mjnav import constants as C
 from mjnav.robot_model import RobotModelError, build_robot
+from mjnav.movers import MoverSpec
 from mjnav.scenario import Scenario, ScenarioError
 
 INTEGRATORS = {
@@ -43,12 +44,23 @@ class RobotIndex:
         return len(self.names)
 
 
+@dataclass(frozen=True)
+class MoverIndex:
+    names: tuple[str, ...]
+    mocap: np.ndarray  # (m,) mocap index of each mover body
+    geom_mover: np.ndarray  # (ngeom,) mover index of each geom, -1 otherwise
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
 @dataclass
 class CompiledScene:
     scenario: Scenario
     spec: mujoco.MjSpec
     model: mujoco.MjModel
     robots: RobotIndex
+    movers: MoverIndex
 
     def to_xml(self) -> str:
         return self.spec.to_xml()
@@ -66,6 +78,8 @@ def compile_scene(scenario: Scenario, offscreen: tuple[int, int] = (640, 480)) -
                                 element=f"robot name='{robot.name}'", attribute="model") from None
         frame = spec.worldbody.add_frame(pos=[*robot.start, 0.0], quat=_yaw_quat(robot.yaw))
         spec.attach(child, frame=frame, prefix=f"{robot.name}/")
+    for mover in scenario.movers:
+        _add_mover(spec, mover)
     width, height = offscreen
     spec.visual.global_.offwidth = max(width, spec.visual.global_.offwidth)
     spec.visual.global_.offheight = max(height, spec.visual.global_.offheight)
@@ -73,7 +87,7 @@ def compile_scene(scenario: Scenario, offscreen: tuple[int, int] = (640, 480)) -
         model = spec.compile()
     except ValueError as err:
         raise ScenarioError(f"MuJoCo cannot compile the scene: {err}", path=scenario.path) from None
-    return CompiledScene(scenario, spec, model, _index(model, scenario))
+    return CompiledScene(scenario, spec, model, _index(model, scenario), _mover_index(model, scenario))
 
 
 def world_spec(scenario: Scenario) -> mujoco.MjSpec:
@@ -131,6 +145,26 @@ def _add_floor(spec: mujoco.MjSpec) -> None:
                       textures=["", "mjnav_grid"])
     spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
                             material="mjnav_floor")
+
+
+MOVER_HALF_HEIGHT = 0.15
+MOVER_RGBA = [0.55, 0.55, 0.6, 1.0]
+
+
+def _add_mover(spec: mujoco.MjSpec, mover: MoverSpec) -> None:
+    body = spec.worldbody.add_body(name=mover.name, mocap=True,
+                                   pos=[*mover.path[0], MOVER_HALF_HEIGHT + 0.001])
+    body.add_geom(name=f"{mover.name}/body", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                  size=[mover.radius, MOVER_HALF_HEIGHT, 0], rgba=MOVER_RGBA)
+
+
+def _mover_index(model: mujoco.MjModel, scenario: Scenario) -> MoverIndex:
+    bodies = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, m.name) for m in scenario.movers]
+    geom_mover = np.full(model.ngeom, -1)
+    for k, b in enumerate(bodies):
+        geom_mover[model.geom_bodyid == b] = k
+    mocap = np.array([model.body_mocapid[b] for b in bodies], dtype=int)
+    return MoverIndex(tuple(m.name for m in scenario.movers), mocap, geom_mover)
 
 
 def _yaw_quat(yaw: float) -> list[float]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from mjnav import constants
-from mjnav.params import Param, at_least, defaults, positive
+from mjnav.params import Param, at_least, defaults, non_negative, positive
 
 INTEGRATORS = ("euler", "implicitfast", "implicit", "rk4")
 
@@ -32,6 +32,11 @@ CONTROLLER_PARAMS: dict[str, Param] = {
     "rate": Param("float", 50.0, "control rate (Hz), shared by all robots", positive),
     "sensing_radius": Param("float", 1.5, "range within which other robots are sensed (m)", positive),
     "safety_radius": Param("float", 0.3, "minimum centre-to-centre distance r (m)", positive),
+    "sensing": Param("str", "range", "who is sensed: all within range, or only those in sight",
+                     choices=("range", "line_of_sight")),
+    "rays": Param("int", 36, "rays of the obstacle range scan (line_of_sight)", at_least(4)),
+    "obstacle_margin": Param("float", 0.05, "clearance kept from obstacles and movers beyond the body (m)",
+                             non_negative),
 }
 
 SCENARIO_PARAMS: dict[str, Param] = {

@@ -38,6 +38,10 @@ def compute(rec: Recording) -> dict[str, Any]:
         "qp_solve_us_median": _float(np.median(solve)) if len(solve) else None,
         "qp_solve_us_p99": _float(np.percentile(solve, 99)) if len(solve) else None,
         "control_us_median": _float(np.median(decide)) if len(decide) else None,
+        "obstacle_collisions": int(len(rec.obstacle_contact_pairs)),
+        "mover_collisions": int(len(rec.mover_contact_pairs)),
+        "mover_collisions_blamed": int(np.sum(rec.mover_contact_blamed)),
+        "min_obstacle_clearance": _float(rec.obstacle_clearance.min()) if np.isfinite(rec.obstacle_clearance).any() else None,
         "infeasible_steps": int(np.sum(rec.status != SOLVED)),
         "control_steps": int(rec.status.size),
         "wall_s": round(rec.wall_s, 3),
@@ -46,6 +50,14 @@ def compute(rec: Recording) -> dict[str, Any]:
         "realtime_factor": round(rec.sim_s / sim_only_s, 3),
         "mujoco_warnings": dict(rec.warnings),
     }
+
+
+def sensed_fraction(rec: Recording) -> dict[str, dict[str, float]]:
+    """Per robot: the fraction of control steps it sensed each other agent (only those ever sensed)."""
+    agents = (*rec.names, *rec.mover_names)
+    share = rec.sensed.mean(axis=0) if len(rec.sensed) else np.zeros((rec.n_robots, len(agents)))
+    return {name: {agents[j]: round(float(share[i, j]), 4) for j in np.flatnonzero(share[i] > 0)}
+            for i, name in enumerate(rec.names)}
 
 
 def _float(value: float) -> float:

@@ -5,10 +5,24 @@ This is the only module that touches `mjData` during a run.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import mujoco
 import numpy as np
 
+from mjnav import movers, obstacles
 from mjnav.compose import CompiledScene
+
+RAY_GROUPS = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)  # rays see geom group 0 only
+
+
+@dataclass(frozen=True)
+class Contacts:
+    """Pairs touching now (rows may repeat): robot-robot (i < j), robot-mover, robot-obstacle geom."""
+
+    robots: np.ndarray
+    movers: np.ndarray
+    obstacles: np.ndarray
 
 
 class World:
@@ -26,6 +40,16 @@ class World:
         self._wheel_cols = np.stack([self.index.wheel_dof_right, self.index.wheel_dof_left], axis=1)
         self._act_cols = np.stack([self.index.actuator_right, self.index.actuator_left], axis=1)
         self._ctrl_range = self.model.actuator_ctrlrange[self._act_cols]  # (n, 2, 2)
+        self.mover_index = scene.movers
+        self.tracks = [movers.MoverTrack(m) for m in scene.scenario.movers]
+        self._place_movers()
+        mujoco.mj_forward(self.model, self.data)
+        self.obstacles = obstacles.from_model(self.model, self.data)
+        self._static = np.zeros(self.model.ngeom, dtype=bool)
+        self._static[self.obstacles.geom_ids] = True
+        chassis = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, f"{name}/chassis")
+                   for name in self.index.names]
+        self._sensor_height = np.array([self.data.geom_xpos[g][2] if g >= 0 else 0.05 for g in chassis])
 
     @property
     def time(self) -> float:
@@ -56,15 +80,53 @@ class World:
 
     def step(self) -> None:
         mujoco.mj_step(self.model, self.data)
+        self._place_movers()
+
+    def _place_movers(self) -> None:
+        if self.tracks:
+            pos, _ = movers.states(self.tracks, self.data.time)
+            self.data.mocap_pos[self.mover_index.mocap, :2] = pos
+
+    def mover_states(self) -> tuple[np.ndarray, np.ndarray]:
+        return movers.states(self.tracks, self.data.time)
+
+    def contacts(self) -> Contacts:
+        ncon = self.data.ncon
+        empty = np.empty((0, 2), dtype=int)
+        if ncon == 0:
+            return Contacts(empty, empty, empty)
+        geoms = self.data.contact.geom[:ncon]
+        robot = self.index.geom_robot[geoms]
+        mover = self.mover_index.geom_mover[geoms]
+        static = self._static[geoms]
+        pairs = robot[(robot[:, 0] >= 0) & (robot[:, 1] >= 0) & (robot[:, 0] != robot[:, 1])]
+        return Contacts(np.sort(pairs, axis=1), _mixed(robot, mover), _mixed(robot, np.where(static, geoms, -1)))
 
     def robot_contacts(self) -> np.ndarray:
         """(k, 2) robot index pairs (i < j) touching now; a pair may repeat."""
-        ncon = self.data.ncon
-        if ncon == 0:
-            return np.empty((0, 2), dtype=int)
-        owners = self.index.geom_robot[self.data.contact.geom[:ncon]]
-        robot_pairs = owners[(owners[:, 0] >= 0) & (owners[:, 1] >= 0) & (owners[:, 0] != owners[:, 1])]
-        return np.sort(robot_pairs, axis=1)
+        return self.contacts().robots
+
+    def first_hits(self, robot: int, targets: np.ndarray, cutoff: float) -> np.ndarray:
+        """Geom first hit by a ray from `robot`'s chassis centre through each target (x, y); -1 none."""
+        origin = np.array([*self.data.qpos[self._pos_cols[robot]], self._sensor_height[robot]])
+        offsets = np.column_stack([targets - origin[:2], np.zeros(len(targets))])
+        norms = np.maximum(np.linalg.norm(offsets, axis=1, keepdims=True), 1e-12)
+        directions = np.ascontiguousarray((offsets / norms).ravel())
+        geomid = np.zeros(len(targets), dtype=np.int32)
+        dist = np.zeros(len(targets))
+        mujoco.mj_multiRay(self.model, self.data, origin, directions, RAY_GROUPS, 1,
+                           int(self.index.base_body[robot]), geomid, dist, None, len(targets), cutoff)
+        return geomid
+
+    def geom_owner(self, geoms: np.ndarray) -> np.ndarray:
+        """Agent index of each geom: robots 0..n-1, movers n..n+m-1, -1 for anything else."""
+        robot = self.index.geom_robot[geoms]
+        mover = self.mover_index.geom_mover[geoms]
+        owner = np.where(robot >= 0, robot, np.where(mover >= 0, len(self.index) + mover, -1))
+        return np.where(geoms >= 0, owner, -1)
+
+    def static_geom(self, geoms: np.ndarray) -> np.ndarray:
+        return (geoms >= 0) & self._static[np.maximum(geoms, 0)]
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised so far, by name."""
@@ -73,3 +135,11 @@ class World:
             for k, w in enumerate(self.data.warning)
             if w.number > 0
         }
+
+
+def _mixed(robot: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """(k, 2) (robot index, other id) for contacts between a robot geom and an `other` geom."""
+    first = (robot[:, 0] >= 0) & (other[:, 1] >= 0)
+    second = (robot[:, 1] >= 0) & (other[:, 0] >= 0)
+    return np.vstack([np.column_stack([robot[first, 0], other[first, 1]]),
+                      np.column_stack([robot[second, 1], other[second, 0]])]).astype(int)

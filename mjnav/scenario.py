@@ -17,9 +17,10 @@ from lxml import etree
 from mjnav import config
 from mjnav.constants import WHEEL_HALF_WIDTH
 from mjnav.controllers import controller_params, controller_names
+from mjnav.movers import MoverSpec
 from mjnav.params import Param, at_least, positive
 
-TOP_LEVEL = ("physics", "robot_defaults", "controller", "world", "robots")
+TOP_LEVEL = ("physics", "robot_defaults", "controller", "world", "robots", "movers")
 PER_ROBOT_FORBIDDEN = ("rate",)  # one control clock for the whole scenario
 
 
@@ -86,6 +87,7 @@ class Scenario:
     world_xml: str  # MJCF worldbody children, passed through to MuJoCo
     world_line: int | None
     robots: tuple[RobotSpec, ...]
+    movers: tuple[MoverSpec, ...] = ()
 
     @property
     def control_period(self) -> float:
@@ -179,6 +181,7 @@ class _Parser:
             raise self.error("a scenario needs a <robots> section", root)
         robots = tuple(self.robots(sections["robots"], body_defaults, ctrl_defaults))
         self.check_robots(robots, sections["robots"])
+        movers = tuple(self.movers(sections.get("movers"), robots))
         world_el = sections.get("world")
         name = head["name"] or Path(str(self.path)).stem
         return Scenario(
@@ -192,6 +195,7 @@ class _Parser:
             world_xml=_world_xml(world_el),
             world_line=getattr(world_el, "sourceline", None),
             robots=robots,
+            movers=movers,
         )
 
     def sections(self, root: Any) -> dict[str, Any]:
@@ -387,6 +391,41 @@ class _Parser:
         values = {k: p.default for k, p in own.items()}
         values.update({k: self.parse(own[k], v, el, k) for k, v in mine.items()})
         return values, body_over, ctrl_over
+
+    # -- movers ------------------------------------------------------------------------------
+
+    def movers(self, el: Any, robots: tuple[RobotSpec, ...]) -> Iterable[MoverSpec]:
+        if el is None:
+            return
+        if len(el.attrib):
+            raise self.error("takes no attributes", el, next(iter(el.attrib)))
+        own = {
+            "name": Param("str", None, "mover name"),
+            "radius": Param("float", 0.25, "body radius (m)", positive),
+            "speed": Param("float", 0.5, "speed along the path (m/s)", positive),
+            "path": Param("str", None, "waypoints 'x y; x y; ...' (m)"),
+            "loop": Param("bool", True, "return to the first waypoint and go on"),
+        }
+        names = {r.name for r in robots}
+        for index, child in enumerate(el):
+            if child.tag != "mover":
+                raise self.error("unknown element; <movers> holds mover", child)
+            values = self.attributes(child, own)
+            if values["path"] is None:
+                raise self.error("is required", child, "path")
+            path = self.waypoints(values["path"], child)
+            name = values["name"] or f"m{index}"
+            if name in names:
+                raise self.error(f"name {name!r} is already used", child, "name")
+            names.add(name)
+            yield MoverSpec(name, values["radius"], values["speed"], path, values["loop"], child.sourceline)
+
+    def waypoints(self, text: str, el: Any) -> tuple[tuple[float, float], ...]:
+        point = Param("vec2", None, "waypoint")
+        parts = [p for p in text.split(";") if p.strip()]
+        if not parts:
+            raise self.error("needs at least one waypoint 'x y'", el, "path")
+        return tuple(self.parse(point, p, el, "path") for p in parts)
 
     # -- whole-scenario checks ---------------------------------------------------------------
 

@@ -35,7 +35,8 @@ class SimWorld(Protocol):
     def wheel_speeds(self) -> np.ndarray: ...
     def set_wheel_speeds(self, wheels: np.ndarray) -> np.ndarray: ...
     def step(self) -> None: ...
-    def robot_contacts(self) -> np.ndarray: ...
+    def mover_states(self) -> tuple[np.ndarray, np.ndarray]: ...
+    def contacts(self): ...
     def warnings(self) -> dict[str, int]: ...
 
 
@@ -56,11 +57,13 @@ def simulate(
     controllers = [make_controller(r.body, r.controller, period) for r in robots]
     goal_checks = [controller_class(r.controller["type"]).reached for r in robots]
     goals = np.array([r.goal for r in robots], dtype=float)
-    sensing_radius = np.array([r.controller["sensing_radius"] for r in robots])
+    setup = sensing.SensorSetup.of(scenario)
+    body_radius = np.array([r.body.body_radius for r in robots])
     wheel_radius = np.array([r.body.wheel_radius for r in robots])
     track_width = np.array([r.body.track_width for r in robots])
     recorder = Recorder(
-        scene.robots.names, goals, np.array([r.controller["safety_radius"] for r in robots]),
+        scene.robots.names, scene.movers.names, goals,
+        np.array([r.controller["safety_radius"] for r in robots]),
         capacity=math.ceil(duration / period - 1e-9) + 1,
     )
 
@@ -89,9 +92,13 @@ def simulate(
         recorder.reached(world.time, reached)
         if reached.all():
             break
-        sensed = sensing.in_range(poses[:, :2], sensing_radius)
+        mover_pos, mover_vel = world.mover_states()
+        agents, agent_vel = np.vstack([poses[:, :2], mover_pos]), np.vstack([velocities, mover_vel])
+        reading = sensing.sense(world, poses, agents, setup)
+        observations = sensing.observations(world.time, poses, velocities, goals, agents, agent_vel,
+                                            reading, setup, world.obstacles)
         decisions = []
-        for k, obs in enumerate(sensing.observations(world.time, poses, velocities, goals, sensed)):
+        for k, obs in enumerate(observations):
             t0 = clock.perf_counter()
             decisions.append(controllers[k].decide(obs))
             decide_us[k] = (clock.perf_counter() - t0) * 1e6
@@ -102,11 +109,17 @@ def simulate(
             time=world.time, pose=poses, velocity=velocities, command=command,
             wheel_command=applied, wheel_speed=world.wheel_speeds(),
             status=[d.status for d in decisions], solve_us=[d.solve_us for d in decisions],
-            decide_us=decide_us, n_sensed=sensed.sum(axis=1), clf_slack=[d.clf_slack for d in decisions],
+            decide_us=decide_us, n_sensed=reading.agents.sum(axis=1), sensed=reading.agents,
+            clf_slack=[d.clf_slack for d in decisions],
+            obstacle_clearance=reading.obstacle_distance.min(axis=1, initial=np.inf) - body_radius,
         )
         for _ in range(substeps):
             world.step()
-            recorder.physics_step(world.time, world.positions(), world.robot_contacts())
+            contacts = world.contacts()
+            recorder.physics_step(world.time, world.positions(), contacts.robots)
+            if len(contacts.movers) or len(contacts.obstacles):
+                recorder.world_contacts(world.time, contacts, world.velocities(), world.positions(),
+                                        world.mover_states()[0])
             capture()
         bar.update(period)
     recorder.reached(world.time, at_goal(world.poses()))

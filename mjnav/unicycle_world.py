@@ -2,14 +2,15 @@
 
 Same interface as `physics.World`, so `simulation.simulate` can run a scenario on either and
 the two runs can be compared (closed-loop fidelity). Wheel speeds are clamped to the limit and
-act instantly; nothing collides.
+act instantly; nothing collides; there are no obstacles and nothing blocks sight.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from mjnav import kinematics
+from mjnav import kinematics, movers, obstacles
+from mjnav.physics import Contacts
 from mjnav.scenario import Scenario
 
 
@@ -23,6 +24,8 @@ class UnicycleWorld:
         self._wheels = np.zeros((len(robots), 2))
         self._dt = scenario.timestep
         self._steps = 0
+        self.tracks = [movers.MoverTrack(m) for m in scenario.movers]
+        self.obstacles = obstacles.empty()  # the ideal world has no geometry
 
     @property
     def time(self) -> float:
@@ -55,8 +58,12 @@ class UnicycleWorld:
         self._pose = kinematics.integrate_arc(self._pose, v, omega, self._dt)
         self._steps += 1
 
-    def robot_contacts(self) -> np.ndarray:
-        return np.empty((0, 2), dtype=int)
+    def mover_states(self) -> tuple[np.ndarray, np.ndarray]:
+        return movers.states(self.tracks, self.time)
+
+    def contacts(self) -> Contacts:
+        empty = np.empty((0, 2), dtype=int)
+        return Contacts(empty, empty, empty)
 
     def warnings(self) -> dict[str, int]:
         return {}

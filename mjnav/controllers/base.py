@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mjnav.obstacles import Obstacles
 from mjnav.params import Param
 
 if TYPE_CHECKING:
@@ -33,6 +34,8 @@ class Observation:
     neighbor_ids: np.ndarray  # (k,) indices of the sensed robots
     neighbor_positions: np.ndarray  # (k, 2)
     neighbor_velocities: np.ndarray  # (k, 2)
+    neighbor_clearance: np.ndarray | None = None  # (k,) centre distance to keep; None: safety_radius
+    obstacles: Obstacles | None = None  # footprints of the sensed static obstacles
 
 
 @dataclass(frozen=True)

@@ -99,6 +99,7 @@ PARAMS: dict[str, Param] = {
     "tie_break_range": Param("float", 1.5, "a robot ahead closer than this blocks (m)", positive),
     "slack_weight": Param("float", 1e3, "CLF slack penalty rho (linear)", positive),
     "max_neighbors": Param("int", 32, "avoidance rows; the nearest sensed robots are kept", at_least(1)),
+    "max_obstacles": Param("int", 24, "obstacle rows; the nearest sensed obstacles are kept", at_least(1)),
 }
 
 BLOCKING_COS = 0.5  # tie-breaking: a neighbour within 60 degrees of the heading is "ahead"
@@ -212,12 +213,14 @@ class MaClfQp(Controller):
         self.margin_rate = min(period / horizon, 1.0) / (2.0 if reciprocal else 1.0)
         self.neighbor_dt = 0.0 if reciprocal else period
         self.capacity = config["max_neighbors"]
-        rows = FIRST_AVOID + self.capacity
+        self.obstacle_capacity = config["max_obstacles"]
+        self.obstacle_clearance = body.body_radius + config["obstacle_margin"]
+        rows = FIRST_AVOID + self.capacity + self.obstacle_capacity
         pattern = np.zeros((rows, 3), dtype=bool)
         pattern[ROW_CLF] = True
         pattern[ROW_WHEEL_R, :2] = pattern[ROW_WHEEL_L, :2] = True
         pattern[ROW_SLACK, 2] = True
-        pattern[FIRST_AVOID:, :2] = True
+        pattern[FIRST_AVOID:, :2] = True  # robot rows, then obstacle rows
         # 1/2 z'Pz: u1^2 + u2^2, and a tiny quadratic on the slack for strict convexity
         self.qp = QPWorkspace(np.diag([2.0, 2.0, 1e-6]), pattern)
         self.slack_cost = config["slack_weight"]
@@ -236,19 +239,21 @@ class MaClfQp(Controller):
         cfg, geo = self.config, self.geo
         p0, jac, r_eff = propagation(obs, cfg, geo, self.period)
         lg_h, clf_rhs, _ = clf_row(obs.pose, detour_goal(obs, cfg, r_eff), cfg, geo)
-        now, others = self.nearest(obs, p0)
+        now, others, clearance = self.nearest(obs, p0)
+        reach = clearance + (r_eff - cfg["safety_radius"])  # + l for the look-ahead point
         q = np.array([0.0, 0.0, self.slack_cost])
         # Algorithm 1, line 3: the very first solve has no avoidance constraints.
         if self.first_step:
-            others = others[:0]
+            others, reach = others[:0], reach[:0]
         self.first_step = False
-        margin = np.maximum(np.linalg.norm(p0 - now[: len(others)], axis=1) - r_eff, 0.0)
-        bound = r_eff + (1.0 - self.margin_rate) * margin
+        margin = np.maximum(np.linalg.norm(p0 - now[: len(others)], axis=1) - reach, 0.0)
+        bound = reach + (1.0 - self.margin_rate) * margin
+        walls = self.obstacle_rows(obs, p0, jac, r_eff - cfg["safety_radius"])
 
         u_lin, solved, total_us, iterations, x = self.u_prev, None, 0.0, 0, None
         for iterations in range(1, cfg["scp_iterations"] + 1):
             rows = avoidance_rows(p0, jac, others, u_lin, bound)
-            result = self.qp.solve(*self.assemble(lg_h, clf_rhs, rows), q)
+            result = self.qp.solve(*self.assemble(lg_h, clf_rhs, rows, walls), q)
             total_us += result.run_time_us
             if not result.solved:
                 break
@@ -259,24 +264,45 @@ class MaClfQp(Controller):
                 break
         status = SOLVED
         if solved is None:
-            status, x, extra_us = self.fallback(lg_h, clf_rhs, p0, jac, others, bound, q)
+            status, x, extra_us = self.fallback(lg_h, clf_rhs, p0, jac, others, bound, walls, q)
             total_us += extra_us
         u = self.limit(x[:2])
         self.u_prev = u
         v, omega = kinematics.paper_inputs_to_unicycle(u[0], u[1], geo.wheel_radius, geo.track_width)
         return Decision(float(v), float(omega), status, total_us, iterations, float(max(x[2], 0.0)))
 
-    def nearest(self, obs: Observation, p0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Neighbour centres now and propagated one period, nearest first, at most max_neighbors."""
-        now = obs.neighbor_positions
+    def nearest(self, obs: Observation, p0: np.ndarray):
+        """Neighbour centres now, propagated one period, and their clearances; at most max_neighbors."""
+        now, vel = obs.neighbor_positions, obs.neighbor_velocities
+        clearance = (obs.neighbor_clearance if obs.neighbor_clearance is not None
+                     else np.full(len(now), self.config["safety_radius"]))
         if len(now) > self.capacity:
             order = np.argsort(np.linalg.norm(now - p0, axis=1))[: self.capacity]
-            return now[order], now[order] + self.neighbor_dt * obs.neighbor_velocities[order]
-        return now, now + self.neighbor_dt * obs.neighbor_velocities
+            now, vel, clearance = now[order], vel[order], clearance[order]
+        return now, now + self.neighbor_dt * vel, clearance
 
-    def assemble(self, lg_h: np.ndarray, clf_rhs: float, rows: tuple[np.ndarray, np.ndarray]):
+    def obstacle_rows(self, obs: Observation, p0: np.ndarray, jac: np.ndarray, extra: float):
+        """Supporting half-planes of the nearest sensed obstacles: n . (x~(u) - q) >= bound.
+
+        Returns (coef, rhs, standing): rows coef . u >= rhs, and the rhs that u = 0 would need.
+        """
+        if obs.obstacles is None or len(obs.obstacles) == 0:
+            return np.empty((0, 2)), np.empty(0), np.empty(0)
+        surface, dist = obs.obstacles.closest(p0)
+        order = np.argsort(dist)[: self.obstacle_capacity]
+        surface, dist = surface[order], dist[order]
+        normal = (p0 - surface) * np.sign(dist)[:, None]
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+        clearance = self.obstacle_clearance + extra
+        bound = clearance + (1.0 - self.margin_rate) * np.maximum(dist - clearance, 0.0)
+        coef = normal @ jac
+        scale = np.maximum(np.linalg.norm(coef, axis=1), 1e-12)
+        return coef / scale[:, None], (bound - dist) / scale, np.minimum(bound - dist, 0.0) / scale
+
+    def assemble(self, lg_h: np.ndarray, clf_rhs: float, rows: tuple[np.ndarray, np.ndarray],
+                 walls: tuple[np.ndarray, np.ndarray, np.ndarray], relaxed: bool = False):
         coef, rhs = rows
-        m = FIRST_AVOID + self.capacity
+        m = FIRST_AVOID + self.capacity + self.obstacle_capacity
         A = np.zeros((m, 3))
         lower, upper = np.full(m, -np.inf), np.full(m, np.inf)
         scale = max(float(np.linalg.norm(lg_h)), 1e-12)
@@ -290,14 +316,19 @@ class MaClfQp(Controller):
         k = len(rhs)
         A[FIRST_AVOID:FIRST_AVOID + k, :2] = coef
         lower[FIRST_AVOID:FIRST_AVOID + k] = rhs
+        wall_coef, wall_rhs, wall_standing = walls
+        first = FIRST_AVOID + self.capacity
+        w = len(wall_rhs)
+        A[first:first + w, :2] = wall_coef
+        lower[first:first + w] = wall_standing if relaxed else wall_rhs
         return A, lower, upper
 
-    def fallback(self, lg_h, clf_rhs, p0, jac, others, bound, q):
+    def fallback(self, lg_h, clf_rhs, p0, jac, others, bound, walls, q):
         """Re-linearise at u = 0 and lower each bound only to what u = 0 achieves (so it is feasible)."""
         zero = np.zeros(2)
         standing = np.linalg.norm(p0 - others, axis=1)  # propagated distance if this robot stops
         rows = avoidance_rows(p0, jac, others, zero, np.minimum(bound, standing))
-        result = self.qp.solve(*self.assemble(lg_h, clf_rhs, rows), q)
+        result = self.qp.solve(*self.assemble(lg_h, clf_rhs, rows, walls, relaxed=True), q)
         if result.solved:
             return RELAXED, result.x, result.run_time_us
         return FAILED, np.zeros(3), result.run_time_us

@@ -11,7 +11,8 @@
       flat edge scrubs when turning;
     - the caster is frictionless: condim=1 with priority=1 so the floor's friction does not win;
     - the centre of mass lies between axle and caster, low, so braking does not tip the robot;
-    - velocity actuators (kv) on the wheel hinges, torque-limited; a little armature for stability.
+    - velocity actuators (kv) on the wheel hinges, torque-limited; a little armature for stability;
+    - wheels are in geom group 1, so line-of-sight rays (group 0 only) see chassis, not wheels.
 -->
 <mujoco model="diffdrive">
   <compiler angle="radian" autolimits="true"/>
@@ -23,7 +24,7 @@
       <geom contype="1" conaffinity="1"/>
       <default class="wheel">
         <geom type="ellipsoid" size="0.033 0.033 0.01" zaxis="0 1 0" condim="3"
-              friction="1 0.005 0.0001" mass="0.05" rgba="0.15 0.15 0.15 1"/>
+              friction="1 0.005 0.0001" mass="0.05" rgba="0.15 0.15 0.15 1" group="1"/>
         <joint type="hinge" axis="0 1 0"/>
       </default>
       <default class="visual">

@@ -1,0 +1,109 @@
+"""Static obstacles as floor footprints, and exact closest points to them.
+
+Every collision geom welded to the world (planes excluded) is an obstacle. Its footprint is a
+circle (spheres, upright cylinders, capsules and ellipsoids), a rotated rectangle (boxes with a
+vertical axis, horizontal cylinders) or a stadium (horizontal capsules); anything else is
+bounded by its circumscribed circle, which is conservative. Footprints are convex, so the
+tangent line at the closest point is a supporting line: a constraint "stay on the far side of
+it" never lets a robot into the obstacle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+CIRCLE, BOX, STADIUM = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class Obstacles:
+    geom_ids: np.ndarray  # (k,) MuJoCo geom ids
+    kind: np.ndarray  # (k,) CIRCLE | BOX | STADIUM
+    center: np.ndarray  # (k, 2)
+    axes: np.ndarray  # (k, 2, 2) columns: the footprint's local x and y in the world
+    half: np.ndarray  # (k, 2) box half extents; stadium: (half length, 0)
+    radius: np.ndarray  # (k,) circle / stadium radius (0 for boxes)
+
+    def __len__(self) -> int:
+        return len(self.geom_ids)
+
+    def subset(self, index: np.ndarray) -> Obstacles:
+        return Obstacles(self.geom_ids[index], self.kind[index], self.center[index],
+                         self.axes[index], self.half[index], self.radius[index])
+
+    def closest(self, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Closest footprint points to `point` (k, 2) and signed distances (k,), < 0 inside."""
+        if len(self) == 0:
+            return np.empty((0, 2)), np.empty(0)
+        local = np.einsum("kji,kj->ki", self.axes, point - self.center)  # axes^T (p - c)
+        clamped = np.clip(local, -self.half, self.half)
+        inside = np.all(np.abs(local) < self.half, axis=1) & (self.kind == BOX)
+        # inside a box: the nearest face
+        room = self.half - np.abs(local)
+        face = np.argmin(room, axis=1)
+        rows = np.arange(len(self))
+        pushed = local.copy()
+        pushed[rows, face] = np.sign(local[rows, face] + 1e-15) * self.half[rows, face]
+        core = np.where(inside[:, None], pushed, clamped)
+        core_world = self.center + np.einsum("kij,kj->ki", self.axes, core)
+        offset = point - core_world
+        gap = np.linalg.norm(offset, axis=1)
+        direction = offset / np.maximum(gap, 1e-12)[:, None]
+        surface = core_world + direction * self.radius[:, None]
+        distance = np.where(inside, -gap, gap - self.radius)
+        return surface, distance
+
+    def distances(self, points: np.ndarray) -> np.ndarray:
+        """(n, k) signed distances from many points to every footprint."""
+        return np.array([self.closest(p)[1] for p in points]).reshape(len(points), len(self))
+
+
+def empty() -> Obstacles:
+    return Obstacles(np.empty(0, int), np.empty(0, int), np.empty((0, 2)), np.empty((0, 2, 2)),
+                     np.empty((0, 2)), np.empty(0))
+
+
+def static_geoms(model: mujoco.MjModel) -> np.ndarray:
+    """Ids of the collision geoms welded to the world, planes excluded."""
+    body = model.geom_bodyid
+    welded = (model.body_weldid[body] == 0) & (model.body_mocapid[body] < 0)
+    colliding = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+    return np.flatnonzero(welded & colliding & (model.geom_type != mujoco.mjtGeom.mjGEOM_PLANE))
+
+
+def from_model(model: mujoco.MjModel, data: mujoco.MjData) -> Obstacles:
+    """Footprints of every static obstacle (data must hold kinematics, e.g. after mj_forward)."""
+    ids = static_geoms(model)
+    rows = [_footprint(model, data, g) for g in ids]
+    if not rows:
+        return empty()
+    kind, center, axes, half, radius = (np.array(x) for x in zip(*rows))
+    return Obstacles(ids, kind, center, axes, half, radius)
+
+
+def _footprint(m: mujoco.MjModel, d: mujoco.MjData, g: int):
+    G = mujoco.mjtGeom
+    kind, size = m.geom_type[g], m.geom_size[g]
+    rot = d.geom_xmat[g].reshape(3, 3)
+    center = d.geom_xpos[g][:2].copy()
+    z_axis = rot[:, 2]
+    upright = abs(z_axis[2]) > 0.999
+    lying = abs(z_axis[2]) < 1e-3
+    eye = np.eye(2)
+    if kind == G.mjGEOM_SPHERE:
+        return CIRCLE, center, eye, np.zeros(2), size[0]
+    if kind in (G.mjGEOM_CYLINDER, G.mjGEOM_CAPSULE, G.mjGEOM_ELLIPSOID) and upright:
+        r = max(size[0], size[1]) if kind == G.mjGEOM_ELLIPSOID else size[0]
+        return CIRCLE, center, eye, np.zeros(2), r
+    if kind == G.mjGEOM_BOX and upright:
+        return BOX, center, rot[:2, :2] / np.linalg.norm(rot[:2, 0]), size[:2].copy(), 0.0
+    if kind in (G.mjGEOM_CAPSULE, G.mjGEOM_CYLINDER) and lying:
+        along = z_axis[:2] / np.linalg.norm(z_axis[:2])
+        axes = np.column_stack([along, [-along[1], along[0]]])
+        if kind == G.mjGEOM_CAPSULE:
+            return STADIUM, center, axes, np.array([size[1], 0.0]), size[0]
+        return BOX, center, axes, np.array([size[1], size[0]]), 0.0
+    return CIRCLE, center, eye, np.zeros(2), m.geom_rbound[g]  # conservative bound
