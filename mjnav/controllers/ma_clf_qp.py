@@ -46,7 +46,7 @@ pair takes half of the margin); it assumes the neighbour runs the same rule.
               The radius grows by l (r_eff = r + l) so that the centres stay >= r apart.
 The neighbour's propagated point is always its centre (that is all a robot senses).
 
-Tie-breaking (`tie_break="right"`): while a sensed robot is ahead (within 60 degrees of the
+Tie-breaking (`tie_break="right"`): while a sensed robot or obstacle is ahead (within 60 degrees of the
 heading and closer than `tie_break_range`), the CLF aims at the goal swung clockwise about X_p by up to
 `tie_break_angle` (weighted continuously by how close and how straight ahead the blocker is).
 The swing keeps |X_p - goal|, so h keeps its value; only the direction of "progress" turns
@@ -176,15 +176,20 @@ def avoidance_rows(
 
 
 def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float) -> np.ndarray:
-    """The goal the CLF aims at: the real one, swung right around X_p while a robot blocks ahead.
+    """The goal the CLF aims at: the real one, swung right around X_p while something blocks ahead.
+
+    Blockers are the sensed robots and movers, and the nearest points of the sensed obstacles.
 
     Blocking weight of neighbour j: (distance closeness) x (bearing closeness to the heading) x
     (nearer than the goal), each ramping linearly from 0 to 1, so the swing changes continuously.
     """
-    if cfg["tie_break"] == "none" or len(obs.neighbor_ids) == 0:
+    blockers = obs.neighbor_positions
+    if obs.obstacles is not None and len(obs.obstacles):
+        blockers = np.vstack([blockers, obs.obstacles.closest(obs.pose[:2])[0]])
+    if cfg["tie_break"] == "none" or len(blockers) == 0:
         return obs.goal
     heading = np.array([np.cos(obs.pose[2]), np.sin(obs.pose[2])])
-    offset = obs.neighbor_positions - obs.pose[:2]
+    offset = blockers - obs.pose[:2]
     dist = np.maximum(np.linalg.norm(offset, axis=1), 1e-9)
     reach = cfg["tie_break_range"]
     near = np.clip((reach - dist) / max(reach - r_eff, 1e-9), 0.0, 1.0)

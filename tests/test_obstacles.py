@@ -1,0 +1,100 @@
+"""Static obstacles, line-of-sight sensing and moving non-cooperative agents."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjnav import compose, metrics, obstacles, scenario
+from mjnav.simulation import simulate
+from tests.conftest import scenario_xml
+
+WALL = '<geom name="wall" type="box" size="0.1 1 0.3" pos="0 0 0.3"/>'
+
+
+def footprints(world: str) -> obstacles.Obstacles:
+    scene = compose.compile_scene(scenario.loads(scenario_xml('<robot name="a" pos="-4 -4" goal="-3 -4"/>', world=world)))
+    data = mujoco.MjData(scene.model)
+    mujoco.mj_forward(scene.model, data)
+    return obstacles.from_model(scene.model, data)
+
+
+@pytest.mark.parametrize("geom,inside", [
+    ('<geom type="box" size="0.4 0.2 0.3" pos="1 0.5 0.3" euler="0 0 30"/>', (1.0, 0.5)),
+    ('<geom type="cylinder" size="0.3 0.2" pos="-1 1 0.2"/>', (-1.0, 1.0)),
+    ('<geom type="capsule" fromto="-1 -1 0.2 0.5 -0.5 0.2" size="0.15"/>', (-0.25, -0.75)),
+    ('<geom type="sphere" size="0.25" pos="2 -1 0.25"/>', (2.0, -1.0)),
+])
+def test_closest_points_match_a_dense_boundary_sample(geom, inside):
+    obs = footprints(geom)
+    assert len(obs) == 1
+    rng = np.random.default_rng(0)
+    # sample the footprint boundary through the exact distance function's zero level
+    grid = np.stack(np.meshgrid(np.linspace(-3, 3, 601), np.linspace(-3, 3, 601)), axis=-1).reshape(-1, 2)
+    signed = obs.distances(grid)[:, 0]
+    boundary = grid[np.abs(signed) < 0.006]
+    assert obs.distances(np.array([inside]))[0, 0] < 0  # the centre is inside
+    for point in rng.uniform(-3, 3, (20, 2)):
+        surface, dist = obs.closest(point)
+        sampled = np.min(np.linalg.norm(boundary - point, axis=1))
+        assert abs(abs(dist[0]) - sampled) < 0.012
+        assert abs(obs.closest(surface[0])[1][0]) < 1e-9  # the closest point is on the surface
+
+
+def test_static_obstacles_exclude_floor_robots_and_movers():
+    text = scenario_xml('<robot name="a" pos="-2 0" goal="2 0"/>', world=WALL).replace(
+        "</robots>", '</robots><movers><mover name="m" path="0 3; 1 3"/></movers>')
+    scene = compose.compile_scene(scenario.loads(text))
+    data = mujoco.MjData(scene.model)
+    mujoco.mj_forward(scene.model, data)
+    obs = obstacles.from_model(scene.model, data)
+    assert [scene.model.geom(g).name for g in obs.geom_ids] == ["wall"]
+
+
+@pytest.mark.parametrize("mode,expected", [("line_of_sight", False), ("range", True)])
+def test_a_wall_hides_robots_only_in_line_of_sight_mode(mode, expected):
+    scn = scenario.loads(scenario_xml('<robot name="a" pos="-0.6 0" goal="-0.6 1"/><robot name="b" pos="0.6 0" goal="0.6 1"/>',
+                                      world=WALL, controller=f'sensing="{mode}"'))
+    rec = simulate(compose.compile_scene(scn), duration=0.1)
+    assert rec.sensed[0, 0, 1] == expected and rec.sensed[0, 1, 0] == expected
+
+
+def test_a_robot_coming_round_the_corner_is_sensed_from_then_on():
+    # b drives north past the wall's end; a waits still behind the wall
+    scn = scenario.loads(scenario_xml(
+        '<robot name="a" pos="-0.6 0" yaw="1.5708" goal="-0.6 0.1"/><robot name="b" pos="0.7 -0.2" yaw="1.5708" goal="0.7 3.2"/>',
+        world=WALL, controller='sensing="line_of_sight" sensing_radius="3" horizon="0.5"', head='duration="12"'))
+    rec = simulate(compose.compile_scene(scn), duration=8)
+    seen = rec.sensed[:, 0, 1]
+    assert not seen[0]
+    first = int(np.argmax(seen))
+    assert first > 0 and rec.pose[first, 1, 1] > 0.9  # seen once past the wall's end (y = 1)
+    b_in_range = np.linalg.norm(rec.pose[:, 1, :2] - rec.pose[:, 0, :2], axis=1) < 3
+    assert np.all(seen[first:][b_in_range[first:]])
+
+
+def test_a_robot_driving_at_a_wall_never_touches_it():
+    scn = scenario.loads(scenario_xml('<robot name="a" pos="-2 0" goal="2 0.3"/>', world=WALL,
+                                      controller='horizon="0.5"', head='duration="25"'))
+    result = metrics.compute(simulate(compose.compile_scene(scn)))
+    assert result["obstacle_collisions"] == 0
+    assert result["min_obstacle_clearance"] >= 0.05 - 0.01  # obstacle_margin, 1 cm tolerance
+
+
+def test_a_crossing_mover_is_avoided():
+    # the mover walks south across the robot's straight path and would hit it at t ~ 3 s
+    text = scenario_xml('<robot name="a" pos="-2 0" goal="3 0"/>', controller='horizon="0.5" sensing_radius="2"',
+                        head='duration="20"').replace(
+        "</robots>", '</robots><movers><mover name="m" radius="0.2" speed="0.5" path="0 1.5; 0 -4" loop="false"/></movers>')
+    result = metrics.compute(simulate(compose.compile_scene(scenario.loads(text))))
+    assert result["mover_collisions"] == 0
+    assert result["n_reached"] == 1
+
+
+def test_mover_follows_its_path_at_constant_speed():
+    from mjnav.movers import MoverSpec, MoverTrack
+
+    track = MoverTrack(MoverSpec("m", 0.2, 0.5, ((0, 0), (2, 0), (2, 1)), loop=True))
+    assert track.state(1.0)[0] == pytest.approx([0.5, 0])
+    assert track.state(5.0)[0] == pytest.approx([2, 0.5]) and track.state(5.0)[1] == pytest.approx([0, 0.5])
+    period = track.total / 0.5
+    assert track.state(period + 1.0)[0] == pytest.approx([0.5, 0])  # loops
