@@ -47,6 +47,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--follow", metavar="ROBOT", help="camera follows this robot")
     run.add_argument("--sensing-circles", action="store_true", help="draw each robot's sensing range")
     run.add_argument("--no-trails", action="store_true", help="do not draw trails")
+    run.add_argument("--sensed-links", action="store_true",
+                     help="draw a line from each robot to every agent it senses")
     run.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], type=_setting,
                      help="override a scenario-wide setting, e.g. --set horizon=0.4 (repeatable)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -103,7 +105,7 @@ def _setting(text: str) -> tuple[str, str]:
 def _run(args: argparse.Namespace) -> int:
     scn = scenario.load(args.scene, overrides=dict(args.set))
     options = VideoOptions(args.width, args.height, args.fps, not args.no_trails,
-                           args.sensing_circles, args.follow)
+                           args.sensing_circles, args.follow, args.sensed_links)
     scene = compose.compile_scene(scn, offscreen=(options.width, options.height))
     progress = not args.quiet
     if args.no_video:
@@ -115,6 +117,7 @@ def _run(args: argparse.Namespace) -> int:
             recording = simulate(scene, duration=args.duration, frames=video, progress=progress)
     result = metrics.compute(recording)
     print(metrics.table(result))
+    result["sensed_fraction"] = metrics.sensed_fraction(recording)
     if video_path is not None:
         print(f"video: {video_path}")
     if args.out is not None:

@@ -86,7 +86,7 @@ def from_model(model: mujoco.MjModel, data: mujoco.MjData) -> Obstacles:
 
 def _footprint(m: mujoco.MjModel, d: mujoco.MjData, g: int):
     G = mujoco.mjtGeom
-    kind, size = m.geom_type[g], m.geom_size[g]
+    kind, size = mujoco.mjtGeom(int(m.geom_type[g])), m.geom_size[g]
     rot = d.geom_xmat[g].reshape(3, 3)
     center = d.geom_xpos[g][:2].copy()
     z_axis = rot[:, 2]

@@ -32,6 +32,7 @@ class VideoOptions:
     trails: bool = True
     sensing_circles: bool = False
     follow: str | None = None  # robot name for a tracking camera
+    sensed_links: bool = False  # lines from each robot to the agents it sensed last control step
 
     def __post_init__(self) -> None:
         if self.width < 16 or self.height < 16:
@@ -74,12 +75,16 @@ class VideoRecorder:
         self._writer.__exit__(*exc)
         self._renderer.close()
 
-    def capture(self, world: World) -> None:
+    def capture(self, world: World, sensed: np.ndarray | None = None) -> None:
         positions = world.positions()
         for trail, p in zip(self._trails, positions):
             trail.append(p.copy())
         self._renderer.update_scene(world.data, camera=self.camera)
         self._decorate(self._renderer.scene, positions)
+        if self.options.sensed_links and sensed is not None:
+            agents = np.vstack([positions, world.mover_states()[0]])
+            for i, j in zip(*np.nonzero(sensed)):
+                self._segment(self._renderer.scene, positions[i], agents[j], [*self._colors[i], 0.6], 1.0)
         self._writer.add_image(self._renderer.render())
         self.frames += 1
         self.next_time = self.frames / self.options.fps

@@ -21,7 +21,7 @@ class FrameSink(Protocol):
 
     next_time: float
 
-    def capture(self, world: World) -> None: ...
+    def capture(self, world: World, sensed: np.ndarray | None = None) -> None: ...
 
 
 class SimWorld(Protocol):
@@ -54,7 +54,8 @@ def simulate(
     duration = scenario.duration if duration is None else duration
     period, substeps = scenario.control_period, scenario.substeps
     world = World(scene) if world is None else world
-    controllers = [make_controller(r.body, r.controller, period) for r in robots]
+    controllers = [make_controller(r.body, r.controller, period, seed=scenario.seed * 100_003 + k)
+                   for k, r in enumerate(robots)]
     goal_checks = [controller_class(r.controller["type"]).reached for r in robots]
     goals = np.array([r.goal for r in robots], dtype=float)
     setup = sensing.SensorSetup.of(scenario)
@@ -72,11 +73,13 @@ def simulate(
 
     render_s = 0.0
 
+    sensed_now = None
+
     def capture() -> None:
         nonlocal render_s
         if frames is not None and world.time + 1e-9 >= frames.next_time:
             start = clock.perf_counter()
-            frames.capture(world)
+            frames.capture(world, sensed_now)
             render_s += clock.perf_counter() - start
 
     started = clock.perf_counter()
@@ -95,6 +98,7 @@ def simulate(
         mover_pos, mover_vel = world.mover_states()
         agents, agent_vel = np.vstack([poses[:, :2], mover_pos]), np.vstack([velocities, mover_vel])
         reading = sensing.sense(world, poses, agents, setup)
+        sensed_now = reading.agents
         observations = sensing.observations(world.time, poses, velocities, goals, agents, agent_vel,
                                             reading, setup, world.obstacles)
         decisions = []

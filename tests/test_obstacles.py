@@ -18,26 +18,59 @@ def footprints(world: str) -> obstacles.Obstacles:
     return obstacles.from_model(scene.model, data)
 
 
-@pytest.mark.parametrize("geom,inside", [
-    ('<geom type="box" size="0.4 0.2 0.3" pos="1 0.5 0.3" euler="0 0 30"/>', (1.0, 0.5)),
-    ('<geom type="cylinder" size="0.3 0.2" pos="-1 1 0.2"/>', (-1.0, 1.0)),
-    ('<geom type="capsule" fromto="-1 -1 0.2 0.5 -0.5 0.2" size="0.15"/>', (-0.25, -0.75)),
-    ('<geom type="sphere" size="0.25" pos="2 -1 0.25"/>', (2.0, -1.0)),
-])
-def test_closest_points_match_a_dense_boundary_sample(geom, inside):
+def box_outline(center, half, yaw, n=4000):
+    t = np.linspace(0, 1, n, endpoint=False)
+    local = np.concatenate([
+        np.column_stack([-half[0] + 2 * half[0] * t, np.full(n, -half[1])]),
+        np.column_stack([np.full(n, half[0]), -half[1] + 2 * half[1] * t]),
+        np.column_stack([half[0] - 2 * half[0] * t, np.full(n, half[1])]),
+        np.column_stack([np.full(n, -half[0]), half[1] - 2 * half[1] * t]),
+    ])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.asarray(center) + local @ np.array([[c, s], [-s, c]])
+
+
+def circle_outline(center, radius, n=8000):
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.asarray(center) + radius * np.column_stack([np.cos(a), np.sin(a)])
+
+
+def stadium_outline(a, b, radius, n=8000):
+    t = np.linspace(0, 1, 400)[:, None]
+    axis = np.asarray(a) + t * (np.asarray(b) - np.asarray(a))
+    ring = circle_outline((0, 0), radius, n // 20)
+    return (axis[:, None, :] + ring[None, :, :]).reshape(-1, 2)  # union of circles along the axis
+
+
+SHAPES = [
+    ('<geom type="box" size="0.4 0.2 0.3" pos="1 0.5 0.3" euler="0 0 30"/>', box_outline((1, 0.5), (0.4, 0.2), np.radians(30))),
+    ('<geom type="cylinder" size="0.3 0.2" pos="-1 1 0.2"/>', circle_outline((-1, 1), 0.3)),
+    ('<geom type="capsule" fromto="-1 -1 0.2 0.5 -0.5 0.2" size="0.15"/>', stadium_outline((-1, -1), (0.5, -0.5), 0.15)),
+    ('<geom type="sphere" size="0.25" pos="2 -1 0.25"/>', circle_outline((2, -1), 0.25)),
+]
+
+
+@pytest.mark.parametrize("geom,outline", SHAPES)
+def test_distance_to_footprint_matches_the_true_outline(geom, outline):
     obs = footprints(geom)
     assert len(obs) == 1
     rng = np.random.default_rng(0)
-    # sample the footprint boundary through the exact distance function's zero level
-    grid = np.stack(np.meshgrid(np.linspace(-3, 3, 601), np.linspace(-3, 3, 601)), axis=-1).reshape(-1, 2)
-    signed = obs.distances(grid)[:, 0]
-    boundary = grid[np.abs(signed) < 0.006]
-    assert obs.distances(np.array([inside]))[0, 0] < 0  # the centre is inside
+    for point in rng.uniform(-3, 3, (40, 2)):
+        _, dist = obs.closest(point)
+        nearest = np.min(np.linalg.norm(outline - point, axis=1))
+        if dist[0] >= 0:  # outside: the distance to the outline (stadium: to its union of circles)
+            assert dist[0] == pytest.approx(nearest, abs=0.004)
+
+
+@pytest.mark.parametrize("geom,outline", SHAPES)
+def test_closest_point_lies_on_the_outline(geom, outline):
+    obs = footprints(geom)
+    rng = np.random.default_rng(1)
     for point in rng.uniform(-3, 3, (20, 2)):
         surface, dist = obs.closest(point)
-        sampled = np.min(np.linalg.norm(boundary - point, axis=1))
-        assert abs(abs(dist[0]) - sampled) < 0.012
-        assert abs(obs.closest(surface[0])[1][0]) < 1e-9  # the closest point is on the surface
+        assert abs(obs.closest(surface[0])[1][0]) < 1e-9
+        if dist[0] >= 0:
+            assert np.min(np.linalg.norm(outline - surface[0], axis=1)) < 0.004
 
 
 def test_static_obstacles_exclude_floor_robots_and_movers():

@@ -69,3 +69,32 @@ def test_crossing_all_reach_without_contact():
     result = run("crossing")
     assert result["n_robots"] == 16
     assert_success_and_safety(result, 0.3)
+
+
+def test_the_environment_scenes_ship():
+    assert {"warehouse.xml", "doorway.xml", "pedestrians.xml", "pillars.xml"} <= {p.name for p in SCENES}
+
+
+@pytest.mark.slow
+def test_pillars_all_reach_without_touching_pillars_or_robots():
+    result = run("pillars")
+    assert result["n_robots"] == 30
+    assert_success_and_safety(result, 0.3)
+    assert result["obstacle_collisions"] == 0 and result["min_obstacle_clearance"] > 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name,at_least", [("doorway", 3), ("warehouse", 6)])
+def test_cluttered_scenes_are_safe_and_make_progress(name, at_least):
+    result = run(name)
+    assert result["obstacle_collisions"] == 0, result
+    assert result["collisions"] == 0, result
+    assert result["min_obstacle_clearance"] > 0.0, result
+    assert result["n_reached"] >= at_least, result  # stated success rates: README, "Cluttered scenes"
+
+
+@pytest.mark.slow
+def test_pedestrians_no_blamed_mover_contacts():
+    result = run("pedestrians")
+    assert result["mover_collisions_blamed"] == 0, result
+    assert result["collisions"] == 0 and result["n_reached"] >= 6, result

@@ -38,8 +38,8 @@ def controller_params(name: str) -> dict[str, Param]:
     return controller_class(name).PARAMS
 
 
-def make_controller(body: RobotBody, config: dict[str, Any], period: float) -> Controller:
-    return controller_class(config["type"])(body, config, period)
+def make_controller(body: RobotBody, config: dict[str, Any], period: float, seed: int = 0) -> Controller:
+    return controller_class(config["type"])(body, config, period, seed)
 
 
 # Register the built-in controllers.

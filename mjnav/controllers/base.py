@@ -53,10 +53,11 @@ class Controller(abc.ABC):
 
     PARAMS: dict[str, Param] = {}
 
-    def __init__(self, body: RobotBody, config: dict[str, Any], period: float) -> None:
+    def __init__(self, body: RobotBody, config: dict[str, Any], period: float, seed: int = 0) -> None:
         self.body = body
         self.config = config
         self.period = period
+        self.seed = seed  # for any randomness, so runs repeat exactly
 
     def reset(self) -> None:
         """Forget any memory of earlier steps."""

@@ -98,10 +98,14 @@ PARAMS: dict[str, Param] = {
                              non_negative),
     "tie_break_range": Param("float", 1.5, "a robot ahead closer than this blocks (m)", positive),
     "slack_weight": Param("float", 1e3, "CLF slack penalty rho (linear)", positive),
+    "deadlock_patience": Param("float", 3.0, "seconds stuck before backing off (0: never)", non_negative),
+    "retreat_time": Param("float", 1.5, "seconds spent backing off", positive),
     "max_neighbors": Param("int", 32, "avoidance rows; the nearest sensed robots are kept", at_least(1)),
-    "max_obstacles": Param("int", 24, "obstacle rows; the nearest sensed obstacles are kept", at_least(1)),
+    "max_obstacles": Param("int", 12, "nearest sensed obstacles constrained (two rows each)", at_least(1)),
 }
 
+IMPOSSIBLE = 1e10  # right-hand side of a row nothing can satisfy
+STILL_SPEED = 0.03  # m/s: slower than this counts as stuck
 BLOCKING_COS = 0.5  # tie-breaking: a neighbour within 60 degrees of the heading is "ahead"
 ROW_CLF, ROW_WHEEL_R, ROW_WHEEL_L, ROW_SLACK, FIRST_AVOID = range(5)
 
@@ -162,17 +166,22 @@ def avoidance_rows(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Rows a_j . u >= b_j equivalent to the linearised distance >= bound_j, scaled to unit norm.
 
-    A row whose direction vanishes keeps only its sign in b (b = -inf: always satisfied,
-    b = +inf: cannot be satisfied).
+    A row whose direction vanishes keeps only its sign in b (always or never satisfied).
     """
     dist, coef = linearise(p0, jac, others, u_lin)
-    rhs = bound - dist + coef @ u_lin
+    return unit_rows(coef, bound - dist + coef @ u_lin)
+
+
+def unit_rows(coef: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows coef . u >= rhs scaled to unit norm; a vanishing row keeps only the sign of rhs.
+
+    0 . u >= IMPOSSIBLE is a finite, certainly infeasible row (OSQP rejects infinite lower bounds).
+    """
     scale = np.linalg.norm(coef, axis=1)
-    ok = scale > 1e-12
+    ok = scale > 1e-9
     safe = np.where(ok, scale, 1.0)
     coef = np.where(ok[:, None], coef / safe[:, None], 0.0)
-    rhs = np.where(ok, rhs / safe, np.where(rhs > 0, np.inf, -np.inf))
-    return coef, rhs
+    return coef, np.where(ok, rhs / safe, np.where(rhs > 1e-12, IMPOSSIBLE, -np.inf))
 
 
 def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float) -> np.ndarray:
@@ -208,8 +217,11 @@ def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float) -> np.ndarr
 class MaClfQp(Controller):
     PARAMS = PARAMS
 
-    def __init__(self, body: RobotBody, config: dict[str, Any], period: float) -> None:
-        super().__init__(body, config, period)
+    def __init__(self, body: RobotBody, config: dict[str, Any], period: float, seed: int = 0) -> None:
+        super().__init__(body, config, period, seed)
+        rng = np.random.default_rng(seed)
+        # each robot's patience differs (seeded), so two stuck robots do not back off in step
+        self.patience = config["deadlock_patience"] * (1.0 + rng.uniform())
         self.geo = Geometry(body.wheel_radius, body.track_width, body.max_wheel_speed)
         horizon = config["horizon"] if config["horizon"] is not None else period
         reciprocal = config["neighbor_motion"] == "reciprocal"
@@ -218,7 +230,7 @@ class MaClfQp(Controller):
         self.margin_rate = min(period / horizon, 1.0) / (2.0 if reciprocal else 1.0)
         self.neighbor_dt = 0.0 if reciprocal else period
         self.capacity = config["max_neighbors"]
-        self.obstacle_capacity = config["max_obstacles"]
+        self.obstacle_capacity = 2 * config["max_obstacles"]  # a centre row and a look-ahead row
         self.obstacle_clearance = body.body_radius + config["obstacle_margin"]
         rows = FIRST_AVOID + self.capacity + self.obstacle_capacity
         pattern = np.zeros((rows, 3), dtype=bool)
@@ -234,6 +246,8 @@ class MaClfQp(Controller):
     def reset(self) -> None:
         self.u_prev = np.zeros(2)
         self.first_step = True
+        self.stuck_s = 0.0
+        self.retreat_s = 0.0
 
     @classmethod
     def reached(cls, pose: np.ndarray, goal: np.ndarray, config: dict[str, Any]) -> bool:
@@ -243,7 +257,7 @@ class MaClfQp(Controller):
     def decide(self, obs: Observation) -> Decision:
         cfg, geo = self.config, self.geo
         p0, jac, r_eff = propagation(obs, cfg, geo, self.period)
-        lg_h, clf_rhs, _ = clf_row(obs.pose, detour_goal(obs, cfg, r_eff), cfg, geo)
+        lg_h, clf_rhs, _ = clf_row(obs.pose, self.aim(obs, r_eff), cfg, geo)
         now, others, clearance = self.nearest(obs, p0)
         reach = clearance + (r_eff - cfg["safety_radius"])  # + l for the look-ahead point
         q = np.array([0.0, 0.0, self.slack_cost])
@@ -253,7 +267,7 @@ class MaClfQp(Controller):
         self.first_step = False
         margin = np.maximum(np.linalg.norm(p0 - now[: len(others)], axis=1) - reach, 0.0)
         bound = reach + (1.0 - self.margin_rate) * margin
-        walls = self.obstacle_rows(obs, p0, jac, r_eff - cfg["safety_radius"])
+        walls = self.obstacle_rows(obs, geo, p0, jac)
 
         u_lin, solved, total_us, iterations, x = self.u_prev, None, 0.0, 0, None
         for iterations in range(1, cfg["scp_iterations"] + 1):
@@ -276,6 +290,38 @@ class MaClfQp(Controller):
         v, omega = kinematics.paper_inputs_to_unicycle(u[0], u[1], geo.wheel_radius, geo.track_width)
         return Decision(float(v), float(omega), status, total_us, iterations, float(max(x[2], 0.0)))
 
+    def aim(self, obs: Observation, r_eff: float) -> np.ndarray:
+        """The CLF's target: the (tie-break swung) goal, or a retreat point while backing off.
+
+        Deadlock escape: a robot that has been almost still for its patience (about
+        `deadlock_patience`, different per robot), away from its goal and with something in
+        sensing range, backs away from the nearest robot or obstacle for `retreat_time`.
+        """
+        cfg = self.config
+        if self.retreat_s > 0:
+            self.retreat_s -= self.period
+            return self.retreat_point(obs)
+        moving = np.linalg.norm(obs.velocity) > STILL_SPEED
+        crowded = len(obs.neighbor_ids) > 0 or (obs.obstacles is not None and len(obs.obstacles) > 0)
+        if cfg["deadlock_patience"] <= 0 or moving or not crowded or self.reached(obs.pose, obs.goal, cfg):
+            self.stuck_s = 0.0
+        else:
+            self.stuck_s += self.period
+            if self.stuck_s >= self.patience:
+                self.stuck_s, self.retreat_s = 0.0, cfg["retreat_time"]
+                return self.retreat_point(obs)
+        return detour_goal(obs, cfg, r_eff)
+
+    def retreat_point(self, obs: Observation) -> np.ndarray:
+        blockers = obs.neighbor_positions
+        if obs.obstacles is not None and len(obs.obstacles):
+            blockers = np.vstack([blockers, obs.obstacles.closest(obs.pose[:2])[0]])
+        if len(blockers) == 0:
+            return obs.goal
+        nearest = blockers[np.argmin(np.linalg.norm(blockers - obs.pose[:2], axis=1))]
+        away = obs.pose[:2] - nearest
+        return obs.pose[:2] + away / max(np.linalg.norm(away), 1e-9)
+
     def nearest(self, obs: Observation, p0: np.ndarray):
         """Neighbour centres now, propagated one period, and their clearances; at most max_neighbors."""
         now, vel = obs.neighbor_positions, obs.neighbor_velocities
@@ -286,23 +332,37 @@ class MaClfQp(Controller):
             now, vel, clearance = now[order], vel[order], clearance[order]
         return now, now + self.neighbor_dt * vel, clearance
 
-    def obstacle_rows(self, obs: Observation, p0: np.ndarray, jac: np.ndarray, extra: float):
-        """Supporting half-planes of the nearest sensed obstacles: n . (x~(u) - q) >= bound.
+    def obstacle_rows(self, obs: Observation, geo: Geometry, p0: np.ndarray, jac: np.ndarray):
+        """Supporting half-planes of the nearest sensed obstacles, for the centre and for X_p.
 
-        Returns (coef, rhs, standing): rows coef . u >= rhs, and the rhs that u = 0 would need.
+        n . (x~(u) - q) >= bound, q the closest footprint point, x~ the point after one period,
+        clearance body radius + obstacle_margin for both points. The centre row keeps the body
+        clear in any direction; the look-ahead row keeps the robot from turning its nose into
+        a wall faster than its wheels can brake. Returns (coef, rhs, standing): rows
+        coef . u >= rhs, and the rhs that u = 0 satisfies.
         """
         if obs.obstacles is None or len(obs.obstacles) == 0:
             return np.empty((0, 2)), np.empty(0), np.empty(0)
-        surface, dist = obs.obstacles.closest(p0)
-        order = np.argsort(dist)[: self.obstacle_capacity]
-        surface, dist = surface[order], dist[order]
-        normal = (p0 - surface) * np.sign(dist)[:, None]
-        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-        clearance = self.obstacle_clearance + extra
-        bound = clearance + (1.0 - self.margin_rate) * np.maximum(dist - clearance, 0.0)
-        coef = normal @ jac
-        scale = np.maximum(np.linalg.norm(coef, axis=1), 1e-12)
-        return coef / scale[:, None], (bound - dist) / scale, np.minimum(bound - dist, 0.0) / scale
+        g = kinematics.input_matrix(obs.pose[2], geo.wheel_radius, geo.track_width)
+        centre_jac = self.period * kinematics.point_jacobian(obs.pose[2], 0.0) @ g
+        points = [(obs.pose[:2], centre_jac)]
+        if self.config["avoid_point"] == "lookahead":
+            points.append((p0, jac))
+        keep = self.obstacle_capacity // len(points)
+        coefs, rhss = [], []
+        for point, point_jac in points:
+            surface, dist = obs.obstacles.closest(point)
+            order = np.argsort(dist)[:keep]
+            surface, dist = surface[order], dist[order]
+            normal = (point - surface) * np.sign(dist)[:, None]
+            normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+            clearance = self.obstacle_clearance
+            bound = clearance + (1.0 - self.margin_rate) * np.maximum(dist - clearance, 0.0)
+            coef, rhs = unit_rows(normal @ point_jac, bound - dist)
+            coefs.append(coef)
+            rhss.append(rhs)
+        coef, rhs = np.vstack(coefs), np.concatenate(rhss)
+        return coef, rhs, np.minimum(rhs, 0.0)
 
     def assemble(self, lg_h: np.ndarray, clf_rhs: float, rows: tuple[np.ndarray, np.ndarray],
                  walls: tuple[np.ndarray, np.ndarray, np.ndarray], relaxed: bool = False):

@@ -60,6 +60,9 @@ class QPWorkspace:
     def solve(self, A: np.ndarray, lower: np.ndarray, upper: np.ndarray, q: np.ndarray) -> QPResult:
         if np.any(A[~self.pattern]):
             raise ValueError("A has entries outside the sparsity pattern set up")
+        if not (np.all(lower <= upper) and np.all(lower < np.inf) and np.all(upper > -np.inf)
+                and np.all(np.isfinite(A)) and np.all(np.isfinite(q))):
+            raise ValueError("QP data invalid: NaN, infinite A or q, or bounds with l > u or l = +inf")
         self._solver.update(q=q, l=lower, u=upper, Ax=A.T[self._pattern_t])
         result = self._solver.solve(raise_error=False)
         status = result.info.status_val
