@@ -102,10 +102,6 @@ class World:
         pairs = robot[(robot[:, 0] >= 0) & (robot[:, 1] >= 0) & (robot[:, 0] != robot[:, 1])]
         return Contacts(np.sort(pairs, axis=1), _mixed(robot, mover), _mixed(robot, np.where(static, geoms, -1)))
 
-    def robot_contacts(self) -> np.ndarray:
-        """(k, 2) robot index pairs (i < j) touching now; a pair may repeat."""
-        return self.contacts().robots
-
     def first_hits(self, robot: int, targets: np.ndarray, cutoff: float) -> np.ndarray:
         """Geom first hit by a ray from `robot`'s chassis centre through each target (x, y); -1 none."""
         origin = np.array([*self.data.qpos[self._pos_cols[robot]], self._sensor_height[robot]])

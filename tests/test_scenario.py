@@ -119,3 +119,15 @@ def test_cli_reports_bad_input_with_exit_status_2_and_no_traceback(write_scene):
 def test_cli_missing_scene_file(tmp_path, capsys):
     assert main(["run", str(tmp_path / "nope.xml"), "--no-video"]) == 2
     assert "no such scenario file" in capsys.readouterr().err
+
+
+def test_default_config_is_plain_data_matching_what_an_empty_scenario_gets():
+    from mjnav.config import default_config
+
+    cfg = default_config()
+    assert set(cfg) == {"scenario", "physics", "robot", "controller", "video"}
+    spec = scenario.loads(scenario_xml(ROBOT)).robots[0]
+    for key, value in cfg["controller"].items():
+        assert spec.controller[key] == value, key
+    assert cfg["robot"]["wheel_radius"] == spec.body.wheel_radius
+    assert all(isinstance(v, (int, float, str, bool, tuple, type(None))) for v in cfg["controller"].values())
