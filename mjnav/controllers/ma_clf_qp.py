@@ -36,8 +36,6 @@ present rates" (a discrete-time barrier with rate 1/tau). Robots then brake earl
 instead of at the last step. Propagating the positions tau ahead instead would linearise at
 points the robots have not reached, and robots crossing each other's path could jump past one
 another in the prediction (measured: pairs at 0 m in the ideal-unicycle world).
-`neighbor_motion="reciprocal"` holds neighbours still and uses half the rate (each robot of a
-pair takes half of the margin); it assumes the neighbour runs the same rule.
 
 `avoid_point` chooses which of the robot's points is propagated:
   center    - the paper's literal reading; the centre moves only along the heading, so this
@@ -87,10 +85,6 @@ PARAMS: dict[str, Param] = {
     "horizon": Param(
         "float", None, "look-ahead time of the avoidance constraint (s); default the control period",
         positive,
-    ),
-    "neighbor_motion": Param(
-        "str", "velocity", "neighbour propagation: sensed velocity (paper) or reciprocal split",
-        choices=("velocity", "reciprocal"),
     ),
     "avoid_point": Param("str", "lookahead", "propagated point", choices=("center", "lookahead")),
     "tie_break": Param("str", "right", "symmetry breaking rule", choices=("right", "none")),
@@ -224,11 +218,7 @@ class MaClfQp(Controller):
         self.patience = config["deadlock_patience"] * (1.0 + rng.uniform())
         self.geo = Geometry(body.wheel_radius, body.track_width, body.max_wheel_speed)
         horizon = config["horizon"] if config["horizon"] is not None else period
-        reciprocal = config["neighbor_motion"] == "reciprocal"
-        # share of its distance margin a robot may use up in one step; reciprocal robots hold the
-        # neighbour still and take half, the neighbour takes the other half
-        self.margin_rate = min(period / horizon, 1.0) / (2.0 if reciprocal else 1.0)
-        self.neighbor_dt = 0.0 if reciprocal else period
+        self.margin_rate = min(period / horizon, 1.0)  # share of the distance margin one step may use
         self.capacity = config["max_neighbors"]
         self.obstacle_capacity = 2 * config["max_obstacles"]  # a centre row and a look-ahead row
         self.obstacle_clearance = body.body_radius + config["obstacle_margin"]
@@ -330,7 +320,7 @@ class MaClfQp(Controller):
         if len(now) > self.capacity:
             order = np.argsort(np.linalg.norm(now - p0, axis=1))[: self.capacity]
             now, vel, clearance = now[order], vel[order], clearance[order]
-        return now, now + self.neighbor_dt * vel, clearance
+        return now, now + self.period * vel, clearance
 
     def obstacle_rows(self, obs: Observation, geo: Geometry, p0: np.ndarray, jac: np.ndarray):
         """Supporting half-planes of the nearest sensed obstacles, for the centre and for X_p.
