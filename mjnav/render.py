@@ -6,7 +6,6 @@ follows one robot. Goal markers, trails and sensing circles are drawn as extra s
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,13 +99,15 @@ class VideoRecorder:
             cam.trackbodyid = int(scene.robots.base_body[k])
             cam.distance = 4.0
             return cam
+        # orthographic top-down view: tall shelves and walls do not hide robots in their lee
         cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.orthographic = 1
         lo, hi = _scene_bounds(scene)
         cam.lookat[:] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0]
-        half_fov = math.radians(scene.model.vis.global_.fovy) / 2
         aspect = options.width / options.height
         half_h = max((hi[1] - lo[1]) / 2, (hi[0] - lo[0]) / 2 / aspect)
-        cam.distance = half_h / math.tan(half_fov)
+        scene.model.vis.global_.fovy = 2 * half_h  # orthographic: the vertical extent in metres
+        cam.distance = 2 * half_h + 5.0
         return cam
 
     # -- markers --------------------------------------------------------------------------
