@@ -84,7 +84,7 @@ def simulate(
 
     started = clock.perf_counter()
     capture()
-    bar = tqdm(total=round(duration, 6), unit="sim s", disable=not progress, leave=False,
+    bar = tqdm(total=round(duration, 6), unit="sim s", disable=not progress, leave=False, mininterval=0.5,
                bar_format="{desc} {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]",
                desc=scenario.name)
     n = len(robots)
