@@ -45,24 +45,17 @@ SCENARIO_PARAMS: dict[str, Param] = {
     "seed": Param("int", 0, "seed for anything random in the scenario", at_least(0)),
 }
 
-VIDEO_DEFAULTS: dict[str, Any] = {
-    "width": 640,
-    "height": 480,
-    "fps": 30,
-    "sensing_circles": False,
-    "trails": True,
-    "follow": None,  # robot name for a tracking camera
-}
-
-
 def default_config() -> dict[str, Any]:
     """Every default in one plain dictionary (what a scenario gets when it says nothing)."""
+    from dataclasses import asdict
+
     from mjnav.controllers import controller_params
+    from mjnav.render import VideoOptions
 
     return {
         "scenario": defaults(SCENARIO_PARAMS),
         "physics": defaults(PHYSICS_PARAMS),
         "robot": defaults(ROBOT_PARAMS),
         "controller": {**defaults(CONTROLLER_PARAMS), **defaults(controller_params("ma-clf-qp"))},
-        "video": dict(VIDEO_DEFAULTS),
+        "video": asdict(VideoOptions()),
     }
