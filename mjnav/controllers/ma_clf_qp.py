@@ -99,7 +99,7 @@ PARAMS: dict[str, Param] = {
 }
 
 IMPOSSIBLE = 1e10  # right-hand side of a row nothing can satisfy
-STILL_SPEED = 0.03  # m/s: slower than this counts as stuck
+PROGRESS_STEP = 0.05  # m: getting this much closer to the goal counts as progress
 BLOCKING_COS = 0.5  # tie-breaking: a neighbour within 60 degrees of the heading is "ahead"
 ROW_CLF, ROW_WHEEL_R, ROW_WHEEL_L, ROW_SLACK, FIRST_AVOID = range(5)
 
@@ -238,6 +238,7 @@ class MaClfQp(Controller):
         self.first_step = True
         self.stuck_s = 0.0
         self.retreat_s = 0.0
+        self.best_distance = np.inf
 
     @classmethod
     def reached(cls, pose: np.ndarray, goal: np.ndarray, config: dict[str, Any]) -> bool:
@@ -283,19 +284,21 @@ class MaClfQp(Controller):
     def aim(self, obs: Observation, r_eff: float) -> np.ndarray:
         """The CLF's target: the (tie-break swung) goal, or a retreat point while backing off.
 
-        Deadlock escape: a robot that has been almost still for its patience (about
-        `deadlock_patience`, different per robot), away from its goal and with something in
-        sensing range, backs away from the nearest robot or obstacle for `retreat_time`.
+        Deadlock escape: a robot that has not come 5 cm closer to its goal for its patience
+        (about `deadlock_patience`, different per robot), with something in sensing range,
+        backs away from the nearest robot or obstacle for `retreat_time`.
         """
         cfg = self.config
         if self.retreat_s > 0:
             self.retreat_s -= self.period
+            if self.retreat_s <= 0:
+                self.best_distance = np.inf  # progress is measured afresh after backing off
             return self.retreat_point(obs)
-        moving = np.linalg.norm(obs.velocity) > STILL_SPEED
+        distance = float(np.linalg.norm(obs.goal - obs.pose[:2]))
         crowded = len(obs.neighbor_ids) > 0 or (obs.obstacles is not None and len(obs.obstacles) > 0)
-        if cfg["deadlock_patience"] <= 0 or moving or not crowded or self.reached(obs.pose, obs.goal, cfg):
-            self.stuck_s = 0.0
-        else:
+        if distance < self.best_distance - PROGRESS_STEP or not crowded or self.reached(obs.pose, obs.goal, cfg):
+            self.best_distance, self.stuck_s = min(distance, self.best_distance), 0.0
+        elif cfg["deadlock_patience"] > 0:
             self.stuck_s += self.period
             if self.stuck_s >= self.patience:
                 self.stuck_s, self.retreat_s = 0.0, cfg["retreat_time"]
