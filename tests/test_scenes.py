@@ -84,7 +84,7 @@ def test_pillars_all_reach_without_touching_pillars_or_robots():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name,at_least", [("doorway", 3), ("warehouse", 6)])
+@pytest.mark.parametrize("name,at_least", [("doorway", 5), ("warehouse", 12)])
 def test_cluttered_scenes_are_safe_and_make_progress(name, at_least):
     result = run(name)
     assert result["obstacle_collisions"] == 0, result
@@ -97,4 +97,4 @@ def test_cluttered_scenes_are_safe_and_make_progress(name, at_least):
 def test_pedestrians_no_blamed_mover_contacts():
     result = run("pedestrians")
     assert result["mover_collisions_blamed"] == 0, result
-    assert result["collisions"] == 0 and result["n_reached"] >= 6, result
+    assert result["collisions"] == 0 and result["n_reached"] >= 7, result
