@@ -26,7 +26,6 @@ class Recording:
     status: np.ndarray  # (T, n) Decision.status
     solve_us: np.ndarray  # (T, n) solver time
     decide_us: np.ndarray  # (T, n) wall time of the whole decision (Python included)
-    n_sensed: np.ndarray  # (T, n)
     sensed: np.ndarray  # (T, n, n + m) robot i sensed agent j (robots, then movers)
     obstacle_clearance: np.ndarray  # (T, n) body surface to the nearest obstacle footprint
     clf_slack: np.ndarray  # (T, n)
@@ -77,7 +76,7 @@ class Recorder:
             "time": shape(), "pose": shape(n, 3), "velocity": shape(n, 2), "command": shape(n, 2),
             "wheel_command": shape(n, 2), "wheel_speed": shape(n, 2),
             "status": np.zeros((capacity, n), dtype=np.int8), "solve_us": shape(n),
-            "decide_us": shape(n), "n_sensed": np.zeros((capacity, n), dtype=np.int16),
+            "decide_us": shape(n),
             "clf_slack": shape(n), "min_gap": np.full(capacity, np.inf),
             "sensed": np.zeros((capacity, n, agents), dtype=bool), "obstacle_clearance": shape(n),
         }

@@ -113,7 +113,7 @@ def simulate(
             time=world.time, pose=poses, velocity=velocities, command=command,
             wheel_command=applied, wheel_speed=world.wheel_speeds(),
             status=[d.status for d in decisions], solve_us=[d.solve_us for d in decisions],
-            decide_us=decide_us, n_sensed=reading.agents.sum(axis=1), sensed=reading.agents,
+            decide_us=decide_us, sensed=reading.agents,
             clf_slack=[d.clf_slack for d in decisions],
             obstacle_clearance=reading.obstacle_distance.min(axis=1, initial=np.inf) - body_radius,
         )
