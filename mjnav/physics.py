@@ -31,7 +31,6 @@ class World:
         self.model = scene.model
         self.data = mujoco.MjData(self.model)
         self.index = scene.robots
-        mujoco.mj_forward(self.model, self.data)
         qpos = self.index.qpos_adr
         self._pos_cols = np.stack([qpos, qpos + 1], axis=1)
         self._quat_cols = qpos[:, None] + np.arange(3, 7)

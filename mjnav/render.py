@@ -115,8 +115,8 @@ class VideoRecorder:
     def _decorate(self, scn: mujoco.MjvScene, positions: np.ndarray) -> None:
         for k, color in enumerate(self._colors):
             a, b = self._goal_axes[k]
-            self._add(scn, mujoco.mjtGeom.mjGEOM_CYLINDER, [max(a, b), 0, 0.002],
-                      [*self._goals[k], 0.002], [*color, 0.55], size_xy=(a, b))
+            self._add(scn, mujoco.mjtGeom.mjGEOM_CYLINDER, [a, b, 0.002],  # the goal ellipse
+                      [*self._goals[k], 0.002], [*color, 0.55])
             self._add(scn, mujoco.mjtGeom.mjGEOM_SPHERE, [0.025, 0, 0], [*self._goals[k], 0.01],
                       [*color, 1.0])
             if self.options.trails:
@@ -124,12 +124,10 @@ class VideoRecorder:
             if self.options.sensing_circles:
                 self._ring(scn, positions[k], self._sensing[k], color)
 
-    def _add(self, scn, kind, size, pos, rgba, size_xy=None) -> mujoco.MjvGeom | None:
+    def _add(self, scn, kind, size, pos, rgba) -> None:
         if scn.ngeom >= scn.maxgeom:
             return None
         geom = scn.geoms[scn.ngeom]
-        if size_xy is not None:
-            size = [size_xy[0], size_xy[1], size[2]]
         mujoco.mjv_initGeom(geom, kind, np.asarray(size, float), np.asarray(pos, float),
                             np.eye(3).ravel(), np.asarray(rgba, np.float32))
         geom.category = mujoco.mjtCatBit.mjCAT_DECOR

@@ -178,6 +178,13 @@ def unit_rows(coef: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return coef, np.where(ok, rhs / safe, np.where(rhs > 1e-12, IMPOSSIBLE, -np.inf))
 
 
+def sensed_points(obs: Observation) -> np.ndarray:
+    """Everything sensed around the robot as points: neighbour centres, nearest obstacle points."""
+    if obs.obstacles is None or len(obs.obstacles) == 0:
+        return obs.neighbor_positions
+    return np.vstack([obs.neighbor_positions, obs.obstacles.closest(obs.pose[:2])[0]])
+
+
 def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float) -> np.ndarray:
     """The goal the CLF aims at: the real one, swung right around X_p while something blocks ahead.
 
@@ -186,9 +193,7 @@ def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float) -> np.ndarr
     Blocking weight of neighbour j: (distance closeness) x (bearing closeness to the heading) x
     (nearer than the goal), each ramping linearly from 0 to 1, so the swing changes continuously.
     """
-    blockers = obs.neighbor_positions
-    if obs.obstacles is not None and len(obs.obstacles):
-        blockers = np.vstack([blockers, obs.obstacles.closest(obs.pose[:2])[0]])
+    blockers = sensed_points(obs)
     if cfg["tie_break"] == "none" or len(blockers) == 0:
         return obs.goal
     heading = np.array([np.cos(obs.pose[2]), np.sin(obs.pose[2])])
@@ -295,8 +300,8 @@ class MaClfQp(Controller):
                 self.best_distance = np.inf  # progress is measured afresh after backing off
             return self.retreat_point(obs)
         distance = float(np.linalg.norm(obs.goal - obs.pose[:2]))
-        crowded = len(obs.neighbor_ids) > 0 or (obs.obstacles is not None and len(obs.obstacles) > 0)
-        if distance < self.best_distance - PROGRESS_STEP or not crowded or self.reached(obs.pose, obs.goal, cfg):
+        alone = len(obs.neighbor_ids) == 0 and (obs.obstacles is None or len(obs.obstacles) == 0)
+        if distance < self.best_distance - PROGRESS_STEP or alone or self.reached(obs.pose, obs.goal, cfg):
             self.best_distance, self.stuck_s = min(distance, self.best_distance), 0.0
         elif cfg["deadlock_patience"] > 0:
             self.stuck_s += self.period
@@ -306,9 +311,7 @@ class MaClfQp(Controller):
         return detour_goal(obs, cfg, r_eff)
 
     def retreat_point(self, obs: Observation) -> np.ndarray:
-        blockers = obs.neighbor_positions
-        if obs.obstacles is not None and len(obs.obstacles):
-            blockers = np.vstack([blockers, obs.obstacles.closest(obs.pose[:2])[0]])
+        blockers = sensed_points(obs)
         if len(blockers) == 0:
             return obs.goal
         nearest = blockers[np.argmin(np.linalg.norm(blockers - obs.pose[:2], axis=1))]
