@@ -4,8 +4,9 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test bench clean
+.PHONY: demo test lint bench clean
 
+# Re-installs whenever pyproject.toml changes (dependencies, extras, package layout).
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
@@ -15,11 +16,15 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/mjnav run scenes/circle_15.xml --video videos/circle_15.mp4 --metrics videos/circle_15.json
 
-test: $(STAMP)
-	$(BIN)/python -m pytest -n 2 -q
+lint: $(STAMP)
+	$(BIN)/ruff check mjnav tests
+	$(BIN)/mypy
+
+test: lint
+	$(BIN)/python -m pytest -n 2 --dist loadgroup -q
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/qp_solve.py
 
 clean:
-	rm -rf $(VENV) videos/*.mp4 videos/*.json
+	rm -rf $(VENV) build dist videos/*.mp4 videos/*.json

@@ -1,8 +1,84 @@
-"""mjnav: decentralized safe navigation of differential-drive robots (MA-CLF-QP) in MuJoCo."""
+"""mjnav: decentralized safe navigation of differential-drive robots (MA-CLF-QP) in MuJoCo.
+
+    import mjnav
+    sim = mjnav.load("circle_15", overrides={"horizon": 0.8})   # a shipped scene's name or a path
+    sim.reset(seed=3)
+    while not sim.done:
+        state = sim.step()
+    result = sim.result()            # result.metrics, result.recording, result.save(directory)
+"""
+
+from __future__ import annotations
 
 import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 # Off-screen rendering must pick its GL backend before mujoco is first imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 __version__ = "0.1.0"
+
+if TYPE_CHECKING:
+    from mjnav.simulation import Simulation
+    from mjnav.spec import Scenario
+
+
+def load_scenario(scene: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Parse and validate a scenario: a shipped scene's name (see `mjnav scenes`) or a file path.
+
+    `overrides` set scenario-wide attributes before validation, as `--set KEY=VALUE` does.
+    """
+    from mjnav import resources, scenario
+    from mjnav.spec import ScenarioError
+
+    try:
+        path = resources.resolve_scene(scene)
+    except FileNotFoundError:
+        shipped = ", ".join(resources.scene_names())
+        raise ScenarioError(f"no such scenario file, nor a shipped scene (shipped: {shipped})", path=scene) from None
+    text = {key: _setting_text(value) for key, value in (overrides or {}).items()}
+    return scenario.load(path, overrides=text)
+
+
+def load(scene: str | Path | Scenario, overrides: dict[str, Any] | None = None, *, world: str = "mujoco",
+         duration: float | None = None) -> Simulation:
+    """A steppable `Simulation` of a scenario (name, path or `Scenario`), in the "mujoco" or "unicycle" world."""
+    from mjnav.simulation import Simulation
+    from mjnav.spec import Scenario
+
+    spec = scene if isinstance(scene, Scenario) else load_scenario(scene, overrides)
+    return Simulation(spec, world=world, duration=duration)
+
+
+def _setting_text(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (tuple, list)):
+        return " ".join(repr(float(v)) for v in value)
+    return str(value)
+
+
+
+_LAZY = {
+    "Simulation": ("mjnav.simulation", "Simulation"),
+    "Result": ("mjnav.simulation", "Result"),
+    "StepState": ("mjnav.simulation", "StepState"),
+    "Observer": ("mjnav.simulation", "Observer"),
+    "Scenario": ("mjnav.spec", "Scenario"),
+    "ScenarioError": ("mjnav.spec", "ScenarioError"),
+    "build_scenario": ("mjnav.scenario.build", "build"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    """The public classes, imported on first use (so `import mjnav` stays light)."""
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        return getattr(importlib.import_module(module), attr)
+    raise AttributeError(f"module 'mjnav' has no attribute {name!r}")
+
+
+__all__ = ["__version__", "load", "load_scenario", *_LAZY]

@@ -1,15 +1,18 @@
-"""Command line: `mjnav run | validate | export`."""
+"""Command line: `mjnav run | validate | export | fidelity | list | scenes`."""
 
 from __future__ import annotations
 
 import argparse
 import sys
+import warnings
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
+from typing import Any
 
-from mjnav import compose, constants, metrics, scenario
-from mjnav.render import VideoOptions, VideoRecorder
-from mjnav.simulation import simulate
+import mjnav
+from mjnav import compose, constants, metrics, resources
+from mjnav.registry import load_plugin
+from mjnav.spec import ScenarioError
 
 EXIT_BAD_INPUT = 2
 
@@ -17,30 +20,49 @@ EXIT_BAD_INPUT = 2
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
-    try:
-        return args.handler(args)
-    except scenario.ScenarioError as err:
-        print(f"mjnav: error: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except ValueError as err:  # bad option values found after parsing (e.g. --follow)
-        print(f"mjnav: error: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        try:
+            for module in args.plugin:
+                load_plugin(module)
+            return int(args.handler(args))
+        except ScenarioError as err:
+            print(f"mjnav: error: {err}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except ValueError as err:  # bad option values found after parsing (e.g. --follow)
+            print(f"mjnav: error: {err}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+
+
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: Any = None, line: str | None = None) -> None:
+    print(f"mjnav: warning: {message}", file=sys.stderr)
 
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="mjnav", description="Decentralized safe navigation of differential-drive robots in MuJoCo."
     )
+    parser.add_argument("--version", action="version", version=f"mjnav {mjnav.__version__}")
+    parser.add_argument("--plugin", metavar="MODULE", action="append", default=[],
+                        help="import MODULE first, so the controllers and sensors it registers can be used "
+                             "(repeatable; installed packages can use the mjnav.controllers / mjnav.sensors "
+                             "entry points instead)")
     sub = parser.add_subparsers(dest="command", required=True)
 
+    from mjnav.render import VideoOptions
+
     run = sub.add_parser("run", help="simulate a scenario; write video, recording and metrics")
-    run.add_argument("scene", type=Path, help="scenario XML file")
+    run.add_argument("scene", help="scenario XML file, or the name of a shipped scene (mjnav scenes)")
     out = run.add_mutually_exclusive_group()
     out.add_argument("--video", type=Path, help="video path (default videos/<scenario>.mp4)")
     out.add_argument("--no-video", action="store_true", help="do not render a video")
     run.add_argument("--out", type=Path, help="directory for the recording (<scenario>.npz)")
     run.add_argument("--metrics", type=Path, help="write the metrics as JSON to this file")
     run.add_argument("--duration", type=_positive_float, help="simulated seconds (overrides the scenario)")
+    run.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco",
+                     help="MuJoCo physics (default) or ideal unicycles (no video)")
+    run.add_argument("--seed", type=int, help="seed of the run's randomness (default: the scenario's)")
     run.add_argument("--width", type=_positive_int, default=VideoOptions.width, help="video width (px)")
     run.add_argument("--height", type=_positive_int, default=VideoOptions.height, help="video height (px)")
     run.add_argument("--fps", type=_positive_int, default=VideoOptions.fps, help="video frame rate")
@@ -50,34 +72,44 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--sensed-links", action="store_true",
                      help="draw a line from each robot to every agent it senses")
     run.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], type=_setting,
-                     help="override a scenario-wide setting, e.g. --set horizon=0.4 (repeatable)")
+                     help="override a scenario-wide setting, e.g. --set horizon=0.4 or --set sensor.radius=2 "
+                          "(repeatable)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(handler=_run)
 
     validate = sub.add_parser("validate", help="parse and compile scenarios, report problems")
-    validate.add_argument("scenes", type=Path, nargs="+", help="scenario XML files")
+    validate.add_argument("scenes", nargs="+", help="scenario XML files or shipped scene names")
     validate.set_defaults(handler=_validate)
 
     fid = sub.add_parser("fidelity", help="how closely the MuJoCo robot follows the ideal unicycle")
     mode = fid.add_mutually_exclusive_group()
     mode.add_argument("--sweep", action="store_true", help="sweep timestep, integrator and robot size")
-    mode.add_argument("--closed-loop", metavar="SCENE", type=Path,
-                      help="run SCENE with MA-CLF-QP on MuJoCo and on ideal unicycles, compare")
-    fid.add_argument("--wheel-radius", type=_positive_float, default=0.033, help="R (m)")
-    fid.add_argument("--track-width", type=_positive_float, default=0.16, help="L (m)")
-    fid.add_argument("--body-radius", type=_positive_float, default=0.1, help="chassis radius (m)")
-    fid.add_argument("--mass", type=_positive_float, default=1.0, help="robot mass (kg)")
-    fid.add_argument("--timestep", type=_positive_float, default=0.002, help="physics step (s)")
-    fid.add_argument("--integrator", default="implicitfast", choices=("euler", "implicitfast", "implicit", "rk4"))
+    mode.add_argument("--closed-loop", metavar="SCENE",
+                      help="run SCENE on MuJoCo and on ideal unicycles, compare")
+    from mjnav import fidelity
+
+    base = fidelity.Setup()
+    fid.add_argument("--wheel-radius", type=_positive_float, default=base.wheel_radius, help="R (m)")
+    fid.add_argument("--track-width", type=_positive_float, default=base.track_width, help="L (m)")
+    fid.add_argument("--body-radius", type=_positive_float, default=base.body_radius, help="chassis radius (m)")
+    fid.add_argument("--mass", type=_positive_float, default=base.mass, help="robot mass (kg)")
+    fid.add_argument("--timestep", type=_positive_float, default=base.timestep, help="physics step (s)")
+    fid.add_argument("--integrator", default=base.integrator, choices=fidelity.INTEGRATORS)
     fid.add_argument("--duration", type=_positive_float, help="closed loop: simulated seconds")
     fid.add_argument("--json", type=Path, help="write the figures as JSON")
     fid.add_argument("--plot", type=Path, help="write a PNG plot")
     fid.set_defaults(handler=_fidelity)
 
     export = sub.add_parser("export", help="write the composed MJCF (loads in plain MuJoCo)")
-    export.add_argument("scene", type=Path, help="scenario XML file")
+    export.add_argument("scene", help="scenario XML file or shipped scene name")
     export.add_argument("-o", "--output", type=Path, required=True, help="MJCF file to write")
     export.set_defaults(handler=_export)
+
+    listing = sub.add_parser("list", help="every controller, sensor and generator with its parameters")
+    listing.set_defaults(handler=_list)
+
+    scenes = sub.add_parser("scenes", help="the shipped scenes (usable by name)")
+    scenes.set_defaults(handler=_scenes)
     return parser
 
 
@@ -103,27 +135,31 @@ def _setting(text: str) -> tuple[str, str]:
 
 
 def _run(args: argparse.Namespace) -> int:
-    scn = scenario.load(args.scene, overrides=dict(args.set))
+    from mjnav.observers import ProgressBar
+    from mjnav.render import VideoOptions, VideoRecorder
+    from mjnav.simulation import Observer
+
+    scn = mjnav.load_scenario(args.scene, overrides=dict(args.set))
     options = VideoOptions(args.width, args.height, args.fps, not args.no_trails,
                            args.sensing_circles, args.follow, args.sensed_links)
-    scene = compose.compile_scene(scn, offscreen=(options.width, options.height))
-    progress = not args.quiet
-    if args.no_video:
-        recording = simulate(scene, duration=args.duration, progress=progress)
-        video_path = None
+    sim = mjnav.Simulation(scn, world=args.world, duration=args.duration)
+    observers: list[Observer] = [] if args.quiet else [ProgressBar()]
+    video_path = None
+    if args.no_video or args.world != "mujoco":
+        result = sim.run(seed=args.seed, observers=observers)
     else:
         video_path = args.video or Path("videos") / f"{scn.name}.mp4"
-        with VideoRecorder(scene, video_path, options) as video:
-            recording = simulate(scene, duration=args.duration, frames=video, progress=progress)
-    result = metrics.compute(recording)
-    print(metrics.table(result))
-    result["sensed_fraction"] = metrics.sensed_fraction(recording)
+        with VideoRecorder(sim.scene, video_path, options) as video:
+            result = sim.run(seed=args.seed, observers=[*observers, video])
+    report = result.metrics
+    print(metrics.table(report))
+    report["sensed_fraction"] = metrics.sensed_fraction(result.recording)
     if video_path is not None:
         print(f"video: {video_path}")
     if args.out is not None:
-        print(f"recording: {recording.save(args.out / f'{scn.name}.npz')}")
+        print(f"recording: {result.recording.save(args.out / f'{scn.name}.npz')}")
     if args.metrics is not None:
-        print(f"metrics: {metrics.write_json(result, args.metrics)}")
+        print(f"metrics: {metrics.write_json(report, args.metrics)}")
     return 0
 
 
@@ -131,9 +167,9 @@ def _validate(args: argparse.Namespace) -> int:
     failed = 0
     for path in args.scenes:
         try:
-            scn = scenario.load(path)
+            scn = mjnav.load_scenario(path)
             scene = compose.compile_scene(scn)
-        except scenario.ScenarioError as err:
+        except ScenarioError as err:
             print(f"mjnav: error: {err}", file=sys.stderr)
             failed += 1
             continue
@@ -151,7 +187,7 @@ def _fidelity(args: argparse.Namespace) -> int:
     from mjnav import fidelity, plots
 
     if args.closed_loop is not None:
-        result = fidelity.closed_loop(scenario.load(args.closed_loop), duration=args.duration)
+        result = fidelity.closed_loop(mjnav.load_scenario(args.closed_loop), duration=args.duration)
         print(fidelity.table(result["robots"], fidelity.CLOSED_LOOP_COLUMNS))
         summary = {k: v for k, v in result.items() if k not in ("robots", "_paths")}
         print(metrics.table(summary))
@@ -182,10 +218,24 @@ def _fidelity(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    scene = compose.compile_scene(scenario.load(args.scene))
+    scene = compose.compile_scene(mjnav.load_scenario(args.scene))
     args.output.parent.mkdir(parents=True, exist_ok=True)
     args.output.write_text(scene.to_xml())
     print(f"wrote {args.output}")
+    return 0
+
+
+def _list(args: argparse.Namespace) -> int:
+    from mjnav import catalog
+
+    print(catalog.table(), end="")
+    return 0
+
+
+def _scenes(args: argparse.Namespace) -> int:
+    for name in resources.scene_names():
+        print(name)
+    print(f"({resources.scenes_dir()})")
     return 0
 
 

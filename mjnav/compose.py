@@ -15,8 +15,7 @@ from lxml import etree
 
 from mjnav import constants as C
 from mjnav.robot_model import RobotModelError, build_robot
-from mjnav.movers import MoverSpec
-from mjnav.scenario import Scenario, ScenarioError
+from mjnav.spec import MoverSpec, Scenario, ScenarioError
 
 INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -66,9 +65,9 @@ class CompiledScene:
         return self.spec.to_xml()
 
 
-def compile_scene(scenario: Scenario, offscreen: tuple[int, int] = (640, 480)) -> CompiledScene:
+def compile_scene(scenario: Scenario) -> CompiledScene:
     spec = world_spec(scenario)
-    lookahead = [s.controller.get("lookahead") for s in scenario.robots]
+    lookahead = [s.controller.params.get("lookahead") for s in scenario.robots]
     for k, robot in enumerate(scenario.robots):
         rgba = C.ROBOT_COLORS[k % len(C.ROBOT_COLORS)]
         try:
@@ -80,9 +79,6 @@ def compile_scene(scenario: Scenario, offscreen: tuple[int, int] = (640, 480)) -
         spec.attach(child, frame=frame, prefix=f"{robot.name}/")
     for mover in scenario.movers:
         _add_mover(spec, mover)
-    width, height = offscreen
-    spec.visual.global_.offwidth = max(width, spec.visual.global_.offwidth)
-    spec.visual.global_.offheight = max(height, spec.visual.global_.offheight)
     try:
         model = spec.compile()
     except ValueError as err:

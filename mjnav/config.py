@@ -1,61 +1,65 @@
-"""Default settings as plain data, and the declarations the scenario parser validates against."""
+"""Declarations of every scenario-wide setting: the one source of their defaults and checks.
+
+Controller, sensor and generator types declare their own parameters next to their code; the
+settings every scenario has are declared here. `mjnav.catalog.default_config()` gathers all
+of them into plain data.
+"""
 
 from __future__ import annotations
 
-from typing import Any
-
 from mjnav import constants
-from mjnav.params import Param, at_least, defaults, non_negative, positive
+from mjnav.params import Param, at_least, non_negative, positive
 
 INTEGRATORS = ("euler", "implicitfast", "implicit", "rk4")
 
+SCENARIO_PARAMS: dict[str, Param] = {
+    "name": Param("str", None, "scenario name (defaults to the file name)"),
+    "duration": Param("float", 60.0, "simulated time limit", positive, unit="s"),
+    "seed": Param("int", 0, "seed for anything random in the scenario", at_least(0)),
+}
+
 PHYSICS_PARAMS: dict[str, Param] = {
-    "timestep": Param("float", 0.002, "physics time step (s)", positive),
+    "timestep": Param("float", 0.002, "physics time step", positive, unit="s"),
     "integrator": Param("str", "implicitfast", "MuJoCo integrator", choices=INTEGRATORS),
 }
 
 ROBOT_PARAMS: dict[str, Param] = {
     "model": Param("str", str(constants.DEFAULT_ROBOT_MODEL), "robot MJCF file"),
-    "wheel_radius": Param("float", 0.033, "wheel radius R (m)", positive),
-    "track_width": Param("float", 0.16, "distance between the wheels L (m)", positive),
-    "body_radius": Param("float", 0.1, "chassis radius (m)", positive),
-    "mass": Param("float", 1.0, "total robot mass (kg)", positive),
-    "max_wheel_speed": Param("float", 20.0, "wheel speed limit (rad/s)", positive),
-    "max_acceleration": Param(
-        "float", 3.0, "linear acceleration the wheel torque limit allows (m/s^2)", positive
-    ),
+    "wheel_radius": Param("float", 0.033, "wheel radius R", positive, unit="m"),
+    "track_width": Param("float", 0.16, "distance between the wheels L", positive, unit="m"),
+    "body_radius": Param("float", 0.1, "chassis radius", positive, unit="m"),
+    "mass": Param("float", 1.0, "total robot mass", positive, unit="kg"),
+    "max_wheel_speed": Param("float", 20.0, "wheel speed limit", positive, unit="rad/s"),
+    "max_acceleration": Param("float", 3.0, "linear acceleration the wheel torque limit allows", positive,
+                              unit="m/s^2"),
+}
+
+# The goal set of each robot: an ellipse around its goal point, judged on the robot centre.
+GOAL_PARAMS: dict[str, Param] = {
+    "goal_axes": Param("vec2", (0.15, 0.15), "semi-axes a b of the goal ellipse around the goal", positive,
+                       unit="m"),
 }
 
 # Settings every controller has; controller-specific ones are declared by the controller.
 CONTROLLER_PARAMS: dict[str, Param] = {
     "type": Param("str", "ma-clf-qp", "controller name in the registry"),
-    "rate": Param("float", 50.0, "control rate (Hz), shared by all robots", positive),
-    "sensing_radius": Param("float", 1.5, "range within which other robots are sensed (m)", positive),
-    "safety_radius": Param("float", 0.3, "minimum centre-to-centre distance r (m)", positive),
-    "sensing": Param("str", "range", "who is sensed: all within range, or only those in sight",
-                     choices=("range", "line_of_sight")),
-    "rays": Param("int", 36, "rays of the obstacle range scan (line_of_sight)", at_least(4)),
-    "obstacle_margin": Param("float", 0.05, "clearance kept from obstacles and movers beyond the body (m)",
-                             non_negative),
+    "rate": Param("float", 50.0, "control rate, shared by all robots", positive, unit="Hz"),
+    "safety_radius": Param("float", 0.3, "minimum centre-to-centre distance r to other robots", positive,
+                           unit="m"),
+    "obstacle_margin": Param("float", 0.05, "clearance kept from obstacles and movers beyond the body",
+                             non_negative, unit="m"),
 }
 
-SCENARIO_PARAMS: dict[str, Param] = {
-    "name": Param("str", None, "scenario name (defaults to the file name)"),
-    "duration": Param("float", 60.0, "simulated time limit (s)", positive),
-    "seed": Param("int", 0, "seed for anything random in the scenario", at_least(0)),
+# Settings every sensor has; sensor-specific ones are declared by the sensor.
+SENSOR_PARAMS: dict[str, Param] = {
+    "type": Param("str", "range", "sensor name in the registry"),
+    "radius": Param("float", 1.5, "range within which agents and obstacles are sensed", positive, unit="m"),
 }
 
-def default_config() -> dict[str, Any]:
-    """Every default in one plain dictionary (what a scenario gets when it says nothing)."""
-    from dataclasses import asdict
-
-    from mjnav.controllers import controller_params
-    from mjnav.render import VideoOptions
-
-    return {
-        "scenario": defaults(SCENARIO_PARAMS),
-        "physics": defaults(PHYSICS_PARAMS),
-        "robot": defaults(ROBOT_PARAMS),
-        "controller": {**defaults(CONTROLLER_PARAMS), **defaults(controller_params("ma-clf-qp"))},
-        "video": asdict(VideoOptions()),
-    }
+# Attributes that moved: old (element, attribute) -> new (element, attribute). Still read, with a warning.
+MOVED = {
+    ("controller", "sensing_radius"): ("sensor", "radius"),
+    ("controller", "sensing"): ("sensor", "type"),
+    ("controller", "rays"): ("sensor", "rays"),
+    ("controller", "goal_axes"): ("robot_defaults", "goal_axes"),
+}

@@ -1,12 +1,14 @@
 """Names and paths shared across mjnav: one place, so the model file and the code agree."""
 
-from pathlib import Path
+from mjnav import resources
 
-PACKAGE_DIR = Path(__file__).resolve().parent
-REPO_DIR = PACKAGE_DIR.parent
-MODELS_DIR = REPO_DIR / "models"
-SCENES_DIR = REPO_DIR / "scenes"
-DEFAULT_ROBOT_MODEL = MODELS_DIR / "diffdrive" / "diffdrive.xml"
+# Data paths, right for a checkout, an editable install and a wheel (see mjnav/resources.py).
+PACKAGE_DIR = resources.PACKAGE_DIR
+DATA_DIR = resources.data_dir()  # holds models/ and scenes/: the repository root in a checkout
+REPO_DIR = DATA_DIR  # old name; in a wheel there is no repository, only the package data
+MODELS_DIR = resources.models_dir()
+SCENES_DIR = resources.scenes_dir()
+DEFAULT_ROBOT_MODEL = resources.default_robot_model()
 
 # Element names inside models/diffdrive/diffdrive.xml (before the per-robot prefix).
 BASE_BODY = "base"

@@ -9,19 +9,21 @@ both the MuJoCo robots and ideal unicycles.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
-from typing import Any, Callable, Iterable
+from typing import Any
 
 import mujoco
 import numpy as np
 
-from mjnav import compose, kinematics, scenario
+from mjnav import compose, config, kinematics, scenario
 from mjnav import constants as C
-from mjnav.recorder import Recording
-from mjnav.scenario import RobotBody, Scenario
-from mjnav.simulation import simulate
-from mjnav.unicycle_world import UnicycleWorld
+from mjnav.recording import Recording
+from mjnav.simulation import Simulation
+from mjnav.spec import RobotBody, Scenario
+from mjnav.worlds import MujocoWorld
 
+INTEGRATORS = config.INTEGRATORS
 TILT_LIMIT_DEG = 5.0  # more roll or pitch than this counts as tipping
 RAMP_S = 0.5  # constant manoeuvres ramp up from rest over this long
 STEP_AT_S = 2.5  # the speed-step manoeuvre jumps here
@@ -92,8 +94,8 @@ def robot_scenario(setup: Setup, name: str = "fidelity") -> Scenario:
         f'<robot_defaults model="{b.model}" wheel_radius="{b.wheel_radius!r}" track_width="{b.track_width!r}" '
         f'body_radius="{b.body_radius!r}" mass="{b.mass!r}" max_wheel_speed="{b.max_wheel_speed!r}" '
         f'max_acceleration="{b.max_acceleration!r}"/>'
-        f'<controller safety_radius="{2 * b.body_radius + 0.01!r}" sensing_radius="{2 * b.body_radius + 1!r}" '
-        f'rate="{1 / (10 * setup.timestep)!r}"/>'
+        f'<controller safety_radius="{2 * b.body_radius + 0.01!r}" rate="{1 / (10 * setup.timestep)!r}"/>'
+        f'<sensor radius="{2 * b.body_radius + 1!r}"/>'
         f'<robots><robot name="r" pos="0 0" yaw="0" goal="1 0"/></robots></scenario>'
     )
     return scenario.loads(text, name=name)
@@ -147,30 +149,26 @@ class _Probe:
 def run_manoeuvre(setup: Setup, man: Manoeuvre) -> dict[str, Any]:
     """Drive one manoeuvre open loop on MuJoCo and on the exact unicycle; compare."""
     scene = compose.compile_scene(robot_scenario(setup))
-    m, d = scene.model, mujoco.MjData(scene.model)
+    world = MujocoWorld(scene)
+    m, d = world.model, world.data
     probe = _Probe(scene)
-    act = [int(scene.robots.actuator_right[0]), int(scene.robots.actuator_left[0])]
-    limit = setup.max_wheel_speed
     R, L, dt = setup.wheel_radius, setup.track_width, setup.timestep
-    mujoco.mj_forward(m, d)
     ideal = probe.pose(d)
     steps = round(man.duration / dt)
     log = np.zeros((steps, 12))  # t, sim x y yaw, ideal x y yaw, v, omega, v_cmd, omega_cmd, slip
     tilt, chassis = 0.0, False
     for k in range(steps):
         t = k * dt
-        w = np.clip(man.wheels(t), -limit, limit)
-        d.ctrl[act] = w
+        w = world.set_wheel_speeds(np.array([man.wheels(t)]))[0]  # clamped to the wheel limit
         v_cmd, omega_cmd = kinematics.wheels_to_unicycle(w[0], w[1], R, L)
-        mujoco.mj_step(m, d)
+        world.step()
         ideal = kinematics.integrate_arc(ideal, v_cmd, omega_cmd, dt)
         pose = probe.pose(d)
         v, omega = probe.rates(d, pose[2])
         log[k] = [d.time, *pose, *ideal, v, omega, v_cmd, omega_cmd, probe.slip(d)]
         tilt = max(tilt, probe.tilt_deg(d))
         chassis = chassis or probe.chassis_on_floor(d)
-    warnings = {mujoco.mjtWarning(i).name: int(x.number) for i, x in enumerate(d.warning) if x.number}
-    return _summarise(man, log, tilt, chassis, warnings)
+    return _summarise(man, log, tilt, chassis, world.warnings())
 
 
 def _relative_rms(measured: np.ndarray, commanded: np.ndarray) -> float | None:
@@ -297,8 +295,8 @@ SWEEP_COLUMNS = ("timestep", "integrator", "wheel_radius", "track_width", "v_err
 def closed_loop(scn: Scenario, duration: float | None = None) -> dict[str, Any]:
     """The same scenario and controller on MuJoCo robots and on ideal unicycles."""
     scene = compose.compile_scene(scn)
-    physics = simulate(scene, duration=duration)
-    ideal = simulate(scene, duration=duration, world=UnicycleWorld(scn))
+    physics = Simulation(scn, duration=duration, scene=scene).run().recording
+    ideal = Simulation(scn, world="unicycle", duration=duration, scene=scene).run().recording
     return compare(physics, ideal)
 
 

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from mjnav.controllers.base import SOLVED
-from mjnav.recorder import Recording
+from mjnav.recording import Recording
 
 VIOLATION_TOLERANCE = 0.01  # m: a pair violates safety when closer than r - 1 cm
 
@@ -24,7 +24,6 @@ def compute(rec: Recording) -> dict[str, Any]:
     # a pair's radius: the smaller of the two robots' own safety radii
     pair_radius = np.minimum(rec.safety_radius[:, None], rec.safety_radius[None, :])[upper]
     pair_gap = rec.pair_min_gap[upper]
-    sim_only_s = max(rec.wall_s - rec.render_s, 1e-9)
     return {
         "scenario": rec.scenario,
         "n_robots": n,
@@ -44,10 +43,12 @@ def compute(rec: Recording) -> dict[str, Any]:
         "min_obstacle_clearance": _float(rec.obstacle_clearance.min()) if np.isfinite(rec.obstacle_clearance).any() else None,
         "infeasible_steps": int(np.sum(rec.status != SOLVED)),
         "control_steps": int(rec.status.size),
-        "wall_s": round(rec.wall_s, 3),
+        "wall_s": round(rec.wall_s, 3) if rec.wall_s is not None else None,
         "render_s": round(rec.render_s, 3),
         "sim_s": round(rec.sim_s, 6),
-        "realtime_factor": round(rec.sim_s / sim_only_s, 3),
+        # simulated time over wall time without rendering
+        "realtime_factor": (round(rec.sim_s / max(rec.wall_s - rec.render_s, 1e-9), 3)
+                            if rec.wall_s is not None else None),
         "mujoco_warnings": dict(rec.warnings),
     }
 

@@ -2,19 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-
-@dataclass(frozen=True)
-class MoverSpec:
-    name: str
-    radius: float
-    speed: float
-    path: tuple[tuple[float, float], ...]  # waypoints; the mover starts at the first
-    loop: bool  # after the last waypoint: back to the first (true) or stop there (false)
-    line: int | None = None
+from mjnav.spec import MoverSpec
 
 
 class MoverTrack:

@@ -56,9 +56,52 @@ class Obstacles:
         distance = np.where(inside, -gap, gap - self.radius)
         return surface, distance
 
-    def distances(self, points: np.ndarray) -> np.ndarray:
-        """(n, k) signed distances from many points to every footprint."""
-        return np.array([self.closest(p)[1] for p in points]).reshape(len(points), len(self))
+    def ray_distances(self, origin: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """(r, k) distance along each unit ray from `origin` to each footprint; inf where it misses.
+
+        Footprints are convex: a box is a slab intersection in its own frame, a stadium the
+        nearest of its core rectangle and its two end circles.
+        """
+        hits = np.full((len(directions), len(self)), np.inf)
+        for kind, fn in ((CIRCLE, _ray_circles), (BOX, _ray_boxes), (STADIUM, _ray_stadiums)):
+            sel = np.flatnonzero(self.kind == kind)
+            if len(sel):
+                hits[:, sel] = fn(self.subset(sel), origin, directions)
+        return hits
+
+
+def ray_circles(origin: np.ndarray, directions: np.ndarray, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(r, k) distance along unit rays from `origin` to circles; inf where a ray misses (or starts inside)."""
+    offset = centers - origin  # (k, 2)
+    along = directions @ offset.T  # (r, k)
+    square = along**2 - (np.sum(offset**2, axis=1) - radii**2)[None, :]
+    t = along - np.sqrt(np.maximum(square, 0.0))
+    return np.where((square >= 0) & (t >= 0), t, np.inf)
+
+
+def _ray_circles(obs: Obstacles, origin: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    return ray_circles(origin, directions, obs.center, obs.radius)
+
+
+def _ray_boxes(obs: Obstacles, origin: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    local_origin = np.einsum("kji,kj->ki", obs.axes, origin - obs.center)  # (k, 2)
+    local_dir = np.einsum("kji,rj->rki", obs.axes, directions)  # (r, k, 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / local_dir
+        t1 = (-obs.half - local_origin) * inv
+        t2 = (obs.half - local_origin) * inv
+    near = np.nanmax(np.minimum(t1, t2), axis=2)
+    far = np.nanmin(np.maximum(t1, t2), axis=2)
+    return np.where((near <= far) & (near >= 0), near, np.inf)
+
+
+def _ray_stadiums(obs: Obstacles, origin: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    core = Obstacles(obs.geom_ids, np.full(len(obs), BOX), obs.center, obs.axes,
+                     np.column_stack([obs.half[:, 0], obs.radius]), np.zeros(len(obs)))
+    ends = obs.axes[:, :, 0] * obs.half[:, :1]
+    return np.minimum.reduce([_ray_boxes(core, origin, directions),
+                              ray_circles(origin, directions, obs.center + ends, obs.radius),
+                              ray_circles(origin, directions, obs.center - ends, obs.radius)])
 
 
 def empty() -> Obstacles:

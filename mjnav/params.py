@@ -8,7 +8,8 @@ this way, so the scenario parser validates every one of them with the same code.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 Check = Callable[[Any], str | None]  # returns an error message, or None when the value is fine
 
@@ -45,6 +46,7 @@ class Param:
     doc: str
     check: Check | None = None
     choices: Sequence[str] = field(default=())
+    unit: str = ""  # SI unit of the value, for listings ("" for plain numbers and words)
 
     def parse(self, text: str) -> Any:
         value = self._convert(text.strip())

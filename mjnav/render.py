@@ -6,9 +6,12 @@ follows one robot. Goal markers, trails and sensing circles are drawn as extra s
 
 from __future__ import annotations
 
+import copy
+import time as clock
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import imageio_ffmpeg
 import mediapy
@@ -17,7 +20,8 @@ import numpy as np
 
 from mjnav import constants as C
 from mjnav.compose import CompiledScene
-from mjnav.physics import World
+from mjnav.simulation import Observer, Simulation
+from mjnav.worlds import MujocoWorld
 
 TRAIL_SECONDS = 6.0
 RING_SEGMENTS = 32
@@ -40,28 +44,49 @@ class VideoOptions:
             raise ValueError(f"fps must be > 0, got {self.fps}")
 
 
-class VideoRecorder:
-    """A `FrameSink` for `simulation.simulate`: renders and encodes at its own frame rate."""
+class VideoRecorder(Observer):
+    """Renders and encodes a run at its own frame rate, as an observer of the simulation.
+
+    It draws from its own copy of the model (sized for the frame), never the one it is given.
+    """
 
     def __init__(self, scene: CompiledScene, path: str | Path, options: VideoOptions = VideoOptions()) -> None:
-        self.scene, self.path, self.options = scene, Path(path), options
-        self.next_time = 0.0
-        self.frames = 0
-        robots = scene.scenario.robots
-        self._colors = [C.ROBOT_COLORS[k % len(C.ROBOT_COLORS)] for k in range(len(robots))]
-        self._goals = np.array([r.goal for r in robots])
-        self._goal_axes = [r.controller.get("goal_axes", (0.05, 0.05)) for r in robots]
-        self._sensing = np.array([r.controller["sensing_radius"] for r in robots])
-        self._trails: list[deque] = [deque(maxlen=int(TRAIL_SECONDS * options.fps)) for _ in robots]
-        self.camera = self._camera(scene, options)
         if options.follow is not None and options.follow not in scene.robots.names:
             raise ValueError(f"--follow: no robot named {options.follow!r}")
+        self.scene, self.path, self.options = scene, Path(path), options
+        self.model = copy.deepcopy(scene.model)
+        self.model.vis.global_.offwidth = max(options.width, self.model.vis.global_.offwidth)
+        self.model.vis.global_.offheight = max(options.height, self.model.vis.global_.offheight)
+        self.next_time = 0.0
+        self.frames = 0
+        self.render_s = 0.0
+        robots = scene.scenario.robots
+        self._colors = [C.ROBOT_COLORS[k % len(C.ROBOT_COLORS)] for k in range(len(robots))]
+        self._goals = np.array([r.goal.center for r in robots])
+        self._goal_axes = [r.goal.axes for r in robots]
+        self._sensing = np.array([r.sensor.radius for r in robots])
+        self._trails: list[deque[np.ndarray]] = [deque(maxlen=int(TRAIL_SECONDS * options.fps)) for _ in robots]
+        self.camera = self._camera(scene, options)
+
+    def on_physics_step(self, sim: Simulation) -> None:
+        if sim.world.time + 1e-9 >= self.next_time:
+            self._timed_capture(sim)
+
+    def on_reset(self, sim: Simulation) -> None:
+        self._timed_capture(sim)
+
+    def _timed_capture(self, sim: Simulation) -> None:
+        if not isinstance(sim.world, MujocoWorld):
+            raise ValueError("video needs the mujoco world")
+        start = clock.perf_counter()
+        self.capture(sim.world, sim.last_state.sensed if sim.last_state is not None else None)
+        self.render_s += clock.perf_counter() - start
 
     def __enter__(self) -> VideoRecorder:
         mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
         self.path.parent.mkdir(parents=True, exist_ok=True)
         o = self.options
-        self._renderer = mujoco.Renderer(self.scene.model, o.height, o.width, max_geom=20000)
+        self._renderer = mujoco.Renderer(self.model, o.height, o.width, max_geom=20000)
         flags = self._renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
@@ -70,11 +95,11 @@ class VideoRecorder:
         self._writer.__enter__()
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: Any) -> None:
         self._writer.__exit__(*exc)
         self._renderer.close()
 
-    def capture(self, world: World, sensed: np.ndarray | None = None) -> None:
+    def capture(self, world: MujocoWorld, sensed: np.ndarray | None = None) -> None:
         positions = world.positions()
         for trail, p in zip(self._trails, positions):
             trail.append(p.copy())
@@ -106,7 +131,7 @@ class VideoRecorder:
         cam.lookat[:] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0]
         aspect = options.width / options.height
         half_h = max((hi[1] - lo[1]) / 2, (hi[0] - lo[0]) / 2 / aspect)
-        scene.model.vis.global_.fovy = 2 * half_h  # orthographic: the vertical extent in metres
+        self.model.vis.global_.fovy = 2 * half_h  # orthographic: the vertical extent in metres
         cam.distance = 2 * half_h + 5.0
         return cam
 
@@ -159,7 +184,7 @@ class VideoRecorder:
 def _scene_bounds(scene: CompiledScene) -> tuple[np.ndarray, np.ndarray]:
     """x-y box holding every start and goal (with a robot-size margin) and the world's objects."""
     robots = scene.scenario.robots
-    pts = np.array([p for r in robots for p in (r.start, r.goal)])
+    pts = np.array([p for r in robots for p in (r.start, r.goal.center)])
     margin = max(r.body.body_radius for r in robots) + 0.4
     lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
     m = scene.model

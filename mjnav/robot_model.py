@@ -12,7 +12,7 @@ from pathlib import Path
 import mujoco
 
 from mjnav import constants as C
-from mjnav.scenario import RobotBody
+from mjnav.spec import RobotBody
 
 
 class RobotModelError(Exception):

@@ -1,133 +1,262 @@
-"""The simulation loop: sense -> decide -> actuate -> step, recorded as it goes."""
+"""A steppable simulation: reset() then step() one control period at a time (sense -> decide -> actuate -> physics).
+
+    sim = Simulation(scenario)
+    sim.reset(seed=3)
+    while not sim.done:
+        state = sim.step()
+    result = sim.result()
+
+Recording is done by probes (`mjnav.probes`); anything else that wants to watch the loop (a
+progress bar, a stopwatch, a video) is an `Observer`, never part of the loop itself.
+"""
 
 from __future__ import annotations
 
-import math
 import time as clock
-from typing import Protocol
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
-from mjnav import kinematics, sensing
-from mjnav.compose import CompiledScene
-from mjnav.controllers import controller_class, make_controller
-from mjnav.physics import World
-from mjnav.recorder import Recorder, Recording
+from mjnav import kinematics, metrics
+from mjnav.compose import CompiledScene, compile_scene
+from mjnav.controllers import Controller, Decision, make_controller
+from mjnav.probes import Arrival, Probe, default_probes
+from mjnav.recording import Recording
+from mjnav.sensing import Sensing
+from mjnav.sensors import Snapshot
+from mjnav.spec import Scenario
+from mjnav.task import NavigationTask
+from mjnav.worlds import World, make_world
 
-
-class FrameSink(Protocol):
-    """Something that wants the simulation's state at its own times (e.g. a video)."""
-
-    next_time: float
-
-    def capture(self, world: World, sensed: np.ndarray | None = None) -> None: ...
+CONTROLLER_SEED_STRIDE = 100_003  # controller k of a run with seed s is seeded s * stride + k
 
 
-class SimWorld(Protocol):
-    """What the loop needs from a world: `physics.World` (MuJoCo) or `UnicycleWorld` (ideal)."""
+@dataclass(frozen=True)
+class StepState:
+    """One control step: the state the robots decided on, what they sensed and commanded."""
+
+    time: float
+    poses: np.ndarray  # (n, 3) x y yaw, before the decision
+    velocities: np.ndarray  # (n, 2)
+    sensed: np.ndarray  # (n, n + m) bool: robot i sensed agent j
+    commands: np.ndarray  # (n, 2) v omega
+    wheel_commands: np.ndarray  # (n, 2) right left, as applied after the actuator limits
+    decisions: tuple[Decision, ...]
+    decide_us: np.ndarray  # (n,) wall time of each decision
+    reached: np.ndarray  # (n,) bool: arrived by the end of this step
+
+
+class Observer:
+    """Watches a simulation: every hook is optional."""
+
+    def on_reset(self, sim: Simulation) -> None:
+        pass
+
+    def on_physics_step(self, sim: Simulation) -> None:
+        pass
+
+    def on_step(self, sim: Simulation, state: StepState) -> None:
+        pass
+
+    def on_close(self, sim: Simulation) -> None:
+        pass
+
+
+@dataclass
+class Result:
+    """A finished run: its metrics and its recording."""
+
+    metrics: dict[str, Any]
+    recording: Recording
+
+    def save(self, directory: str | Path) -> dict[str, Path]:
+        """Write `<scenario>.npz` (recording) and `<scenario>.json` (metrics) into `directory`."""
+        directory = Path(directory)
+        name = self.recording.scenario
+        return {"recording": self.recording.save(directory / f"{name}.npz"),
+                "metrics": metrics.write_json(self.metrics, directory / f"{name}.json")}
+
+
+class Simulation:
+    """A scenario running in a world ("mujoco" physics or "unicycle" ideal robots)."""
+
+    def __init__(self, scenario: Scenario, *, world: str = "mujoco", duration: float | None = None,
+                 observers: Sequence[Observer] = (), scene: CompiledScene | None = None) -> None:
+        self.scenario = scenario
+        self.scene = scene if scene is not None else compile_scene(scenario)
+        self.world_kind = world
+        self.duration = scenario.duration if duration is None else duration
+        self.observers = list(observers)
+        self.n_robots = len(scenario.robots)
+        self.n_agents = self.n_robots + len(scenario.movers)
+        self._started = False
+        self._closed = False
+
+    # -- the loop ----------------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None) -> None:
+        """Start afresh: a new world at the start poses, fresh controllers and probes.
+
+        `seed` (default: the scenario's) seeds the run's randomness (controllers, sensor noise);
+        the layout itself is fixed by the scenario file.
+        """
+        self.seed = self.scenario.seed if seed is None else seed
+        self.world: World = make_world(self.world_kind, self.scene)
+        self.sensing = Sensing(self.scenario, self.seed)
+        missing = [need for need in self.sensing.needs() if not hasattr(self.world, need)]
+        if missing:
+            raise ValueError(f"the {self.world_kind} world cannot serve the sensors: no {', '.join(missing)}")
+        period = self.scenario.control_period
+        self.controllers: list[Controller] = [
+            make_controller(r.body, r.controller.settings(), period,
+                            seed=self.seed * CONTROLLER_SEED_STRIDE + k)
+            for k, r in enumerate(self.scenario.robots)]
+        self.task = NavigationTask(self.scenario)
+        self.probes: list[Probe] = default_probes()
+        self.arrival = Arrival()
+        for probe in (*self.probes, self.arrival):
+            probe.prepare(self)
+        self.reached = self.task.reached(self.world.poses())
+        self.arrival.update(self.world.time, self.reached)
+        self.last_state: StepState | None = None
+        self._started, self._closed = True, False
+        for observer in self.observers:
+            observer.on_reset(self)
 
     @property
-    def time(self) -> float: ...
-    def poses(self) -> np.ndarray: ...
-    def positions(self) -> np.ndarray: ...
-    def velocities(self) -> np.ndarray: ...
-    def wheel_speeds(self) -> np.ndarray: ...
-    def set_wheel_speeds(self, wheels: np.ndarray) -> np.ndarray: ...
-    def step(self) -> None: ...
-    def mover_states(self) -> tuple[np.ndarray, np.ndarray]: ...
-    def contacts(self): ...
-    def warnings(self) -> dict[str, int]: ...
+    def time(self) -> float:
+        return self.world.time if self._started else 0.0
 
+    @property
+    def done(self) -> bool:
+        """Every robot has arrived, or the time is up."""
+        if not self._started:
+            return False
+        return bool(self.reached.all()) or self.world.time >= self.duration - 1e-9
 
-def simulate(
-    scene: CompiledScene,
-    *,
-    duration: float | None = None,
-    frames: FrameSink | None = None,
-    progress: bool = False,
-    world: SimWorld | None = None,
-) -> Recording:
-    """Run `scene` on MuJoCo (default) or on another `world` built from the same scenario."""
-    scenario = scene.scenario
-    robots = scenario.robots
-    duration = scenario.duration if duration is None else duration
-    period, substeps = scenario.control_period, scenario.substeps
-    world = World(scene) if world is None else world
-    controllers = [make_controller(r.body, r.controller, period, seed=scenario.seed * 100_003 + k)
-                   for k, r in enumerate(robots)]
-    goal_checks = [controller_class(r.controller["type"]).reached for r in robots]
-    goals = np.array([r.goal for r in robots], dtype=float)
-    setup = sensing.SensorSetup.of(scenario)
-    body_radius = np.array([r.body.body_radius for r in robots])
-    wheel_radius = np.array([r.body.wheel_radius for r in robots])
-    track_width = np.array([r.body.track_width for r in robots])
-    recorder = Recorder(
-        scene.robots.names, scene.movers.names, goals,
-        np.array([r.controller["safety_radius"] for r in robots]),
-        capacity=math.ceil(duration / period - 1e-9) + 1,
-    )
-
-    def at_goal(poses: np.ndarray) -> np.ndarray:
-        return np.array([check(p, g, r.controller) for check, p, g, r in zip(goal_checks, poses, goals, robots)])
-
-    render_s = 0.0
-
-    sensed_now = None
-
-    def capture() -> None:
-        nonlocal render_s
-        if frames is not None and world.time + 1e-9 >= frames.next_time:
-            start = clock.perf_counter()
-            frames.capture(world, sensed_now)
-            render_s += clock.perf_counter() - start
-
-    started = clock.perf_counter()
-    capture()
-    bar = tqdm(total=round(duration, 6), unit="sim s", disable=not progress, leave=False, mininterval=0.5,
-               bar_format="{desc} {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]",
-               desc=scenario.name)
-    n = len(robots)
-    decide_us = np.zeros(n)
-    while world.time < duration - 1e-9:
-        poses, velocities = world.poses(), world.velocities()
-        reached = at_goal(poses)
-        recorder.reached(world.time, reached)
-        if reached.all():
-            break
-        mover_pos, mover_vel = world.mover_states()
-        agents, agent_vel = np.vstack([poses[:, :2], mover_pos]), np.vstack([velocities, mover_vel])
-        reading = sensing.sense(world, poses, agents, setup)
-        sensed_now = reading.agents
-        observations = sensing.observations(world.time, poses, velocities, goals, agents, agent_vel,
-                                            reading, setup, world.obstacles)
-        decisions = []
-        for k, obs in enumerate(observations):
-            t0 = clock.perf_counter()
-            decisions.append(controllers[k].decide(obs))
-            decide_us[k] = (clock.perf_counter() - t0) * 1e6
-        command = np.array([(d.v, d.omega) for d in decisions])
-        wheels = np.column_stack(kinematics.unicycle_to_wheels(command[:, 0], command[:, 1], wheel_radius, track_width))
+    def step(self) -> StepState:
+        """One control period: sense, decide, actuate, then the physics steps of the period."""
+        if not self._started:
+            self.reset()
+        if self.done:
+            raise RuntimeError("the simulation is done: reset() to run it again")
+        world = self.world
+        snap = self._snapshot()
+        sensed = self.sensing.sense(world, snap)
+        observations = self.sensing.observations(world, snap, sensed)
+        decisions, decide_us = self._decide(observations)
+        commands = np.array([(d.v, d.omega) for d in decisions]).reshape(-1, 2)
+        wheels = np.column_stack(kinematics.unicycle_to_wheels(commands[:, 0], commands[:, 1],
+                                                               self._wheel_radius, self._track_width))
         applied = world.set_wheel_speeds(wheels)
-        recorder.record(
-            time=world.time, pose=poses, velocity=velocities, command=command,
-            wheel_command=applied, wheel_speed=world.wheel_speeds(),
-            status=[d.status for d in decisions], solve_us=[d.solve_us for d in decisions],
-            decide_us=decide_us, sensed=reading.agents,
-            clf_slack=[d.clf_slack for d in decisions],
-            obstacle_clearance=reading.obstacle_distance.min(axis=1, initial=np.inf) - body_radius,
-        )
-        for _ in range(substeps):
+        state = StepState(snap.time, snap.poses, snap.velocities, sensed.agents, commands, applied,
+                          tuple(decisions), decide_us, self.reached)
+        for probe in self.probes:
+            probe.control(self, state)
+        for _ in range(self.scenario.substeps):
             world.step()
             contacts = world.contacts()
-            recorder.physics_step(world.time, world.positions(), contacts.robots)
-            if len(contacts.movers) or len(contacts.obstacles):
-                recorder.world_contacts(world.time, contacts, world.velocities(), world.positions(),
-                                        world.mover_states()[0])
-            capture()
-        bar.update(period)
-    recorder.reached(world.time, at_goal(world.poses()))
-    bar.close()
-    wall_s = clock.perf_counter() - started
-    return recorder.finish(scenario.name, period, sim_s=world.time, wall_s=wall_s,
-                           render_s=render_s, warnings=world.warnings())
+            for probe in self.probes:
+                probe.physics(self, contacts)
+            for observer in self.observers:
+                observer.on_physics_step(self)
+        self.reached = self.task.reached(world.poses())
+        self.arrival.update(world.time, self.reached)
+        state = StepState(**{**state.__dict__, "reached": self.reached})
+        self.last_state = state
+        for observer in self.observers:
+            observer.on_step(self, state)
+        return state
+
+    def _snapshot(self) -> Snapshot:
+        world = self.world
+        poses, velocities = world.poses(), world.velocities()
+        mover_pos, mover_vel = world.mover_states()
+        return Snapshot(world.time, poses, velocities, np.vstack([poses[:, :2], mover_pos]),
+                        np.vstack([velocities, mover_vel]))
+
+    def _decide(self, observations: list[Any]) -> tuple[list[Decision], np.ndarray]:
+        decide_us = np.zeros(self.n_robots)
+        decisions = []
+        for k, (controller, obs) in enumerate(zip(self.controllers, observations)):
+            t0 = clock.perf_counter()
+            decisions.append(controller.decide(obs))
+            decide_us[k] = (clock.perf_counter() - t0) * 1e6
+        return decisions, decide_us
+
+    @property
+    def _wheel_radius(self) -> np.ndarray:
+        return np.array([r.body.wheel_radius for r in self.scenario.robots])
+
+    @property
+    def _track_width(self) -> np.ndarray:
+        return np.array([r.body.track_width for r in self.scenario.robots])
+
+    # -- results -----------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Tell the observers the run is over (idempotent)."""
+        if self._started and not self._closed:
+            self._closed = True
+            for observer in self.observers:
+                observer.on_close(self)
+
+    def recording(self) -> Recording:
+        arrays: dict[str, np.ndarray] = {}
+        for probe in (*self.probes, self.arrival):
+            arrays.update(probe.finalize(self))
+        robots = self.scenario.robots
+        timing = [o for o in self.observers if isinstance(o, Stopwatch)]
+        return Recording(
+            scenario=self.scenario.name,
+            names=self.scenario.names,
+            mover_names=tuple(m.name for m in self.scenario.movers),
+            control_period=self.scenario.control_period,
+            goals=np.array([r.goal.center for r in robots], dtype=float),
+            safety_radius=np.array([r.controller.safety_radius for r in robots]),
+            arrays=arrays,
+            sim_s=self.world.time,
+            wall_s=timing[0].wall_s if timing else None,
+            render_s=sum(getattr(o, "render_s", 0.0) for o in self.observers),
+            warnings=self.world.warnings(),
+        )
+
+    def result(self) -> Result:
+        """Metrics and recording of the run so far (the run need not be done)."""
+        self.close()
+        recording = self.recording()
+        return Result(metrics.compute(recording), recording)
+
+    def run(self, *, seed: int | None = None, observers: Iterable[Observer] = ()) -> Result:
+        """Reset, step until done, and return the result. A stopwatch times the run."""
+        added = [Stopwatch(), *observers]
+        self.observers.extend(added)
+        try:
+            self.reset(seed)
+            while not self.done:
+                self.step()
+            return self.result()
+        finally:
+            self.close()
+            for observer in added:
+                self.observers.remove(observer)
+
+
+class Stopwatch(Observer):
+    """Wall time of a run from reset to close."""
+
+    def __init__(self) -> None:
+        self.started = clock.perf_counter()
+        self.wall_s = 0.0
+
+    def on_reset(self, sim: Simulation) -> None:
+        self.started = clock.perf_counter()
+
+    def on_step(self, sim: Simulation, state: StepState) -> None:
+        self.wall_s = clock.perf_counter() - self.started
+
+    def on_close(self, sim: Simulation) -> None:
+        self.wall_s = clock.perf_counter() - self.started

@@ -12,19 +12,27 @@ MODEL = constants.DEFAULT_ROBOT_MODEL
 
 
 def scenario_xml(robots: str, controller: str = "", world: str = "", head: str = 'duration="10"',
-                 defaults: str = "", physics: str = "") -> str:
+                 defaults: str = "", physics: str = "", sensor: str = "") -> str:
     """A small scenario document around the given <robots> content."""
     return textwrap.dedent(f"""\
         <scenario {head}>
           <physics {physics}/>
           <robot_defaults model="{MODEL}" {defaults}/>
           <controller type="ma-clf-qp" {controller}/>
+          <sensor {sensor}/>
           <world>{world}</world>
           <robots>
             {robots}
           </robots>
         </scenario>
         """)
+
+
+def run(scn, duration=None, world="mujoco", observers=()):
+    """Run a scenario to the end with the public API; returns the `Result`."""
+    from mjnav.simulation import Simulation
+
+    return Simulation(scn, world=world, duration=duration).run(observers=observers)
 
 
 @pytest.fixture

@@ -5,9 +5,8 @@ import numpy as np
 import pytest
 
 from mjnav import compose, constants, fidelity, kinematics, metrics, scenario
-from mjnav.simulation import simulate
-from mjnav.unicycle_world import UnicycleWorld
-from tests.conftest import scenario_xml
+from mjnav.worlds import UnicycleWorld
+from tests.conftest import run, scenario_xml
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +52,7 @@ def test_wheels_commanded_beyond_the_limit_are_held_at_the_limit():
 
 
 def test_controller_never_commands_beyond_the_wheel_limit():
-    rec = simulate(compose.compile_scene(scenario.load(constants.SCENES_DIR / "circle_15.xml")), duration=6)
+    rec = run(scenario.load(constants.SCENES_DIR / "circle_15.xml"), duration=6).recording
     assert np.abs(rec.wheel_command).max() <= 20.0 + 1e-9
     R, L = 0.033, 0.16
     w_r, w_l = kinematics.unicycle_to_wheels(rec.command[..., 0], rec.command[..., 1], R, L)
@@ -65,18 +64,18 @@ def test_heterogeneous_robots_both_reach_their_goals():
         '<robot name="small" pos="-1.5 0.6" goal="1.5 0.6"/>'
         '<robot name="big" pos="1.5 -0.6" goal="-1.5 -0.6" wheel_radius="0.05" track_width="0.3" '
         'body_radius="0.2" mass="3"/>',
-        controller='safety_radius="0.45" sensing_radius="2" horizon="0.5"',
+        controller='safety_radius="0.45" horizon="0.5"', sensor='radius="2"',
     ))
     scene = compose.compile_scene(scn)
     assert scene.model.geom("big/wheel_left").size[0] == pytest.approx(0.05)
     assert scene.model.geom("small/wheel_left").size[0] == pytest.approx(0.033)
-    result = metrics.compute(simulate(scene))
+    result = run(scn).metrics
     assert result["n_reached"] == 2 and result["collisions"] == 0 and result["mujoco_warnings"] == {}
 
 
 def test_ideal_world_drives_exact_arcs():
     scn = scenario.loads(scenario_xml('<robot name="a" pos="0 0" yaw="0" goal="3 0"/>'))
-    world = UnicycleWorld(scn)
+    world = UnicycleWorld(compose.compile_scene(scn))
     w = kinematics.unicycle_to_wheels(0.4, 0.8, 0.033, 0.16)
     world.set_wheel_speeds(np.array([w]))
     for _ in range(500):

@@ -7,6 +7,7 @@ from mjnav import kinematics, scenario
 from mjnav.controllers import make_controller
 from mjnav.controllers.base import RELAXED, SOLVED, Observation
 from mjnav.controllers import ma_clf_qp as M
+from mjnav.task import NavigationTask
 from tests.conftest import scenario_xml
 
 PERIOD = 0.02
@@ -19,7 +20,7 @@ def robot_spec(controller: str = ""):
 
 def controller(extra: str = ""):
     spec = robot_spec(extra)
-    ctrl = make_controller(spec.body, spec.controller, PERIOD)
+    ctrl = make_controller(spec.body, spec.controller.settings(), PERIOD)
     ctrl.first_step = False  # tests look at steps with the avoidance rows in place
     return ctrl
 
@@ -57,16 +58,17 @@ def test_clf_is_the_ellipse():
 def test_lie_derivative_matches_motion_of_the_lookahead_point():
     """L_g h . u is dh/dt when the robot moves with input u (the lookahead point rotates too)."""
     spec = robot_spec()
-    ctrl = make_controller(spec.body, spec.controller, PERIOD)
-    cfg, geo = spec.controller, ctrl.geo
+    ctrl = make_controller(spec.body, spec.controller.settings(), PERIOD)
+    cfg, geo = ctrl.config, ctrl.geo
+    axes = M.clf_axes(spec.goal.axes, cfg["lookahead"])
     rng = np.random.default_rng(1)
     for _ in range(20):
         pose, goal, u = np.array([*rng.uniform(-1, 1, 2), rng.uniform(-3, 3)]), rng.uniform(-1, 1, 2), rng.uniform(-20, 20, 2)
-        lg_h, _, h0 = M.clf_row(pose, goal, cfg, geo)
+        lg_h, _, h0 = M.clf_row(pose, goal, axes, cfg, geo)
         v, omega = kinematics.paper_inputs_to_unicycle(u[0], u[1], geo.wheel_radius, geo.track_width)
         dt = 1e-6
         moved = kinematics.integrate_arc(pose, v, omega, dt)
-        h1 = M.clf(kinematics.lookahead_point(moved, cfg["lookahead"]), goal, cfg["goal_axes"])[0]
+        h1 = M.clf(kinematics.lookahead_point(moved, cfg["lookahead"]), goal, axes)[0]
         assert (h1 - h0) / dt == pytest.approx(lg_h @ u, rel=1e-4, abs=1e-3)
 
 
@@ -114,7 +116,8 @@ def brute_force(ctrl, obs, u_lin, n=601):
     w_r, w_l = np.meshgrid(np.linspace(-w, w, n), np.linspace(-w, w, n))
     u = np.stack([w_r + w_l, w_r - w_l], axis=-1).reshape(-1, 2)
     p0, jac, r_eff = M.propagation(obs, cfg, geo, ctrl.period)
-    lg_h, clf_rhs, _ = M.clf_row(obs.pose, M.detour_goal(obs, cfg, r_eff), cfg, geo)
+    axes = M.clf_axes(obs.goal_axes, cfg["lookahead"])
+    lg_h, clf_rhs, _ = M.clf_row(obs.pose, M.detour_goal(obs, cfg, r_eff), axes, cfg, geo)
     scale = np.linalg.norm(lg_h)
     slack = np.maximum(0.0, (u @ lg_h - clf_rhs) / scale)
     cost = np.sum(u**2, axis=1) + cfg["slack_weight"] * slack
@@ -130,7 +133,8 @@ def brute_force(ctrl, obs, u_lin, n=601):
 def objective(ctrl, obs, u):
     cfg, geo = ctrl.config, ctrl.geo
     _, _, r_eff = M.propagation(obs, cfg, geo, ctrl.period)
-    lg_h, clf_rhs, _ = M.clf_row(obs.pose, M.detour_goal(obs, cfg, r_eff), cfg, geo)
+    axes = M.clf_axes(obs.goal_axes, cfg["lookahead"])
+    lg_h, clf_rhs, _ = M.clf_row(obs.pose, M.detour_goal(obs, cfg, r_eff), axes, cfg, geo)
     slack = max(0.0, (u @ lg_h - clf_rhs) / np.linalg.norm(lg_h))
     return float(u @ u + cfg["slack_weight"] * slack)
 
@@ -173,12 +177,15 @@ def test_inside_goal_set_the_robot_stays_put():
     goal = kinematics.lookahead_point(np.array([1.0, 1.0, 0.3]), ctrl.config["lookahead"])
     decision = ctrl.decide(observation([1.0, 1.0, 0.3], goal))
     assert abs(decision.v) < 1e-6 and abs(decision.omega) < 1e-6
-    assert ctrl.reached(np.array([1.0, 1.0, 0.3]), goal, ctrl.config)
+    obs = observation([1.0, 1.0, 0.3], goal)
+    assert ctrl.at_goal(obs)
+    assert NavigationTask(scenario.loads(scenario_xml('<robot name="a" pos="1 1" goal="1.05 1.03"/>'))).reached(
+        np.array([[1.0, 1.0, 0.3]]))[0]  # the task agrees: the centre is inside the goal set
 
 
 def test_first_step_solves_without_avoidance_rows():
     spec = robot_spec('tie_break="none"')
-    ctrl = make_controller(spec.body, spec.controller, PERIOD)
+    ctrl = make_controller(spec.body, spec.controller.settings(), PERIOD)
     # a robot right ahead: its centre 0.505 m from ours, 0.405 m from the look-ahead point
     obs = observation([0, 0, 0], [5, 0], [[0.505, 0.0]])
     first, second = ctrl.decide(obs), ctrl.decide(obs)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mjnav import compose, metrics, obstacles, scenario
-from mjnav.simulation import simulate
+from tests.conftest import run
 from tests.conftest import scenario_xml
 
 WALL = '<geom name="wall" type="box" size="0.1 1 0.3" pos="0 0 0.3"/>'
@@ -86,8 +86,8 @@ def test_static_obstacles_exclude_floor_robots_and_movers():
 @pytest.mark.parametrize("mode,expected", [("line_of_sight", False), ("range", True)])
 def test_a_wall_hides_robots_only_in_line_of_sight_mode(mode, expected):
     scn = scenario.loads(scenario_xml('<robot name="a" pos="-0.6 0" goal="-0.6 1"/><robot name="b" pos="0.6 0" goal="0.6 1"/>',
-                                      world=WALL, controller=f'sensing="{mode}"'))
-    rec = simulate(compose.compile_scene(scn), duration=0.1)
+                                      world=WALL, sensor=f'type="{mode}"'))
+    rec = run(scn, duration=0.1).recording
     assert rec.sensed[0, 0, 1] == expected and rec.sensed[0, 1, 0] == expected
 
 
@@ -95,8 +95,8 @@ def test_a_robot_coming_round_the_corner_is_sensed_from_then_on():
     # b drives north past the wall's end; a waits still behind the wall
     scn = scenario.loads(scenario_xml(
         '<robot name="a" pos="-0.6 0" yaw="1.5708" goal="-0.6 0.1"/><robot name="b" pos="0.7 -0.2" yaw="1.5708" goal="0.7 3.2"/>',
-        world=WALL, controller='sensing="line_of_sight" sensing_radius="3" horizon="0.5"', head='duration="12"'))
-    rec = simulate(compose.compile_scene(scn), duration=8)
+        world=WALL, sensor='type="line_of_sight" radius="3"', controller='horizon="0.5"', head='duration="12"'))
+    rec = run(scn, duration=8).recording
     seen = rec.sensed[:, 0, 1]
     assert not seen[0]
     first = int(np.argmax(seen))
@@ -108,17 +108,17 @@ def test_a_robot_coming_round_the_corner_is_sensed_from_then_on():
 def test_a_robot_driving_at_a_wall_never_touches_it():
     scn = scenario.loads(scenario_xml('<robot name="a" pos="-2 0" goal="2 0.3"/>', world=WALL,
                                       controller='horizon="0.5"', head='duration="25"'))
-    result = metrics.compute(simulate(compose.compile_scene(scn)))
+    result = run(scn).metrics
     assert result["obstacle_collisions"] == 0
     assert result["min_obstacle_clearance"] >= 0.05 - 0.01  # obstacle_margin, 1 cm tolerance
 
 
 def test_a_crossing_mover_is_avoided():
     # the mover walks south across the robot's straight path and would hit it at t ~ 3 s
-    text = scenario_xml('<robot name="a" pos="-2 0" goal="3 0"/>', controller='horizon="0.5" sensing_radius="2"',
+    text = scenario_xml('<robot name="a" pos="-2 0" goal="3 0"/>', controller='horizon="0.5"', sensor='radius="2"',
                         head='duration="20"').replace(
         "</robots>", '</robots><movers><mover name="m" radius="0.2" speed="0.5" path="0 1.5; 0 -4" loop="false"/></movers>')
-    result = metrics.compute(simulate(compose.compile_scene(scenario.loads(text))))
+    result = run(scenario.loads(text)).metrics
     assert result["mover_collisions"] == 0
     assert result["n_reached"] == 1
 

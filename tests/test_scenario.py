@@ -19,8 +19,8 @@ def test_defaults_and_overrides():
     ))
     a, b = scn.robots
     assert a.body.wheel_radius == 0.033 and b.body.wheel_radius == 0.05
-    assert a.controller["alpha"] == 1.0 and b.controller["alpha"] == 2.0
-    assert b.controller["safety_radius"] == 0.4 and a.controller["safety_radius"] == 0.3
+    assert a.controller.params["alpha"] == 1.0 and b.controller.params["alpha"] == 2.0
+    assert b.controller.safety_radius == 0.4 and a.controller.safety_radius == 0.3
     assert a.yaw == pytest.approx(0.0) and b.yaw == 0.5  # default yaw faces the goal
     assert scn.control_rate == 50 and scn.substeps == 10
 
@@ -30,7 +30,7 @@ def test_circle_generator_sends_each_robot_to_its_antipode():
     assert len(scn.robots) == 6
     for r in scn.robots:
         assert math.dist(r.start, (1, 1)) == pytest.approx(2)
-        assert r.goal == pytest.approx((2 - r.start[0], 2 - r.start[1]))
+        assert r.goal.center == pytest.approx((2 - r.start[0], 2 - r.start[1]))
         assert math.cos(r.yaw) * (1 - r.start[0]) + math.sin(r.yaw) * (1 - r.start[1]) == pytest.approx(2)
 
 
@@ -38,7 +38,7 @@ def test_line_generator():
     scn = scenario.loads(scenario_xml('<line count="3" from="0 0" to="0 2" shift="5 0" prefix="g"/>'))
     assert [r.name for r in scn.robots] == ["g0", "g1", "g2"]
     assert [r.start for r in scn.robots] == [(0, 0), (0, 1), (0, 2)]
-    assert all(r.goal[0] == 5 for r in scn.robots)
+    assert all(r.goal.center[0] == 5 for r in scn.robots)
 
 
 def error_of(text: str) -> scenario.ScenarioError:
@@ -63,7 +63,7 @@ def error_of(text: str) -> scenario.ScenarioError:
         (scenario_xml(ROBOT, defaults='wheel_radius="0"'), "robot_defaults", "wheel_radius", "> 0"),
         (scenario_xml(ROBOT, defaults='wheel_radius="-0.03"'), "robot_defaults", "wheel_radius", "> 0"),
         (scenario_xml(ROBOT, controller='safety_radius="0.15"'), "robot", "safety_radius", "two body radii"),
-        (scenario_xml(ROBOT, controller='sensing_radius="0.2"'), "controller", "sensing_radius", "exceed"),
+        (scenario_xml(ROBOT, sensor='radius="0.2"'), "robot name='a'", "radius", "exceed"),
         (scenario_xml(ROBOT + '<robot name="b" pos="0.1 0.05" goal="2 2"/>'), "robot", "pos", "overlapping"),
         (scenario_xml(ROBOT + '<robot name="b" pos="0 2" goal="2.1 0"/>'), "robot", "goal", "cannot be reached"),
         (scenario_xml(ROBOT + '<robot name="a" pos="0 2" goal="2 2"/>'), "robot", "name", "duplicate"),
@@ -122,12 +122,15 @@ def test_cli_missing_scene_file(tmp_path, capsys):
 
 
 def test_default_config_is_plain_data_matching_what_an_empty_scenario_gets():
-    from mjnav.config import default_config
+    from mjnav.catalog import default_config
 
     cfg = default_config()
-    assert set(cfg) == {"scenario", "physics", "robot", "controller", "video"}
+    assert set(cfg) == {"scenario", "physics", "robot", "controller", "sensor", "video"}
     spec = scenario.loads(scenario_xml(ROBOT)).robots[0]
     for key, value in cfg["controller"].items():
-        assert spec.controller[key] == value, key
+        if key != "rate":  # the clock is the scenario's
+            assert spec.controller.settings()[key] == value, key
+    assert cfg["sensor"]["radius"] == spec.sensor.radius and cfg["sensor"]["type"] == spec.sensor.type
+    assert cfg["robot"]["goal_axes"] == spec.goal.axes
     assert cfg["robot"]["wheel_radius"] == spec.body.wheel_radius
     assert all(isinstance(v, (int, float, str, bool, tuple, type(None))) for v in cfg["controller"].values())

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from mjnav import compose, constants, metrics, scenario
-from mjnav.physics import World
-from mjnav.simulation import simulate
+from mjnav.worlds import MujocoWorld
+from tests.conftest import run as run_scenario
 
 SCENES = sorted(constants.SCENES_DIR.glob("*.xml"))
 
@@ -20,7 +20,7 @@ def test_the_required_scenes_ship():
 @pytest.mark.parametrize("path", SCENES, ids=lambda p: p.stem)
 def test_scene_compiles_and_steps_one_second_without_warnings(path: Path):
     scene = compose.compile_scene(scenario.load(path))
-    world = World(scene)
+    world = MujocoWorld(scene)
     world.set_wheel_speeds(np.full((len(scene.robots), 2), 5.0))
     steps = round(1.0 / scene.model.opt.timestep)
     mujoco.mj_step(world.model, world.data, nstep=steps)
@@ -38,8 +38,7 @@ def test_exported_mjcf_loads_in_plain_mujoco(path: Path, tmp_path: Path):
 
 
 def run(name: str) -> dict:
-    scene = compose.compile_scene(scenario.load(constants.SCENES_DIR / f"{name}.xml"))
-    return metrics.compute(simulate(scene))
+    return run_scenario(scenario.load(constants.SCENES_DIR / f"{name}.xml")).metrics
 
 
 def assert_success_and_safety(result: dict, safety_radius: float) -> None:

@@ -5,7 +5,8 @@ import numpy as np
 
 from mjnav import compose, constants, scenario
 from mjnav.render import VideoOptions, VideoRecorder
-from mjnav.simulation import simulate
+from mjnav.simulation import Simulation
+from tests.conftest import run
 
 
 def decode(path):
@@ -18,11 +19,14 @@ def decode(path):
 
 def test_video_decodes_with_expected_size_and_frames(tmp_path):
     options = VideoOptions(width=320, height=240, fps=20, sensing_circles=True)
-    scene = compose.compile_scene(scenario.load(constants.SCENES_DIR / "swap_2.xml"),
-                                  offscreen=(options.width, options.height))
+    scn = scenario.load(constants.SCENES_DIR / "swap_2.xml")
+    scene = compose.compile_scene(scn)
+    fovy, offwidth = scene.model.vis.global_.fovy, scene.model.vis.global_.offwidth
     path = tmp_path / "swap.mp4"
     with VideoRecorder(scene, path, options) as video:
-        simulate(scene, duration=1.5, frames=video)
+        Simulation(scn, duration=1.5, scene=scene).run(observers=[video])
+    # the renderer works on its own copy of the model
+    assert (scene.model.vis.global_.fovy, scene.model.vis.global_.offwidth) == (fovy, offwidth)
     size, frames = decode(path)
     assert size == (320, 240)
     assert len(frames) == video.frames == 31  # t = 0, 0.05, ..., 1.5
@@ -33,9 +37,9 @@ def test_video_decodes_with_expected_size_and_frames(tmp_path):
 
 def test_follow_camera_renders(tmp_path):
     options = VideoOptions(width=160, height=120, fps=10, follow="a")
-    scene = compose.compile_scene(scenario.load(constants.SCENES_DIR / "swap_2.xml"),
-                                  offscreen=(options.width, options.height))
+    scn = scenario.load(constants.SCENES_DIR / "swap_2.xml")
+    scene = compose.compile_scene(scn)
     with VideoRecorder(scene, tmp_path / "follow.mp4", options) as video:
-        simulate(scene, duration=0.5, frames=video)
+        run(scn, duration=0.5, observers=[video])
     size, frames = decode(tmp_path / "follow.mp4")
     assert size == (160, 120) and len(frames) == 6

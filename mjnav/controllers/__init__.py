@@ -2,47 +2,35 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from mjnav.controllers.base import Controller, Decision, Observation
+from mjnav.controllers.base import Controller, Decision, Observation, Status
 from mjnav.params import Param
+from mjnav.registry import Registry
+from mjnav.spec import RobotBody
 
-if TYPE_CHECKING:
-    from mjnav.scenario import RobotBody
-
-_REGISTRY: dict[str, type[Controller]] = {}
-
-
-def register(name: str):
-    def add(cls: type[Controller]) -> type[Controller]:
-        if name in _REGISTRY:
-            raise ValueError(f"controller {name!r} registered twice")
-        _REGISTRY[name] = cls
-        return cls
-
-    return add
+CONTROLLERS: Registry[Controller] = Registry("controller", "mjnav.controllers")
+register = CONTROLLERS.register
 
 
 def controller_names() -> tuple[str, ...]:
-    return tuple(sorted(_REGISTRY))
+    return CONTROLLERS.names()
 
 
 def controller_class(name: str) -> type[Controller]:
-    try:
-        return _REGISTRY[name]
-    except KeyError:
-        raise KeyError(f"unknown controller {name!r}; known: {', '.join(controller_names())}") from None
+    return CONTROLLERS.get(name)
 
 
 def controller_params(name: str) -> dict[str, Param]:
-    return controller_class(name).PARAMS
+    return CONTROLLERS.params(name)
 
 
 def make_controller(body: RobotBody, config: dict[str, Any], period: float, seed: int = 0) -> Controller:
+    """A controller of type config['type'] for one robot, configured with `config`."""
     return controller_class(config["type"])(body, config, period, seed)
 
 
 # Register the built-in controllers.
 from mjnav.controllers import ma_clf_qp  # noqa: E402,F401
 
-__all__ = ["Controller", "Decision", "Observation", "make_controller", "register"]
+__all__ = ["CONTROLLERS", "Controller", "Decision", "Observation", "Status", "make_controller", "register"]

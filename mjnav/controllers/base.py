@@ -1,28 +1,31 @@
 """The controller interface: one robot's own observation in, a unicycle command out.
 
 A controller never sees the simulation: everything it knows arrives in its `Observation`
-(own pose and velocity, own goal, the neighbours its sensor reported this step).
+(own pose and velocity, own goal, the neighbours its sensor reported this step). Whether a
+robot has arrived is the task's judgement (`mjnav.task`), not the controller's.
 """
 
 from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from enum import IntEnum
+from typing import Any
 
 import numpy as np
 
 from mjnav.obstacles import Obstacles
 from mjnav.params import Param
+from mjnav.spec import RobotBody, RobotSpec
 
-if TYPE_CHECKING:
-    from mjnav.scenario import RobotBody
 
-# Decision.status values
-SOLVED = 0  # the controller's problem was solved as posed
-RELAXED = 1  # infeasible as posed: the controller's documented safe fallback was used
-FAILED = 2  # no solution at all: the robot was commanded to stop
-STATUS_NAMES = {SOLVED: "solved", RELAXED: "relaxed", FAILED: "failed"}
+class Status(IntEnum):
+    SOLVED = 0  # the controller's problem was solved as posed
+    RELAXED = 1  # infeasible as posed: the controller's documented safe fallback was used
+    FAILED = 2  # no solution at all: the robot was commanded to stop
+
+
+SOLVED, RELAXED, FAILED = Status.SOLVED, Status.RELAXED, Status.FAILED
 
 
 @dataclass(frozen=True)
@@ -30,19 +33,20 @@ class Observation:
     time: float
     pose: np.ndarray  # (3,) x, y, yaw of the robot centre
     velocity: np.ndarray  # (2,) own linear velocity in the world frame
-    goal: np.ndarray  # (2,)
-    neighbor_ids: np.ndarray  # (k,) indices of the sensed robots
+    goal: np.ndarray  # (2,) centre of the goal set
+    neighbor_ids: np.ndarray  # (k,) indices of the sensed agents (robots 0..n-1, then movers)
     neighbor_positions: np.ndarray  # (k, 2)
     neighbor_velocities: np.ndarray  # (k, 2)
     neighbor_clearance: np.ndarray | None = None  # (k,) centre distance to keep; None: safety_radius
     obstacles: Obstacles | None = None  # footprints of the sensed static obstacles
+    goal_axes: tuple[float, float] = (0.15, 0.15)  # semi-axes of the goal ellipse (robot centre)
 
 
 @dataclass(frozen=True)
 class Decision:
     v: float
     omega: float
-    status: int = SOLVED
+    status: Status = Status.SOLVED
     solve_us: float = 0.0  # solver time (excluding Python), summed over iterations
     iterations: int = 1
     clf_slack: float = 0.0
@@ -59,13 +63,13 @@ class Controller(abc.ABC):
         self.period = period
         self.seed = seed  # for any randomness, so runs repeat exactly
 
-    def reset(self) -> None:
+    @classmethod
+    def check_robot(cls, robot: RobotSpec) -> tuple[str, str] | None:
+        """A problem with a robot this controller would drive, as (attribute, message); None if fine."""
+        return None
+
+    def reset(self) -> None:  # noqa: B027 - optional hook, empty by default
         """Forget any memory of earlier steps."""
 
     @abc.abstractmethod
     def decide(self, obs: Observation) -> Decision: ...
-
-    @classmethod
-    def reached(cls, obs_pose: np.ndarray, goal: np.ndarray, config: dict[str, Any]) -> bool:
-        """Whether this controller considers the goal reached (default: within 5 cm)."""
-        return bool(np.linalg.norm(obs_pose[:2] - goal) <= 0.05)

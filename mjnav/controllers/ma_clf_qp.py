@@ -19,7 +19,10 @@ paper's linear alpha h alone, h decays exponentially and the look-ahead point on
 the goal ellipse without ever entering it (h <= 0 is the arrival test); the square-root term
 (`finite_time_gain` kappa, 0 disables it) makes arrival happen in finite time.
 
-h is the ellipse CLF of the look-ahead point X_p = X_r + l (cos phi, sin phi). The avoidance
+h is the ellipse CLF of the look-ahead point X_p = X_r + l (cos phi, sin phi). The goal set is
+judged on the robot centre (`Goal.axes`), so the CLF's ellipse is the goal ellipse scaled by
+1 - l / min(a, b): whenever X_p is inside it, the centre (l behind X_p) is inside the goal set,
+and the task's arrival test agrees with the controller. The avoidance
 rows compare positions propagated one control period dt, x~ = x + g(x) u dt (own) and
 p_j + v_j dt (neighbour, from its sensed position and velocity), linearised as in (4) around
 the previous solution. Because ||x~_i(u) - x~_j|| is convex in u, the linearisation never
@@ -62,7 +65,7 @@ u = 0 satisfies that, so the fallback always has a solution; the step is reporte
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -71,15 +74,12 @@ from mjnav.controllers import register
 from mjnav.controllers.base import FAILED, RELAXED, SOLVED, Controller, Decision, Observation
 from mjnav.controllers.qp import QPWorkspace
 from mjnav.params import Param, at_least, non_negative, positive
-
-if TYPE_CHECKING:
-    from mjnav.scenario import RobotBody
+from mjnav.spec import RobotBody, RobotSpec
 
 PARAMS: dict[str, Param] = {
     "lookahead": Param("float", 0.1, "look-ahead distance l of the CLF point (m)", positive),
     "alpha": Param("float", 1.0, "CLF decay rate alpha (1/s)", positive),
     "finite_time_gain": Param("float", 4.0, "kappa of alpha(h) = alpha h + kappa sqrt(h)", non_negative),
-    "goal_axes": Param("vec2", (0.05, 0.05), "goal ellipse semi-axes a b (m)", positive),
     "scp_iterations": Param("int", 1, "SCP re-linearisations per step", at_least(1)),
     "scp_tolerance": Param("float", 1e-3, "SCP stops when the input moves less (rad/s)", positive),
     "horizon": Param(
@@ -125,11 +125,18 @@ def class_k(h: float, alpha: float, kappa: float) -> float:
     return alpha * h + kappa * np.copysign(np.sqrt(abs(h)), h)
 
 
-def clf_row(pose: np.ndarray, goal: np.ndarray, cfg: dict[str, Any], geo: Geometry):
+def clf_axes(goal_axes: tuple[float, float], lookahead: float) -> tuple[float, float]:
+    """The look-ahead point's ellipse: inside it, the centre is inside the goal ellipse."""
+    scale = 1.0 - lookahead / min(goal_axes)
+    return goal_axes[0] * scale, goal_axes[1] * scale
+
+
+def clf_row(pose: np.ndarray, goal: np.ndarray, axes: tuple[float, float], cfg: dict[str, Any],
+            geo: Geometry) -> tuple[np.ndarray, float, float]:
     """(L_g h, -alpha(h), h): the CLF condition reads L_g h . u <= -alpha(h) (L_f h = 0 here)."""
     yaw = pose[2]
     point = kinematics.lookahead_point(pose, cfg["lookahead"])
-    h, grad = clf(point, goal, cfg["goal_axes"])
+    h, grad = clf(point, goal, axes)
     g = kinematics.input_matrix(yaw, geo.wheel_radius, geo.track_width)
     lg_h = grad @ kinematics.point_jacobian(yaw, cfg["lookahead"]) @ g
     return lg_h, -class_k(h, cfg["alpha"], cfg["finite_time_gain"]), h
@@ -246,14 +253,24 @@ class MaClfQp(Controller):
         self.best_distance = np.inf
 
     @classmethod
-    def reached(cls, pose: np.ndarray, goal: np.ndarray, config: dict[str, Any]) -> bool:
-        point = kinematics.lookahead_point(pose, config["lookahead"])
-        return clf(point, goal, config["goal_axes"])[0] <= 0.0
+    def check_robot(cls, robot: RobotSpec) -> tuple[str, str] | None:
+        lookahead = robot.controller.params["lookahead"]
+        if min(robot.goal.axes) <= lookahead:
+            return "goal_axes", (f"the goal ellipse ({robot.goal.axes[0]:g} x {robot.goal.axes[1]:g} m) must be "
+                                 f"wider than the look-ahead distance {lookahead:g} m: the CLF steers the "
+                                 "look-ahead point, and the centre must be inside the goal when it is")
+        return None
+
+    def at_goal(self, obs: Observation) -> bool:
+        """Whether the CLF is satisfied (the look-ahead point inside its ellipse)."""
+        point = kinematics.lookahead_point(obs.pose, self.config["lookahead"])
+        return clf(point, obs.goal, clf_axes(obs.goal_axes, self.config["lookahead"]))[0] <= 0.0
 
     def decide(self, obs: Observation) -> Decision:
         cfg, geo = self.config, self.geo
         p0, jac, r_eff = propagation(obs, cfg, geo, self.period)
-        lg_h, clf_rhs, _ = clf_row(obs.pose, self.aim(obs, r_eff), cfg, geo)
+        axes = clf_axes(obs.goal_axes, cfg["lookahead"])
+        lg_h, clf_rhs, _ = clf_row(obs.pose, self.aim(obs, r_eff), axes, cfg, geo)
         now, others, clearance = self.nearest(obs, p0)
         reach = clearance + (r_eff - cfg["safety_radius"])  # + l for the look-ahead point
         q = np.array([0.0, 0.0, self.slack_cost])
@@ -301,7 +318,7 @@ class MaClfQp(Controller):
             return self.retreat_point(obs)
         distance = float(np.linalg.norm(obs.goal - obs.pose[:2]))
         alone = len(obs.neighbor_ids) == 0 and (obs.obstacles is None or len(obs.obstacles) == 0)
-        if distance < self.best_distance - PROGRESS_STEP or alone or self.reached(obs.pose, obs.goal, cfg):
+        if distance < self.best_distance - PROGRESS_STEP or alone or self.at_goal(obs):
             self.best_distance, self.stuck_s = min(distance, self.best_distance), 0.0
         elif cfg["deadlock_patience"] > 0:
             self.stuck_s += self.period

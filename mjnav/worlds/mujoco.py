@@ -5,27 +5,19 @@ This is the only module that touches `mjData` during a run.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import mujoco
 import numpy as np
 
 from mjnav import movers, obstacles
 from mjnav.compose import CompiledScene
+from mjnav.worlds.base import Contacts, RayHits
 
 RAY_GROUPS = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)  # rays see geom group 0 only
 
 
-@dataclass(frozen=True)
-class Contacts:
-    """Pairs touching now (rows may repeat): robot-robot (i < j), robot-mover, robot-obstacle geom."""
+class MujocoWorld:
+    """The `World` of MuJoCo robots: torque-limited velocity actuators on the wheels, real contacts."""
 
-    robots: np.ndarray
-    movers: np.ndarray
-    obstacles: np.ndarray
-
-
-class World:
     def __init__(self, scene: CompiledScene) -> None:
         self.scene = scene
         self.model = scene.model
@@ -46,6 +38,8 @@ class World:
         self.obstacles = obstacles.from_model(self.model, self.data)
         self._static = np.zeros(self.model.ngeom, dtype=bool)
         self._static[self.obstacles.geom_ids] = True
+        self._obstacle_of_geom = np.full(self.model.ngeom, -1)
+        self._obstacle_of_geom[self.obstacles.geom_ids] = np.arange(len(self.obstacles))
         chassis = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, f"{name}/chassis")
                    for name in self.index.names]
         self._sensor_height = np.array([self.data.geom_xpos[g][2] if g >= 0 else 0.05 for g in chassis])
@@ -91,9 +85,8 @@ class World:
 
     def contacts(self) -> Contacts:
         ncon = self.data.ncon
-        empty = np.empty((0, 2), dtype=int)
         if ncon == 0:
-            return Contacts(empty, empty, empty)
+            return Contacts.none()
         geoms = self.data.contact.geom[:ncon]
         robot = self.index.geom_robot[geoms]
         mover = self.mover_index.geom_mover[geoms]
@@ -101,7 +94,11 @@ class World:
         pairs = robot[(robot[:, 0] >= 0) & (robot[:, 1] >= 0) & (robot[:, 0] != robot[:, 1])]
         return Contacts(np.sort(pairs, axis=1), _mixed(robot, mover), _mixed(robot, np.where(static, geoms, -1)))
 
-    def first_hits(self, robot: int, targets: np.ndarray, cutoff: float) -> np.ndarray:
+    def cast_rays(self, robot: int, targets: np.ndarray, cutoff: float) -> RayHits:
+        geoms = self._first_hits(robot, targets, cutoff)
+        return RayHits(self._geom_owner(geoms), np.where(geoms >= 0, self._obstacle_of_geom[geoms], -1))
+
+    def _first_hits(self, robot: int, targets: np.ndarray, cutoff: float) -> np.ndarray:
         """Geom first hit by a ray from `robot`'s chassis centre through each target (x, y); -1 none."""
         origin = np.array([*self.data.qpos[self._pos_cols[robot]], self._sensor_height[robot]])
         offsets = np.column_stack([targets - origin[:2], np.zeros(len(targets))])
@@ -113,15 +110,12 @@ class World:
                            int(self.index.base_body[robot]), geomid, dist, None, len(targets), cutoff)
         return geomid
 
-    def geom_owner(self, geoms: np.ndarray) -> np.ndarray:
+    def _geom_owner(self, geoms: np.ndarray) -> np.ndarray:
         """Agent index of each geom: robots 0..n-1, movers n..n+m-1, -1 for anything else."""
         robot = self.index.geom_robot[geoms]
         mover = self.mover_index.geom_mover[geoms]
         owner = np.where(robot >= 0, robot, np.where(mover >= 0, len(self.index) + mover, -1))
         return np.where(geoms >= 0, owner, -1)
-
-    def static_geom(self, geoms: np.ndarray) -> np.ndarray:
-        return (geoms >= 0) & self._static[np.maximum(geoms, 0)]
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised so far, by name."""

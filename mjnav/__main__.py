@@ -1,0 +1,5 @@
+"""``python -m mjnav``: the same as the ``mjnav`` command."""
+
+from mjnav.cli import main
+
+raise SystemExit(main())

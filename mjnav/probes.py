@@ -1,0 +1,192 @@
+"""Probes: each recorded quantity owns its arrays; the recording is the union of their outputs.
+
+A probe is told when the run starts (`prepare`), after every control decision (`control`),
+after every physics step (`physics`) and when the robots' arrival changes (`arrival`), and
+hands over its arrays at the end (`finalize`). Adding a per-step quantity is one probe.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mjnav.worlds.base import Contacts
+
+if TYPE_CHECKING:
+    from mjnav.simulation import Simulation, StepState
+
+BLAME_SPEED = 0.05  # m/s towards a mover at first contact: the robot could have avoided it
+
+
+class Probe:
+    """Base probe: every hook does nothing; `finalize` returns the probe's arrays by name."""
+
+    def prepare(self, sim: Simulation) -> None:
+        pass
+
+    def control(self, sim: Simulation, state: StepState) -> None:
+        pass
+
+    def physics(self, sim: Simulation, contacts: Contacts) -> None:
+        pass
+
+    def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
+        return {}
+
+
+class PerStep(Probe):
+    """Arrays indexed [control step, robot, ...], preallocated for the whole run."""
+
+    def prepare(self, sim: Simulation) -> None:
+        self.count = 0
+        self.capacity = math.ceil(sim.duration / sim.scenario.control_period - 1e-9) + 1
+        self.arrays = {key: np.zeros((self.capacity, *shape), dtype=dtype)
+                       for key, (shape, dtype) in self.layout(sim).items()}
+
+    def layout(self, sim: Simulation) -> dict[str, tuple[tuple[int, ...], Any]]:
+        raise NotImplementedError
+
+    def values(self, sim: Simulation, state: StepState) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def control(self, sim: Simulation, state: StepState) -> None:
+        for key, value in self.values(sim, state).items():
+            self.arrays[key][self.count] = value
+        self.count += 1
+
+    def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
+        return {key: value[: self.count] for key, value in self.arrays.items()}
+
+
+class Trajectory(PerStep):
+    """time (T,), pose (T, n, 3) x y yaw, velocity (T, n, 2), wheel_speed (T, n, 2) right left measured."""
+
+    def layout(self, sim: Simulation) -> dict[str, tuple[tuple[int, ...], Any]]:
+        n = sim.n_robots
+        return {"time": ((), float), "pose": ((n, 3), float), "velocity": ((n, 2), float),
+                "wheel_speed": ((n, 2), float)}
+
+    def values(self, sim: Simulation, state: StepState) -> dict[str, Any]:
+        return {"time": state.time, "pose": state.poses, "velocity": state.velocities,
+                "wheel_speed": sim.world.wheel_speeds()}
+
+
+class Decisions(PerStep):
+    """command (T, n, 2) v omega, wheel_command (T, n, 2) as applied, status, solve_us, decide_us, clf_slack."""
+
+    def layout(self, sim: Simulation) -> dict[str, tuple[tuple[int, ...], Any]]:
+        n = sim.n_robots
+        return {"command": ((n, 2), float), "wheel_command": ((n, 2), float), "status": ((n,), np.int8),
+                "solve_us": ((n,), float), "decide_us": ((n,), float), "clf_slack": ((n,), float)}
+
+    def values(self, sim: Simulation, state: StepState) -> dict[str, Any]:
+        d = state.decisions
+        return {"command": state.commands, "wheel_command": state.wheel_commands,
+                "status": [x.status for x in d], "solve_us": [x.solve_us for x in d],
+                "decide_us": state.decide_us, "clf_slack": [x.clf_slack for x in d]}
+
+
+class SensedAgents(PerStep):
+    """sensed (T, n, n + m): robot i sensed agent j (robots, then movers) at that step."""
+
+    def layout(self, sim: Simulation) -> dict[str, tuple[tuple[int, ...], Any]]:
+        return {"sensed": ((sim.n_robots, sim.n_agents), bool)}
+
+    def values(self, sim: Simulation, state: StepState) -> dict[str, Any]:
+        return {"sensed": state.sensed}
+
+
+class ObstacleClearance(PerStep):
+    """obstacle_clearance (T, n): body surface to the nearest obstacle footprint (inf without obstacles)."""
+
+    def prepare(self, sim: Simulation) -> None:
+        super().prepare(sim)
+        self.body = np.array([r.body.body_radius for r in sim.scenario.robots])
+
+    def layout(self, sim: Simulation) -> dict[str, tuple[tuple[int, ...], Any]]:
+        return {"obstacle_clearance": ((sim.n_robots,), float)}
+
+    def values(self, sim: Simulation, state: StepState) -> dict[str, Any]:
+        obstacles = sim.world.obstacles
+        if len(obstacles) == 0:
+            return {"obstacle_clearance": np.inf}
+        nearest = np.array([obstacles.closest(p)[1].min() for p in state.poses[:, :2]])
+        return {"obstacle_clearance": nearest - self.body}
+
+
+class Separation(Probe):
+    """min_gap (T,) per control step, pair_min_gap (n, n) ever, contact_pairs (k, 2) / contact_time (k,).
+
+    Distances are checked after every physics step, not only at decisions.
+    """
+
+    def prepare(self, sim: Simulation) -> None:
+        n = sim.n_robots
+        self.pair_min = np.full((n, n), np.inf)
+        self.min_gap: list[float] = []
+        self.contacts: dict[tuple[int, int], float] = {}
+        self.upper = np.triu_indices(n, 1)
+
+    def control(self, sim: Simulation, state: StepState) -> None:
+        self.min_gap.append(np.inf)
+
+    def physics(self, sim: Simulation, contacts: Contacts) -> None:
+        positions = sim.world.positions()
+        if len(positions) > 1:
+            gaps = np.linalg.norm(positions[:, None] - positions[None], axis=-1)
+            np.minimum(self.pair_min, gaps, out=self.pair_min)
+            self.min_gap[-1] = min(self.min_gap[-1], float(gaps[self.upper].min()))
+        for i, j in contacts.robots:
+            self.contacts.setdefault((int(i), int(j)), sim.world.time)
+
+    def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
+        pairs = sorted(self.contacts)
+        return {"min_gap": np.array(self.min_gap), "pair_min_gap": self.pair_min,
+                "contact_pairs": np.array(pairs, dtype=int).reshape(-1, 2),
+                "contact_time": np.array([self.contacts[p] for p in pairs])}
+
+
+class WorldContacts(Probe):
+    """mover_contact_pairs (k, 2) with mover_contact_blamed (k,); obstacle_contact_pairs (k, 2) (robot, geom)."""
+
+    def prepare(self, sim: Simulation) -> None:
+        self.movers: dict[tuple[int, int], bool] = {}
+        self.obstacles: set[tuple[int, int]] = set()
+
+    def physics(self, sim: Simulation, contacts: Contacts) -> None:
+        if len(contacts.movers) == 0 and len(contacts.obstacles) == 0:
+            return
+        world = sim.world
+        positions, velocities, mover_positions = world.positions(), world.velocities(), world.mover_states()[0]
+        for i, k in contacts.movers:
+            if (int(i), int(k)) not in self.movers:
+                towards = mover_positions[k] - positions[i]
+                speed = velocities[i] @ towards / max(np.linalg.norm(towards), 1e-9)
+                self.movers[(int(i), int(k))] = bool(speed > BLAME_SPEED)
+        self.obstacles.update((int(i), int(g)) for i, g in contacts.obstacles)
+
+    def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
+        pairs = sorted(self.movers)
+        return {"mover_contact_pairs": np.array(pairs, dtype=int).reshape(-1, 2),
+                "mover_contact_blamed": np.array([self.movers[p] for p in pairs], dtype=bool),
+                "obstacle_contact_pairs": np.array(sorted(self.obstacles), dtype=int).reshape(-1, 2)}
+
+
+class Arrival(Probe):
+    """reach_time (n,): first time the task judged each robot inside its goal set, NaN if never."""
+
+    def prepare(self, sim: Simulation) -> None:
+        self.reach_time = np.full(sim.n_robots, np.nan)
+
+    def update(self, time: float, reached: np.ndarray) -> None:
+        first = reached & np.isnan(self.reach_time)
+        self.reach_time[first] = time
+
+    def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
+        return {"reach_time": self.reach_time}
+
+
+def default_probes() -> list[Probe]:
+    return [Trajectory(), Decisions(), SensedAgents(), ObstacleClearance(), Separation(), WorldContacts()]

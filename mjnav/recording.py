@@ -1,0 +1,51 @@
+"""What a run leaves behind: the union of its probes' arrays, plus what the run was."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class Recording:
+    """Per-step arrays are indexed [control step, robot, ...]; state is sampled before each decision.
+
+    `arrays` holds every probe's output by name (see `mjnav.probes`); they read as attributes too
+    (`recording.pose`).
+    """
+
+    scenario: str
+    names: tuple[str, ...]
+    mover_names: tuple[str, ...]
+    control_period: float
+    goals: np.ndarray  # (n, 2)
+    safety_radius: np.ndarray  # (n,)
+    arrays: dict[str, np.ndarray]
+    sim_s: float
+    wall_s: float | None = None  # None when no stopwatch observed the run
+    render_s: float = 0.0
+    warnings: dict[str, int] = field(default_factory=dict)
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        arrays = self.__dict__.get("arrays", {})
+        if name in arrays:
+            return arrays[name]
+        raise AttributeError(f"{type(self).__name__} has no {name!r}")
+
+    @property
+    def n_robots(self) -> int:
+        return len(self.names)
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        meta = {"scenario": self.scenario, "names": list(self.names), "mover_names": list(self.mover_names),
+                "control_period": self.control_period, "sim_s": self.sim_s, "wall_s": self.wall_s,
+                "render_s": self.render_s, "warnings": self.warnings}
+        np.savez_compressed(path, meta=json.dumps(meta), goals=self.goals, safety_radius=self.safety_radius,
+                            **self.arrays)
+        return path

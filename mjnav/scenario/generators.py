@@ -1,0 +1,212 @@
+"""Robot generators: elements of <robots> that place many robots (and, for layouts, obstacles).
+
+Each generator is a registered type with declared PARAMS. It is seeded: `seed` on the element,
+else derived from the scenario's seed and the element's position, so a file always yields the
+same layout. Besides these attributes, a generator element takes the same per-robot overrides
+as <robot> (body, goal, controller settings, a <sensor> child).
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mjnav.params import Param, at_least, non_negative, positive
+from mjnav.registry import Registry
+from mjnav.spec import Point, heading
+
+
+@dataclass(frozen=True)
+class Placement:
+    name: str
+    start: Point
+    goal: Point
+    yaw: float
+
+
+@dataclass(frozen=True)
+class Keepout:
+    """A disc the later generators keep starts and goals out of (e.g. a generated pillar)."""
+
+    center: Point
+    radius: float
+
+
+@dataclass
+class Layout:
+    """What a generator adds: robots, and MJCF geoms for <world> with their keep-out discs."""
+
+    robots: list[Placement] = field(default_factory=list)
+    geoms: list[str] = field(default_factory=list)
+    keepouts: list[Keepout] = field(default_factory=list)
+
+
+class Generator(abc.ABC):
+    """A registered robot generator. `generate` gets its parsed attributes and a seeded rng."""
+
+    PARAMS: dict[str, Param] = {}
+    REQUIRED: tuple[str, ...] = ()
+
+    @abc.abstractmethod
+    def generate(self, values: dict[str, Any], rng: np.random.Generator, keepouts: list[Keepout]) -> Layout:
+        """Raise ValueError('attribute: message') for impossible requests."""
+
+
+GENERATORS: Registry[Generator] = Registry("generator", "mjnav.generators")
+register = GENERATORS.register
+
+PREFIX = Param("str", None, "robot names are prefix + index (default: element letter + position + _)")
+SEED = Param("int", None, "seed of this layout (default: from the scenario seed)", at_least(0))
+
+
+@register("circle")
+class Circle(Generator):
+    """Robots evenly spaced on a circle, each going to its antipode."""
+
+    PARAMS = {
+        "count": Param("int", None, "number of robots", at_least(1)),
+        "radius": Param("float", None, "circle radius", positive, unit="m"),
+        "center": Param("vec2", (0.0, 0.0), "circle centre x y", unit="m"),
+        "phase": Param("float", 0.0, "angle of the first robot", unit="rad"),
+        "prefix": PREFIX,
+    }
+    REQUIRED = ("count", "radius")
+
+    def generate(self, values: dict[str, Any], rng: np.random.Generator, keepouts: list[Keepout]) -> Layout:
+        cx, cy = values["center"]
+        count, radius = values["count"], values["radius"]
+        robots = []
+        for k in range(count):
+            angle = values["phase"] + 2 * math.pi * k / count
+            start = (cx + radius * math.cos(angle), cy + radius * math.sin(angle))
+            goal = (2 * cx - start[0], 2 * cy - start[1])
+            robots.append(Placement(f"{values['prefix']}{k}", start, goal, heading(start, goal)))
+        return Layout(robots)
+
+
+@register("line")
+class Line(Generator):
+    """A column of robots from `from` to `to`; each goal is its start plus `shift`."""
+
+    PARAMS = {
+        "count": Param("int", None, "number of robots", at_least(1)),
+        "from": Param("vec2", None, "first start x y", unit="m"),
+        "to": Param("vec2", None, "last start x y", unit="m"),
+        "shift": Param("vec2", None, "goal = start + shift", unit="m"),
+        "prefix": PREFIX,
+    }
+    REQUIRED = ("count", "from", "to", "shift")
+
+    def generate(self, values: dict[str, Any], rng: np.random.Generator, keepouts: list[Keepout]) -> Layout:
+        (x0, y0), (x1, y1), (dx, dy) = values["from"], values["to"], values["shift"]
+        n = values["count"]
+        robots = []
+        for k in range(n):
+            t = k / (n - 1) if n > 1 else 0.0
+            start = (x0 + t * (x1 - x0), y0 + t * (y1 - y0))
+            robots.append(Placement(f"{values['prefix']}{k}", start, (start[0] + dx, start[1] + dy),
+                                    math.atan2(dy, dx)))
+        return Layout(robots)
+
+
+MAX_DRAWS = 200  # tries per point before a field is declared too crowded
+
+
+def scatter(rng: np.random.Generator, count: int, spacing: float, low: np.ndarray, high: np.ndarray,
+            keepouts: list[Keepout], clearance: float) -> np.ndarray:
+    """`count` uniform points in the box, `spacing` apart and `clearance` clear of the keep-outs."""
+    points: list[np.ndarray] = []
+    centres = np.array([k.center for k in keepouts]).reshape(-1, 2)
+    reach = np.array([k.radius + clearance for k in keepouts])
+    for _ in range(count):
+        for _draw in range(MAX_DRAWS * max(count, 1)):
+            p = rng.uniform(low, high)
+            if all(np.linalg.norm(p - q) >= spacing for q in points) and \
+                    np.all(np.linalg.norm(centres - p, axis=1) >= reach):
+                points.append(p)
+                break
+        else:
+            raise ValueError(f"count: cannot place {count} points {spacing:g} m apart in the area; "
+                             "make the area larger or the count or min_spacing smaller")
+    return np.round(np.array(points).reshape(-1, 2), 3)  # millimetre grid, as a file would hold
+
+
+@register("random")
+class RandomField(Generator):
+    """Random starts and goals in a rectangle, `min_spacing` apart, clear of generated pillars."""
+
+    PARAMS = {
+        "count": Param("int", None, "number of robots", at_least(1)),
+        "area": Param("vec4", None, "rectangle x_min y_min x_max y_max", unit="m"),
+        "min_spacing": Param("float", 0.8, "least distance between two starts and between two goals",
+                             positive, unit="m"),
+        "clearance": Param("float", 0.55, "least distance from a start or goal to a generated pillar's centre "
+                           "beyond its radius", non_negative, unit="m"),
+        "seed": SEED,
+        "prefix": PREFIX,
+    }
+    REQUIRED = ("count", "area")
+
+    def generate(self, values: dict[str, Any], rng: np.random.Generator, keepouts: list[Keepout]) -> Layout:
+        x0, y0, x1, y1 = values["area"]
+        if not (x1 > x0 and y1 > y0):
+            raise ValueError("area: must be x_min y_min x_max y_max with x_max > x_min and y_max > y_min")
+        low, high = np.array([x0, y0]), np.array([x1, y1])
+        args = (values["count"], values["min_spacing"], low, high, keepouts, values["clearance"])
+        starts, goals = scatter(rng, *args), scatter(rng, *args)
+        return Layout(_placements(values["prefix"], starts, goals))
+
+
+@register("pillars")
+class Pillars(Generator):
+    """A seeded field of cylindrical pillars in a square, with robots going between random points."""
+
+    PARAMS = {
+        "count": Param("int", None, "number of robots", at_least(0)),
+        "pillars": Param("int", None, "number of pillars", at_least(0)),
+        "half_size": Param("float", 5.0, "the field is the square [-s, s]^2 around the centre", positive,
+                           unit="m"),
+        "center": Param("vec2", (0.0, 0.0), "field centre x y", unit="m"),
+        "pillar_radius": Param("float", 0.15, "pillar radius", positive, unit="m"),
+        "pillar_height": Param("float", 0.8, "pillar height", positive, unit="m"),
+        "pillar_spacing": Param("float", 1.3, "least distance between pillar centres", positive, unit="m"),
+        "min_spacing": Param("float", 0.8, "least distance between starts and between goals", positive,
+                             unit="m"),
+        "clearance": Param("float", 0.55, "least distance from a start or goal to a pillar's centre",
+                           non_negative, unit="m"),
+        "seed": SEED,
+        "prefix": PREFIX,
+    }
+    REQUIRED = ("count", "pillars")
+
+    def generate(self, values: dict[str, Any], rng: np.random.Generator, keepouts: list[Keepout]) -> Layout:
+        centre, half = np.array(values["center"]), values["half_size"]
+        edge = half - 1.0  # pillars keep a metre from the border, robots 0.4 m
+        if edge <= 0 or half <= 0.4:
+            raise ValueError("half_size: must exceed 1 m (pillars keep 1 m from the border)")
+        pillars = scatter(rng, values["pillars"], values["pillar_spacing"], centre - edge, centre + edge, [], 0.0)
+        # pillars are keep-outs of radius 0: `clearance` is measured from their centres
+        keep = keepouts + [Keepout((float(x), float(y)), 0.0) for x, y in pillars]
+        low, high = centre - (half - 0.4), centre + (half - 0.4)
+        args = (values["count"], values["min_spacing"], low, high, keep, values["clearance"])
+        starts, goals = scatter(rng, *args), scatter(rng, *args)
+        r, hz = values["pillar_radius"], values["pillar_height"] / 2
+        geoms = [f'<geom name="{values["prefix"]}pillar_{k}" type="cylinder" size="{r!r} {hz!r}" '
+                 f'pos="{float(x)!r} {float(y)!r} {hz!r}" rgba="0.5 0.5 0.55 1"/>' for k, (x, y) in enumerate(pillars)]
+        return Layout(_placements(values["prefix"], starts, goals), geoms,
+                      [Keepout((float(x), float(y)), r) for x, y in pillars])
+
+
+def _placements(prefix: str, starts: np.ndarray, goals: np.ndarray) -> list[Placement]:
+    return [Placement(f"{prefix}{k}", (float(s[0]), float(s[1])), (float(g[0]), float(g[1])),
+                      heading((float(s[0]), float(s[1])), (float(g[0]), float(g[1]))))
+            for k, (s, g) in enumerate(zip(starts, goals))]
+
+
+def seeded_rng(own_seed: int | None, scenario_seed: int, position: int) -> np.random.Generator:
+    """The element's own seed, else one derived from the scenario's seed and the element's place."""
+    return np.random.default_rng(own_seed if own_seed is not None else [scenario_seed, position])

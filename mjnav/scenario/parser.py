@@ -1,0 +1,580 @@
+"""Scenario XML -> validated `spec.Scenario`.
+
+Everything a scenario file can say is checked here, before any MuJoCo model exists: unknown
+elements and attributes, value types and counts, and physically impossible set-ups. Errors are
+`ScenarioError`s naming the file, line, element and attribute. Attributes that moved to a new
+place (`config.MOVED`) are still read, with a one-line `ScenarioWarning` naming the new place.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from lxml import etree
+
+from mjnav import config
+from mjnav.constants import WHEEL_HALF_WIDTH
+from mjnav.controllers import CONTROLLERS
+from mjnav.params import Param, positive
+from mjnav.scenario.generators import GENERATORS, Keepout, Layout, Placement, seeded_rng
+from mjnav.sensors import SENSORS
+from mjnav.spec import (
+    ControllerSpec,
+    Goal,
+    MoverSpec,
+    RobotBody,
+    RobotSpec,
+    Scenario,
+    ScenarioError,
+    ScenarioWarning,
+    SensorSpec,
+    heading,
+)
+
+TOP_LEVEL = ("physics", "robot_defaults", "controller", "sensor", "world", "robots", "movers")
+ATTRIBUTES_ONLY = ("physics", "robot_defaults", "controller", "sensor")
+PER_ROBOT_FORBIDDEN = ("rate",)  # one control clock for the whole scenario
+ROBOT_OWN = {
+    "name": Param("str", None, "robot name"),
+    "pos": Param("vec2", None, "start position x y", unit="m"),
+    "yaw": Param("float", None, "start heading; default: facing the goal", unit="rad"),
+    "goal": Param("vec2", None, "goal position x y", unit="m"),
+}
+MOVER_OWN = {
+    "name": Param("str", None, "mover name"),
+    "radius": Param("float", 0.25, "body radius", positive, unit="m"),
+    "speed": Param("float", 0.5, "speed along the path", positive, unit="m/s"),
+    "path": Param("str", None, "waypoints 'x y; x y; ...'", unit="m"),
+    "loop": Param("bool", True, "return to the first waypoint and go on"),
+}
+XML_PARSER = dict(remove_comments=True, resolve_entities=False, no_network=True)
+
+
+def load(path: str | Path, overrides: dict[str, str] | None = None) -> Scenario:
+    """Parse and validate a scenario file; `overrides` set scenario-wide attributes first."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError("no such scenario file", path=path)
+    try:
+        tree = etree.parse(str(path), etree.XMLParser(**XML_PARSER))
+    except etree.XMLSyntaxError as err:
+        raise ScenarioError(f"malformed XML: {err.msg}", path=path, line=err.lineno) from None
+    root = tree.getroot()
+    apply_overrides(root, overrides or {}, path)
+    return _Parser(path, path.parent).scenario(root)
+
+
+def loads(text: str, base_dir: str | Path = ".", name: str = "<string>",
+          overrides: dict[str, str] | None = None) -> Scenario:
+    """Parse and validate scenario XML text (paths in it are relative to `base_dir`)."""
+    try:
+        root = etree.fromstring(text.encode(), etree.XMLParser(**XML_PARSER))
+    except etree.XMLSyntaxError as err:
+        raise ScenarioError(f"malformed XML: {err.msg}", path=name, line=err.lineno) from None
+    apply_overrides(root, overrides or {}, name)
+    return _Parser(name, Path(base_dir)).scenario(root)
+
+
+def override_owners() -> dict[str, dict[str, Param]]:
+    """Where `--set KEY=VALUE` puts a key, in the order the keys are looked up."""
+    return {
+        "scenario": config.SCENARIO_PARAMS,
+        "physics": config.PHYSICS_PARAMS,
+        "robot_defaults": {**config.ROBOT_PARAMS, **config.GOAL_PARAMS},
+        "controller": all_controller_params(),
+        "sensor": all_sensor_params(),
+    }
+
+
+def apply_overrides(root: Any, overrides: dict[str, str], path: Path | str) -> None:
+    """Set attributes where they belong: <scenario>, <physics>, <robot_defaults>, <controller>, <sensor>.
+
+    A key is a plain attribute name (looked up in that order) or `element.attribute`, e.g.
+    `sensor.radius`. Per-robot attributes in the file still win over these.
+    """
+    owners = override_owners()
+    for key, value in overrides.items():
+        tag, _, attribute = key.rpartition(".")
+        if tag:
+            if tag not in owners or attribute not in owners[tag]:
+                raise ScenarioError(f"--set: unknown setting {key!r}", path=path)
+        else:
+            moved = next(((new_tag, new) for (old_tag, old), (new_tag, new) in config.MOVED.items()
+                          if old == attribute and new_tag != "robot_defaults"), None)
+            found = next((t for t, params in owners.items() if attribute in params), None)
+            if found is None and moved is not None:
+                found, attribute = moved
+            if found is None:
+                raise ScenarioError(f"--set: unknown setting {key!r}", path=path)
+            tag = found
+        el = root if tag == "scenario" else root.find(tag)
+        if el is None:
+            el = etree.SubElement(root, tag)
+        el.set(attribute, value)
+
+
+def all_controller_params() -> dict[str, Param]:
+    params = dict(config.CONTROLLER_PARAMS)
+    for name in CONTROLLERS.names():
+        params.update(CONTROLLERS.params(name))
+    return params
+
+
+def all_sensor_params() -> dict[str, Param]:
+    params = dict(config.SENSOR_PARAMS)
+    for name in SENSORS.names():
+        params.update(SENSORS.params(name))
+    return params
+
+
+@dataclass(frozen=True)
+class _Defaults:
+    """Robot settings in force at some element: the scenario's, then each override on top."""
+
+    body: dict[str, Any]
+    goal: dict[str, Any]
+    controller: dict[str, Any]
+    sensor: dict[str, Any]
+
+
+class _Parser:
+    def __init__(self, path: Path | str, base_dir: Path) -> None:
+        self.path = path
+        self.base_dir = base_dir
+        self.seed = 0
+
+    def error(self, message: str, el: Any = None, attribute: str | None = None) -> ScenarioError:
+        return ScenarioError(
+            message,
+            path=self.path,
+            line=getattr(el, "sourceline", None),
+            element=_describe(el) if el is not None else None,
+            attribute=attribute,
+        )
+
+    def warn_moved(self, el: Any, attribute: str, new: tuple[str, str], note: str = "") -> None:
+        message = (f"{self.path}:{el.sourceline}: <{el.tag}> attribute '{attribute}' is deprecated: "
+                   f"use <{new[0]} {new[1]}=...>" + (f" ({note})" if note else ""))
+        warnings.warn_explicit(message, ScenarioWarning, str(self.path), el.sourceline or 0)
+
+    # -- top level -----------------------------------------------------------------------
+
+    def scenario(self, root: Any) -> Scenario:
+        if root.tag != "scenario":
+            raise self.error(f"the root element must be <scenario>, got <{root.tag}>", root)
+        head = self.attributes(root, config.SCENARIO_PARAMS)
+        self.seed = head["seed"]
+        sections = self.sections(root)
+        physics = self.attributes(sections.get("physics"), config.PHYSICS_PARAMS)
+        defaults = self.scenario_defaults(sections)
+        self.check_rate(defaults.controller["rate"], physics["timestep"], sections.get("controller"))
+        if "robots" not in sections:
+            raise self.error("a scenario needs a <robots> section", root)
+        robots, extra_geoms = self.robots(sections["robots"], defaults)
+        self.check_robots(robots, sections["robots"])
+        movers = tuple(self.movers(sections.get("movers"), robots))
+        world_el = sections.get("world")
+        name = head["name"] or Path(str(self.path)).stem
+        return Scenario(
+            name=name,
+            path=Path(self.path) if isinstance(self.path, Path) else None,
+            duration=head["duration"],
+            seed=head["seed"],
+            timestep=physics["timestep"],
+            integrator=physics["integrator"],
+            control_rate=defaults.controller["rate"],
+            world_xml=self.world_xml(world_el) + "".join(extra_geoms),
+            world_line=getattr(world_el, "sourceline", None),
+            robots=robots,
+            movers=movers,
+            source=etree.tostring(root, encoding="unicode"),
+        )
+
+    def sections(self, root: Any) -> dict[str, Any]:
+        found: dict[str, Any] = {}
+        for child in root:
+            if child.tag not in TOP_LEVEL:
+                raise self.error(f"unknown element; a scenario holds {', '.join(TOP_LEVEL)}", child)
+            if child.tag in found:
+                raise self.error("may appear only once", child)
+            found[child.tag] = child
+        for tag in ATTRIBUTES_ONLY:
+            if tag in found and len(found[tag]):
+                raise self.error("takes attributes only, no child elements", found[tag][0])
+        return found
+
+    def scenario_defaults(self, sections: dict[str, Any]) -> _Defaults:
+        body_el = sections.get("robot_defaults")
+        ctrl_el = sections.get("controller")
+        body_attrs, goal_attrs = self.split(body_el, {}, config.ROBOT_PARAMS, config.GOAL_PARAMS)
+        body = self.attributes(_Attrs(body_el, body_attrs), config.ROBOT_PARAMS)
+        self.robot_body(body, body_el if body_el is not None else sections.get("robots"))  # checked where written
+        goal = self.attributes(_Attrs(body_el, goal_attrs), config.GOAL_PARAMS)
+        ctrl_attrs, sensor_moved = self.moved_sensor_attributes(ctrl_el)
+        controller = self.controller_attributes(_Attrs(ctrl_el, ctrl_attrs), {})
+        if ctrl_el is not None and "goal_axes" in ctrl_el.attrib:
+            goal["goal_axes"] = self.moved_goal_axes(ctrl_el, ctrl_el.get("goal_axes"), controller)
+        sensor = self.sensor_attributes(sections.get("sensor"), {}, sensor_moved)
+        return _Defaults(body, goal, controller, sensor)
+
+    def attributes(
+        self, el: Any, params: dict[str, Param], base: dict[str, Any] | None = None
+    ) -> dict[str, Any]:
+        """Parse `el`'s attributes against `params`; anything not declared is an error."""
+        values = dict(base) if base is not None else {k: p.default for k, p in params.items()}
+        if el is None:
+            return values
+        for key, text in el.attrib.items():
+            if key not in params:
+                raise self.error(f"unknown attribute; allowed: {', '.join(params)}", el, key)
+            values[key] = self.parse(params[key], text, el, key)
+        return values
+
+    def parse(self, param: Param, text: str, el: Any, key: str) -> Any:
+        try:
+            return param.parse(text)
+        except ValueError as err:
+            raise self.error(str(err), el, key) from None
+
+    def split(self, el: Any, own: dict[str, Param], *groups: dict[str, Param]) -> list[dict[str, str]]:
+        """Attributes of `el` sorted into `own` and each group (unknown ones stay for the caller)."""
+        parts: list[dict[str, str]] = [{} for _ in range(len(groups) + 1)]
+        if el is None:
+            return parts
+        for key, text in el.attrib.items():
+            for k, params in enumerate((own, *groups)):
+                if key in params:
+                    parts[k][key] = text
+                    break
+        return parts if own else parts[1:]
+
+    def moved_sensor_attributes(self, el: Any) -> tuple[dict[str, str], dict[str, tuple[str, Any]]]:
+        """Controller attributes of `el`, and the sensor settings still written there (deprecated)."""
+        attrs, moved = {}, {}
+        if el is None:
+            return attrs, moved
+        for key, text in el.attrib.items():
+            new = config.MOVED.get(("controller", key))
+            if new is not None and new[0] == "sensor":
+                self.warn_moved(el, key, new)
+                moved[new[1]] = (text, el, key)
+            elif key != "goal_axes":
+                attrs[key] = text
+        return attrs, moved
+
+    def moved_goal_axes(self, el: Any, text: str, controller: dict[str, Any]) -> tuple[float, float]:
+        """Old `<controller goal_axes>`: the look-ahead point's ellipse; the goal set is wider by l."""
+        old = self.parse(config.GOAL_PARAMS["goal_axes"], text, el, "goal_axes")
+        lookahead = float(controller.get("lookahead") or 0.0)
+        self.warn_moved(el, "goal_axes", ("robot_defaults", "goal_axes"),
+                        f"it now bounds the robot centre: {old[0] + lookahead:g} {old[1] + lookahead:g} "
+                        f"is the same goal")
+        return old[0] + lookahead, old[1] + lookahead
+
+    def controller_attributes(self, el: Any, base: dict[str, Any]) -> dict[str, Any]:
+        """Controller settings: the common ones plus those of the chosen controller type."""
+        common = config.CONTROLLER_PARAMS
+        type_text = el.get("type") if el is not None else None
+        ctype = type_text if type_text is not None else base.get("type", common["type"].default)
+        if ctype not in CONTROLLERS:
+            raise self.error(f"unknown controller {ctype!r}; known: {', '.join(CONTROLLERS.names())}", el, "type")
+        params = {**common, **CONTROLLERS.params(ctype)}
+        if base and base.get("type") != ctype:  # a new type starts from its own defaults
+            base = {k: base[k] for k in common if k in base}
+        start = {k: p.default for k, p in params.items()} | base
+        values = self.attributes(el, params, start)
+        values["type"] = ctype
+        return values
+
+    def sensor_attributes(self, el: Any, base: dict[str, Any],
+                          moved: dict[str, tuple[str, Any]] | None = None) -> dict[str, Any]:
+        """Sensor settings: common ones plus the type's; `moved` are (text, element, attribute) written elsewhere."""
+        common = config.SENSOR_PARAMS
+        moved = moved or {}
+        type_text = el.get("type") if el is not None else None
+        if type_text is None and "type" in moved:
+            type_text = moved["type"][0]
+        stype = type_text if type_text is not None else base.get("type", common["type"].default)
+        if stype not in SENSORS:
+            where = (el, "type") if el is not None and "type" in el.attrib else moved.get("type", (None, el, "type"))[1:]
+            raise self.error(f"unknown sensor {stype!r}; known: {', '.join(SENSORS.names())}", *where)
+        params = {**common, **SENSORS.params(stype)}
+        if base and base.get("type") != stype:
+            base = {k: base[k] for k in common if k in base}
+        values = {k: p.default for k, p in params.items()} | base
+        for key, (text, src, src_key) in moved.items():
+            if key not in params:
+                raise self.error(f"the {stype!r} sensor has no attribute {key!r}", src, src_key)
+            values[key] = self.parse(params[key], text, src, src_key)
+        values = self.attributes(el, params, values)
+        values["type"] = stype
+        return values
+
+    def check_rate(self, rate: float, timestep: float, el: Any) -> None:
+        ratio = 1.0 / (rate * timestep)
+        if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+            raise self.error(
+                f"the control period 1/{rate:g} s must be a whole number of physics steps ({timestep:g} s)",
+                el,
+                "rate",
+            )
+
+    def world_xml(self, el: Any) -> str:
+        if el is None:
+            return ""
+        if len(el.attrib):
+            raise self.error("takes no attributes (its children are MJCF)", el, next(iter(el.attrib)))
+        return "".join(etree.tostring(child, encoding="unicode") for child in el)
+
+    # -- robots ----------------------------------------------------------------------------
+
+    def robots(self, el: Any, defaults: _Defaults) -> tuple[tuple[RobotSpec, ...], list[str]]:
+        if len(el.attrib):
+            raise self.error("takes no attributes", el, next(iter(el.attrib)))
+        robots: list[RobotSpec] = []
+        geoms: list[str] = []
+        keepouts: list[Keepout] = []
+        for index, child in enumerate(el):
+            if child.tag == "robot":
+                robots.append(self.robot(child, index, defaults))
+            elif child.tag in GENERATORS:
+                layout, settings = self.generated(child, index, defaults, keepouts)
+                robots.extend(self.make_robot(child, p, settings) for p in layout.robots)
+                geoms.extend(layout.geoms)
+                keepouts.extend(layout.keepouts)
+            else:
+                makers = ", ".join(("robot", *GENERATORS.names()))
+                raise self.error(f"unknown element; <robots> holds {makers}", child)
+        return tuple(robots), geoms
+
+    def split_overrides(self, el: Any, own: dict[str, Param]) -> dict[str, dict[str, str]]:
+        """Sort an element's attributes into its own, body, goal, controller and moved sensor ones."""
+        parts: dict[str, dict[str, str]] = {"own": {}, "body": {}, "goal": {}, "controller": {}, "sensor": {}}
+        ctrl_keys = set(all_controller_params())
+        for key, text in el.attrib.items():
+            moved = config.MOVED.get(("controller", key))
+            if key in own:
+                parts["own"][key] = text
+            elif key in config.ROBOT_PARAMS:
+                parts["body"][key] = text
+            elif key in config.GOAL_PARAMS:
+                parts["goal"][key] = text
+            elif key in PER_ROBOT_FORBIDDEN:
+                raise self.error("cannot be set per robot: all robots share the control clock of <controller>",
+                                 el, key)
+            elif moved is not None and moved[0] == "sensor":
+                self.warn_moved(el, key, ("sensor", moved[1]), "as a child element of this one")
+                parts["sensor"][moved[1]] = text
+            elif key in ctrl_keys:
+                parts["controller"][key] = text
+            else:
+                allowed = ", ".join([*own, "robot_defaults, goal and controller attributes"])
+                raise self.error(f"unknown attribute; allowed: {allowed}", el, key)
+        return parts
+
+    def resolve(self, el: Any, parts: dict[str, dict[str, str]], defaults: _Defaults) -> _Defaults:
+        """The settings in force for the robots `el` makes: defaults with its overrides on top."""
+        body = dict(defaults.body)
+        for key, text in parts["body"].items():
+            body[key] = self.parse(config.ROBOT_PARAMS[key], text, el, key)
+        goal = self.attributes(_Attrs(el, parts["goal"]), config.GOAL_PARAMS, defaults.goal)
+        controller = self.controller_attributes(_Attrs(el, parts["controller"]), defaults.controller)
+        sensor_el = self.sensor_child(el)
+        moved = {k: (text, el, k) for k, text in parts["sensor"].items()}
+        sensor = self.sensor_attributes(sensor_el, defaults.sensor, moved)
+        return _Defaults(body, goal, controller, sensor)
+
+    def sensor_child(self, el: Any) -> Any:
+        found = None
+        for child in el:
+            if child.tag != "sensor":
+                raise self.error(f"unknown child element; <{el.tag}> may hold one <sensor>", child)
+            if found is not None:
+                raise self.error("may appear only once", child)
+            if len(child):
+                raise self.error("takes attributes only, no child elements", child[0])
+            found = child
+        return found
+
+    def robot_body(self, values: dict[str, Any], el: Any) -> RobotBody:
+        model = Path(values["model"])
+        if not model.is_absolute():
+            model = (self.base_dir / model).resolve()
+        if not model.is_file():
+            raise self.error(f"robot model file not found: {model}", el, "model")
+        if values["track_width"] / 2 + WHEEL_HALF_WIDTH > values["body_radius"]:
+            raise self.error(
+                f"the wheels (track_width {values['track_width']:g} m) must fit inside the body "
+                f"(body_radius {values['body_radius']:g} m)",
+                el,
+                "track_width",
+            )
+        return RobotBody(model=model, **{k: v for k, v in values.items() if k != "model"})
+
+    def make_robot(self, el: Any, placement: Placement, settings: _Defaults) -> RobotSpec:
+        ctrl = settings.controller
+        sensor = settings.sensor
+        spec = RobotSpec(
+            name=placement.name,
+            start=placement.start,
+            yaw=placement.yaw,
+            goal=Goal(placement.goal, settings.goal["goal_axes"]),
+            body=self.robot_body(settings.body, el),
+            sensor=SensorSpec(sensor["type"], sensor["radius"],
+                              {k: v for k, v in sensor.items() if k not in config.SENSOR_PARAMS}),
+            controller=ControllerSpec(
+                ctrl["type"], ctrl["safety_radius"], ctrl["obstacle_margin"],
+                {k: v for k, v in ctrl.items() if k not in ("safety_radius", "obstacle_margin", "rate")},
+            ),
+            line=el.sourceline,
+        )
+        if spec.sensor.radius <= spec.controller.safety_radius:
+            raise self.error(
+                f"the sensor radius ({spec.sensor.radius:g}) must exceed safety_radius "
+                f"({spec.controller.safety_radius:g}), or no neighbour is ever sensed in time", el, "radius")
+        problem = CONTROLLERS.get(ctrl["type"]).check_robot(spec)
+        if problem is not None:
+            raise self.error(problem[1], el, problem[0])
+        return spec
+
+    def robot(self, el: Any, index: int, defaults: _Defaults) -> RobotSpec:
+        parts = self.split_overrides(el, ROBOT_OWN)
+        for key in ("pos", "goal"):
+            if key not in parts["own"]:
+                raise self.error("is required", el, key)
+        values = {k: self.parse(ROBOT_OWN[k], v, el, k) for k, v in parts["own"].items()}
+        start, goal = values["pos"], values["goal"]
+        yaw = values.get("yaw", heading(start, goal))
+        placement = Placement(values.get("name", f"r{index}"), start, goal, yaw)
+        return self.make_robot(el, placement, self.resolve(el, parts, defaults))
+
+    def generated(self, el: Any, index: int, defaults: _Defaults,
+                  keepouts: list[Keepout]) -> tuple[Layout, _Defaults]:
+        gen = GENERATORS.get(el.tag)
+        parts = self.split_overrides(el, gen.PARAMS)
+        for key in gen.REQUIRED:
+            if key not in parts["own"]:
+                raise self.error("is required", el, key)
+        values = {k: p.default for k, p in gen.PARAMS.items()}
+        values.update({k: self.parse(gen.PARAMS[k], v, el, k) for k, v in parts["own"].items()})
+        if values.get("prefix", "") is None:
+            values["prefix"] = f"{el.tag[0]}{index}_"
+        rng = seeded_rng(values.get("seed"), self.seed, index)
+        try:
+            layout = gen().generate(values, rng, keepouts)
+        except ValueError as err:
+            attribute, _, message = str(err).partition(": ")
+            raise self.error(message, el, attribute) from None
+        return layout, self.resolve(el, parts, defaults)
+
+    # -- movers ------------------------------------------------------------------------------
+
+    def movers(self, el: Any, robots: tuple[RobotSpec, ...]) -> Iterable[MoverSpec]:
+        if el is None:
+            return
+        if len(el.attrib):
+            raise self.error("takes no attributes", el, next(iter(el.attrib)))
+        names = {r.name for r in robots}
+        for index, child in enumerate(el):
+            if child.tag != "mover":
+                raise self.error("unknown element; <movers> holds mover", child)
+            if len(child):
+                raise self.error("takes attributes only, no child elements", child[0])
+            values = self.attributes(child, MOVER_OWN)
+            if values["path"] is None:
+                raise self.error("is required", child, "path")
+            path = self.waypoints(values["path"], child)
+            name = values["name"] or f"m{index}"
+            if name in names:
+                raise self.error(f"name {name!r} is already used", child, "name")
+            names.add(name)
+            yield MoverSpec(name, values["radius"], values["speed"], path, values["loop"], child.sourceline)
+
+    def waypoints(self, text: str, el: Any) -> tuple[tuple[float, float], ...]:
+        point = Param("vec2", None, "waypoint")
+        parts = [p for p in text.split(";") if p.strip()]
+        if not parts:
+            raise self.error("needs at least one waypoint 'x y'", el, "path")
+        return tuple(self.parse(point, p, el, "path") for p in parts)
+
+    # -- whole-scenario checks ---------------------------------------------------------------
+
+    def check_robots(self, robots: tuple[RobotSpec, ...], el: Any) -> None:
+        if not robots:
+            raise self.error("no robots defined", el)
+        seen: dict[str, RobotSpec] = {}
+        for spec in robots:
+            if spec.name in seen:
+                raise self.error(f"duplicate robot name {spec.name!r}", _Line(spec.line, "robot"), "name")
+            seen[spec.name] = spec
+        largest = max(s.body.body_radius for s in robots)
+        for spec in robots:
+            needed = spec.body.body_radius + largest
+            if spec.controller.safety_radius < needed - 1e-12:
+                raise self.error(
+                    f"safety_radius {spec.controller.safety_radius:g} m of robot {spec.name!r} "
+                    f"is smaller than two body radii ({needed:g} m): robots could touch",
+                    _Line(spec.line, "robot"),
+                    "safety_radius",
+                )
+        for i, a in enumerate(robots):
+            for b in robots[i + 1:]:
+                self.check_pair(a, b)
+
+    def check_pair(self, a: RobotSpec, b: RobotSpec) -> None:
+        gap = math.dist(a.start, b.start)
+        if gap < a.body.body_radius + b.body.body_radius:
+            raise self.error(
+                f"robots {a.name!r} and {b.name!r} start overlapping ({gap:.3f} m apart)",
+                _Line(b.line, "robot"),
+                "pos",
+            )
+        need = max(a.controller.safety_radius, b.controller.safety_radius)
+        gap = math.dist(a.goal.center, b.goal.center)
+        if gap < need:
+            raise self.error(
+                f"goals of {a.name!r} and {b.name!r} are {gap:.3f} m apart, closer than the "
+                f"safety radius {need:g} m: both cannot be reached",
+                _Line(b.line, "robot"),
+                "goal",
+            )
+
+
+class _Attrs:
+    """An element seen through a subset of its attributes (for overrides written on it)."""
+
+    def __init__(self, el: Any, attrib: dict[str, str]) -> None:
+        self.attrib = attrib
+        self.tag = el.tag if el is not None else "robot_defaults"
+        self.sourceline = el.sourceline if el is not None else None
+        self._el = el
+
+    def get(self, key: str, default: Any = None) -> Any:
+        if key == "name" and self._el is not None:  # errors name the robot element itself
+            return self._el.get("name", default)
+        return self.attrib.get(key, default)
+
+    def __iter__(self) -> Iterable[Any]:
+        return iter(())
+
+    def __len__(self) -> int:
+        return 0
+
+
+@dataclass(frozen=True)
+class _Line:
+    """A stand-in element carrying only a line, for errors found after parsing."""
+
+    sourceline: int | None
+    tag: str
+
+
+def _describe(el: Any) -> str:
+    tag = getattr(el, "tag", "?")
+    name = el.get("name") if hasattr(el, "get") else None
+    return f"{tag} name='{name}'" if name else tag

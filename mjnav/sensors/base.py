@@ -1,0 +1,60 @@
+"""The sensor interface: from the world's ground truth to what each robot perceives.
+
+A sensor type handles every robot that uses it, in one call per control step. It reports, for
+each of its robots, which agents (robots, then movers) and which static obstacles it senses;
+the observation built from that reading is all the robot's controller ever sees.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjnav.params import Param
+from mjnav.spec import SensorSpec
+from mjnav.worlds.base import World
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """Ground truth at one control step, as the sensors look at it."""
+
+    time: float
+    poses: np.ndarray  # (n, 3) robots
+    velocities: np.ndarray  # (n, 2) robots
+    agents: np.ndarray  # (n + m, 2) positions of robots, then movers
+    agent_velocities: np.ndarray  # (n + m, 2)
+
+
+@dataclass(frozen=True)
+class Reading:
+    """What the sensor's robots perceive: rows follow `Sensor.robots`."""
+
+    agents: np.ndarray  # (k, n + m) bool: robot sensed agent j
+    obstacles: list[np.ndarray]  # per robot: indices into world.obstacles
+
+
+class Sensor(abc.ABC):
+    """All the robots that use one sensor type. Subclasses declare PARAMS and what they NEED."""
+
+    PARAMS: dict[str, Param] = {}
+    NEEDS: tuple[str, ...] = ()  # World methods beyond poses and velocities, e.g. ("cast_rays",)
+
+    def __init__(self, robots: np.ndarray, specs: list[SensorSpec], seed: int = 0) -> None:
+        self.robots = robots  # indices of this sensor's robots in the scenario
+        self.radius = np.array([s.radius for s in specs])
+        self.specs = specs
+        self.seed = seed
+
+    @abc.abstractmethod
+    def sense(self, world: World, snap: Snapshot) -> Reading: ...
+
+
+def in_range(positions: np.ndarray, radii: np.ndarray, agents: np.ndarray, own: np.ndarray) -> np.ndarray:
+    """(k, n + m) bool: robot `own[i]` at positions[i] has agent j within radii[i] (never itself)."""
+    gaps = np.linalg.norm(positions[:, None, :] - agents[None, :, :], axis=-1)
+    sensed = gaps <= radii[:, None]
+    sensed[np.arange(len(own)), own] = False
+    return sensed

@@ -1,0 +1,43 @@
+"""`line_of_sight`: agents in range and in view; obstacles only where a scan ray hits them."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjnav.params import Param, at_least
+from mjnav.sensors import register
+from mjnav.sensors.base import Reading, Sensor, Snapshot, in_range
+from mjnav.worlds.base import World
+
+SIGHT_REACH = 1.0  # m: rays towards a candidate go this far past the radius, to hit its body
+
+
+@register("line_of_sight")
+class LineOfSightSensor(Sensor):
+    """Senses an agent in range only when the ray from the robot's centre to it hits it first;
+    senses obstacles through a ring of `rays` scan rays (an obstacle behind another is unknown)."""
+
+    PARAMS = {"rays": Param("int", 36, "scan rays for obstacles, evenly spaced", at_least(4))}
+    NEEDS = ("cast_rays",)
+
+    def sense(self, world: World, snap: Snapshot) -> Reading:
+        positions = snap.poses[self.robots, :2]
+        candidates = in_range(positions, self.radius, snap.agents, self.robots)
+        sensed = np.zeros_like(candidates)
+        seen_obstacles = []
+        for row, robot in enumerate(self.robots):
+            ids = np.flatnonzero(candidates[row])
+            if len(ids):
+                hits = world.cast_rays(int(robot), snap.agents[ids], self.radius[row] + SIGHT_REACH)
+                sensed[row, ids] = hits.agent == ids
+            seen_obstacles.append(self._scan(world, int(robot), snap.poses[robot], row))
+        return Reading(sensed, seen_obstacles)
+
+    def _scan(self, world: World, robot: int, pose: np.ndarray, row: int) -> np.ndarray:
+        if len(world.obstacles) == 0:
+            return np.empty(0, dtype=int)
+        rays = self.specs[row].params["rays"]
+        angles = pose[2] + 2 * np.pi * np.arange(rays) / rays
+        targets = pose[:2] + np.column_stack([np.cos(angles), np.sin(angles)])
+        hits = world.cast_rays(robot, targets, self.radius[row])
+        return np.unique(hits.obstacle[hits.obstacle >= 0])

@@ -1,0 +1,175 @@
+"""The validated scenario as frozen data: what the parser produces and everything else reads.
+
+A leaf module: it imports nothing from mjnav, so every other module can depend on it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+Point = tuple[float, float]
+
+
+class ScenarioError(Exception):
+    """A problem with a scenario, located as precisely as the input allows."""
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        path: Path | str | None = None,
+        line: int | None = None,
+        element: str | None = None,
+        attribute: str | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.message = message
+        self.path = str(path) if path is not None else "<string>"
+        self.line = line
+        self.element = element
+        self.attribute = attribute
+
+    def __str__(self) -> str:
+        where = self.path + (f":{self.line}" if self.line else "")
+        what = f"<{self.element}>" if self.element else ""
+        if self.attribute:
+            what += f" attribute '{self.attribute}'"
+        return f"{where}: {what + ': ' if what else ''}{self.message}"
+
+
+class ScenarioWarning(FutureWarning):
+    """Something in a scenario still works but should change (shown by default, one line)."""
+
+
+@dataclass(frozen=True)
+class RobotBody:
+    """Physical parameters of one robot, as they go into its MuJoCo model."""
+
+    model: Path
+    wheel_radius: float
+    track_width: float
+    body_radius: float
+    mass: float
+    max_wheel_speed: float
+    max_acceleration: float
+
+    @property
+    def max_speed(self) -> float:
+        """Top linear speed (m/s): both wheels at their limit."""
+        return self.wheel_radius * self.max_wheel_speed
+
+
+@dataclass(frozen=True)
+class Goal:
+    """The goal set: an ellipse around `center` with semi-axes `axes`, judged on the robot centre."""
+
+    center: Point
+    axes: Point
+
+    def value(self, point: Any) -> Any:
+        """(x - xG)^2 / a^2 + (y - yG)^2 / b^2 - 1: <= 0 inside. Broadcasts over leading axes."""
+        dx = point[..., 0] - self.center[0]
+        dy = point[..., 1] - self.center[1]
+        return (dx / self.axes[0]) ** 2 + (dy / self.axes[1]) ** 2 - 1.0
+
+
+def _frozen(values: Mapping[str, Any]) -> Mapping[str, Any]:
+    return MappingProxyType(dict(values))
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """A robot's sensor: its registered `type`, range and the type's own parameters."""
+
+    type: str
+    radius: float
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "params", _frozen(self.params))
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A robot's controller: its registered `type`, the clearances it must keep, its own parameters."""
+
+    type: str
+    safety_radius: float  # centre-to-centre distance r kept from other robots (m)
+    obstacle_margin: float  # clearance beyond the body kept from obstacles and movers (m)
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "params", _frozen(self.params))
+
+    def settings(self) -> dict[str, Any]:
+        """Everything the controller is configured with, as one plain dictionary."""
+        return {**self.params, "type": self.type, "safety_radius": self.safety_radius,
+                "obstacle_margin": self.obstacle_margin}
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    name: str
+    start: Point
+    yaw: float
+    goal: Goal
+    body: RobotBody
+    sensor: SensorSpec
+    controller: ControllerSpec
+    line: int | None = None
+
+
+@dataclass(frozen=True)
+class MoverSpec:
+    """A non-cooperative agent: a kinematic body on a waypoint path at constant speed."""
+
+    name: str
+    radius: float
+    speed: float
+    path: tuple[Point, ...]  # waypoints; the mover starts at the first
+    loop: bool  # after the last waypoint: back to the first (true) or stop there (false)
+    line: int | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    path: Path | None
+    duration: float
+    seed: int
+    timestep: float
+    integrator: str
+    control_rate: float
+    world_xml: str  # MJCF worldbody children, passed through to MuJoCo
+    world_line: int | None
+    robots: tuple[RobotSpec, ...]
+    movers: tuple[MoverSpec, ...] = ()
+    source: str = ""  # the scenario text after overrides (what produced this spec)
+
+    @property
+    def control_period(self) -> float:
+        return 1.0 / self.control_rate
+
+    @property
+    def substeps(self) -> int:
+        return round(self.control_period / self.timestep)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(r.name for r in self.robots)
+
+    def robot(self, name: str) -> RobotSpec:
+        for spec in self.robots:
+            if spec.name == name:
+                return spec
+        raise KeyError(name)
+
+
+def heading(start: Point, goal: Point) -> float:
+    """Yaw that faces from `start` towards `goal`."""
+    return math.atan2(goal[1] - start[1], goal[0] - start[0])

@@ -1,0 +1,107 @@
+"""The ideal robot the controller assumes: kinematic unicycles, integrated exactly.
+
+Same `World` protocol as `MujocoWorld`, so a scenario runs on either and the two runs can be
+compared (closed-loop fidelity). Wheel speeds are clamped to the limit and act instantly. The
+geometry is the compiled scene's: the same obstacle footprints, movers and robot discs block
+rays (occlusion), and "contacts" are overlaps of those shapes.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from mjnav import kinematics, movers, obstacles
+from mjnav.compose import CompiledScene
+from mjnav.worlds.base import Contacts, RayHits
+
+
+class UnicycleWorld:
+    def __init__(self, scene: CompiledScene) -> None:
+        scenario = scene.scenario
+        robots = scenario.robots
+        self._pose = np.array([[*r.start, r.yaw] for r in robots], dtype=float)
+        self._radius = np.array([r.body.wheel_radius for r in robots])
+        self._track = np.array([r.body.track_width for r in robots])
+        self._limit = np.array([r.body.max_wheel_speed for r in robots])[:, None]
+        self._body = np.array([r.body.body_radius for r in robots])
+        self._mover_radius = np.array([m.radius for m in scenario.movers])
+        self._wheels = np.zeros((len(robots), 2))
+        self._dt = scenario.timestep
+        self._steps = 0
+        self.tracks = [movers.MoverTrack(m) for m in scenario.movers]
+        data = mujoco.MjData(scene.model)
+        mujoco.mj_kinematics(scene.model, data)
+        self.obstacles = obstacles.from_model(scene.model, data)
+
+    @property
+    def time(self) -> float:
+        return self._steps * self._dt
+
+    def _unicycle(self) -> tuple[np.ndarray, np.ndarray]:
+        return kinematics.wheels_to_unicycle(self._wheels[:, 0], self._wheels[:, 1], self._radius, self._track)
+
+    def positions(self) -> np.ndarray:
+        return self._pose[:, :2].copy()
+
+    def poses(self) -> np.ndarray:
+        pose = self._pose.copy()
+        pose[:, 2] = kinematics.wrap_angle(pose[:, 2])
+        return pose
+
+    def velocities(self) -> np.ndarray:
+        v, _ = self._unicycle()
+        return v[:, None] * np.column_stack([np.cos(self._pose[:, 2]), np.sin(self._pose[:, 2])])
+
+    def wheel_speeds(self) -> np.ndarray:
+        return self._wheels.copy()
+
+    def set_wheel_speeds(self, wheels: np.ndarray) -> np.ndarray:
+        self._wheels = np.clip(wheels, -self._limit, self._limit)
+        return self._wheels.copy()
+
+    def step(self) -> None:
+        v, omega = self._unicycle()
+        self._pose = kinematics.integrate_arc(self._pose, v, omega, self._dt)
+        self._steps += 1
+
+    def mover_states(self) -> tuple[np.ndarray, np.ndarray]:
+        return movers.states(self.tracks, self.time)
+
+    def _discs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Centres and radii of every agent: robots, then movers."""
+        return np.vstack([self._pose[:, :2], self.mover_states()[0]]), np.concatenate([self._body, self._mover_radius])
+
+    def contacts(self) -> Contacts:
+        pos = self._pose[:, :2]
+        n = len(pos)
+        gap = np.linalg.norm(pos[:, None] - pos[None], axis=-1) - (self._body[:, None] + self._body[None])
+        i, j = np.nonzero(np.triu(gap < 0, 1))
+        robots = np.column_stack([i, j])
+        mover_pos = self.mover_states()[0]
+        mover_gap = (np.linalg.norm(pos[:, None] - mover_pos[None], axis=-1)
+                     - (self._body[:, None] + self._mover_radius[None]))
+        movers_touching = np.argwhere(mover_gap < 0)
+        touching = [(k, int(self.obstacles.geom_ids[g])) for k in range(n)
+                    for g in np.flatnonzero(self.obstacles.closest(pos[k])[1] < self._body[k])]
+        return Contacts(robots.reshape(-1, 2), movers_touching.reshape(-1, 2),
+                        np.array(touching, dtype=int).reshape(-1, 2))
+
+    def cast_rays(self, robot: int, targets: np.ndarray, cutoff: float) -> RayHits:
+        origin = self._pose[robot, :2]
+        offsets = targets - origin
+        directions = offsets / np.maximum(np.linalg.norm(offsets, axis=1, keepdims=True), 1e-12)
+        centres, radii = self._discs()
+        agent_t = obstacles.ray_circles(origin, directions, centres, radii)
+        agent_t[:, robot] = np.inf  # a robot's rays start inside its own body
+        wall_t = self.obstacles.ray_distances(origin, directions)
+        nearest_agent = np.argmin(agent_t, axis=1) if agent_t.shape[1] else np.zeros(len(targets), int)
+        agent_d = agent_t[np.arange(len(targets)), nearest_agent] if agent_t.shape[1] else np.full(len(targets), np.inf)
+        nearest_wall = np.argmin(wall_t, axis=1) if wall_t.shape[1] else np.zeros(len(targets), int)
+        wall_d = wall_t[np.arange(len(targets)), nearest_wall] if wall_t.shape[1] else np.full(len(targets), np.inf)
+        agent_first = (agent_d < wall_d) & (agent_d <= cutoff)
+        wall_first = (wall_d <= agent_d) & (wall_d <= cutoff)
+        return RayHits(np.where(agent_first, nearest_agent, -1), np.where(wall_first, nearest_wall, -1))
+
+    def warnings(self) -> dict[str, int]:
+        return {}
