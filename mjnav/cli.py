@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -186,13 +187,14 @@ def _fidelity(args: argparse.Namespace) -> int:
 
     from mjnav import fidelity, plots
 
+    payload: dict[str, Any] | list[dict[str, Any]]
+    plot: Callable[[str | Path], Path]  # writes the figure of what was computed to a path
     if args.closed_loop is not None:
         result = fidelity.closed_loop(mjnav.load_scenario(args.closed_loop), duration=args.duration)
         print(fidelity.table(result["robots"], fidelity.CLOSED_LOOP_COLUMNS))
         summary = {k: v for k, v in result.items() if k not in ("robots", "_paths")}
         print(metrics.table(summary))
-        payload, plot = {k: v for k, v in result.items() if k != "_paths"}, plots.closed_loop
-        data = result
+        payload, plot = {k: v for k, v in result.items() if k != "_paths"}, functools.partial(plots.closed_loop, result)
     else:
         setup = fidelity.Setup(args.wheel_radius, args.track_width, args.body_radius, args.mass,
                                timestep=args.timestep, integrator=args.integrator)
@@ -200,20 +202,25 @@ def _fidelity(args: argparse.Namespace) -> int:
             raise ValueError("the wheels (track width) must fit inside the body radius")
         if args.sweep:
             bar = tqdm(total=28, unit="config", leave=False)
-            data = fidelity.sweep(base=setup, progress=lambda label: (bar.set_description(label), bar.update()))
+
+            def progress(label: str) -> None:
+                bar.set_description(label)
+                bar.update()
+
+            rows = fidelity.sweep(base=setup, progress=progress)
             bar.close()
-            print(fidelity.table(data, fidelity.SWEEP_COLUMNS))
-            payload, plot = data, plots.fidelity_sweep
+            print(fidelity.table(rows, fidelity.SWEEP_COLUMNS))
+            payload, plot = rows, functools.partial(plots.fidelity_sweep, rows)
         else:
-            data = fidelity.report(setup)
-            print(fidelity.table(data))
-            payload, plot = fidelity.without_traces(data), plots.fidelity_report
+            rows = fidelity.report(setup)
+            print(fidelity.table(rows))
+            payload, plot = fidelity.without_traces(rows), functools.partial(plots.fidelity_report, rows)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(payload, indent=2) + "\n")
         print(f"json: {args.json}")
     if args.plot is not None:
-        print(f"plot: {plot(data, args.plot)}")
+        print(f"plot: {plot(args.plot)}")
     return 0
 
 

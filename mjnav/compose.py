@@ -62,7 +62,8 @@ class CompiledScene:
     movers: MoverIndex
 
     def to_xml(self) -> str:
-        return self.spec.to_xml()
+        xml: str = self.spec.to_xml()
+        return xml
 
 
 def compile_scene(scenario: Scenario) -> CompiledScene:
@@ -128,7 +129,8 @@ def _failing_child_line(scenario: Scenario) -> int | None:
         try:
             mujoco.MjSpec.from_string(_wrap(etree.tostring(child, encoding="unicode")))
         except ValueError:
-            return child.sourceline
+            line: int | None = child.sourceline
+            return line
     return None
 
 

@@ -9,7 +9,7 @@ both the MuJoCo robots and ideal unicycles.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -71,7 +71,7 @@ def manoeuvres(setup: Setup, seed: int = 0) -> list[Manoeuvre]:
         v = 0.5 * v_max / (1 + L / (2 * radius))  # outer wheel at half the limit
         result.append(Manoeuvre(f"arc r={radius:g}", 5.0, const(v, v / radius), 1.0))
     result.append(Manoeuvre("spin", 5.0, const(0.0, 0.5 * w_max * 2 * R / L), 1.0))
-    low, high = (kinematics.unicycle_to_wheels(f * v_max, 0.0, R, L)[0] for f in (0.2, 0.6))
+    low, high = (float(kinematics.unicycle_to_wheels(f * v_max, 0.0, R, L)[0]) for f in (0.2, 0.6))
     result.append(Manoeuvre("speed step", 5.0, lambda t: (low, low) if t < STEP_AT_S else (high, high), 3.5,
                             step_response=True))
     rng = np.random.default_rng(seed)
@@ -118,7 +118,8 @@ class _Probe:
 
     def pose(self, d: mujoco.MjData) -> np.ndarray:
         w, x, y, z = d.qpos[self.qpos + 3:self.qpos + 7]
-        return np.array([d.qpos[self.qpos], d.qpos[self.qpos + 1], math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))])
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        return np.array([d.qpos[self.qpos], d.qpos[self.qpos + 1], yaw])
 
     def rates(self, d: mujoco.MjData, yaw: float) -> tuple[float, float]:
         """Forward speed and world-frame yaw rate of the base."""
@@ -150,7 +151,7 @@ def run_manoeuvre(setup: Setup, man: Manoeuvre) -> dict[str, Any]:
     """Drive one manoeuvre open loop on MuJoCo and on the exact unicycle; compare."""
     scene = compose.compile_scene(robot_scenario(setup))
     world = MujocoWorld(scene)
-    m, d = world.model, world.data
+    d = world.data
     probe = _Probe(scene)
     R, L, dt = setup.wheel_radius, setup.track_width, setup.timestep
     ideal = probe.pose(d)
@@ -232,8 +233,8 @@ def table(rows: list[dict[str, Any]], columns: Iterable[str] = REPORT_COLUMNS) -
     columns = list(columns)
     cells = [[_cell(row[c]) for c in columns] for row in rows]
     widths = [max(len(c), *(len(r[i]) for r in cells)) for i, c in enumerate(columns)]
-    lines = ["  ".join(c.ljust(w) for c, w in zip(columns, widths))]
-    lines += ["  ".join(v.ljust(w) for v, w in zip(r, widths)) for r in cells]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(columns, widths, strict=True))]
+    lines += ["  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)) for r in cells]
     return "\n".join(lines)
 
 
@@ -254,8 +255,10 @@ def _cell(value: Any) -> str:
 SWEEP_MANOEUVRES = ("straight", "arc r=0.5", "spin", "arc r=2")
 
 
-def sweep(timesteps=(0.001, 0.002, 0.005, 0.01), integrators=("euler", "implicitfast", "rk4"),
-          radii=(0.02, 0.033, 0.05, 0.1), tracks=(0.1, 0.16, 0.3, 0.5), base: Setup = Setup(),
+def sweep(timesteps: Sequence[float] = (0.001, 0.002, 0.005, 0.01),
+          integrators: Sequence[str] = ("euler", "implicitfast", "rk4"),
+          radii: Sequence[float] = (0.02, 0.033, 0.05, 0.1), tracks: Sequence[float] = (0.1, 0.16, 0.3, 0.5),
+          base: Setup = Setup(),
           progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
     """Worst steady-state errors and drift over the core manoeuvres, for each configuration."""
     configs = [replace(base, timestep=dt, integrator=i) for dt in timesteps for i in integrators]
@@ -263,7 +266,7 @@ def sweep(timesteps=(0.001, 0.002, 0.005, 0.01), integrators=("euler", "implicit
         for L in tracks:
             configs.append(replace(base, wheel_radius=R, track_width=L,
                                    body_radius=max(base.body_radius, L / 2 + C.WHEEL_HALF_WIDTH + 0.01)))
-    rows = []
+    rows: list[dict[str, Any]] = []
     for setup in configs:
         if progress is not None:
             progress(f"R={setup.wheel_radius:g} L={setup.track_width:g} dt={setup.timestep:g} {setup.integrator}")
@@ -303,7 +306,7 @@ def closed_loop(scn: Scenario, duration: float | None = None) -> dict[str, Any]:
 def compare(physics: Recording, ideal: Recording) -> dict[str, Any]:
     steps = min(len(physics.time), len(ideal.time))
     gap = np.linalg.norm(physics.pose[:steps, :, :2] - ideal.pose[:steps, :, :2], axis=-1)
-    robots = []
+    robots: list[dict[str, Any]] = []
     for k, name in enumerate(physics.names):
         robots.append({
             "robot": name,

@@ -11,21 +11,28 @@ so v = R u1 / 2 and omega = R u2 / L. All functions broadcast over leading axes.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
+
+# A scalar or an array of them: every function here broadcasts.
+Values = float | np.ndarray
 
 
-def unicycle_to_wheels(v, omega, wheel_radius, track_width) -> tuple[np.ndarray, np.ndarray]:
+def unicycle_to_wheels(v: npt.ArrayLike, omega: npt.ArrayLike, wheel_radius: Values, track_width: npt.ArrayLike
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """(v, omega) -> (w_right, w_left)."""
     half = np.asarray(omega) * np.asarray(track_width) / 2
     return (np.asarray(v) + half) / wheel_radius, (np.asarray(v) - half) / wheel_radius
 
 
-def wheels_to_unicycle(w_right, w_left, wheel_radius, track_width) -> tuple[np.ndarray, np.ndarray]:
+def wheels_to_unicycle(w_right: npt.ArrayLike, w_left: npt.ArrayLike, wheel_radius: Values, track_width: Values
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """(w_right, w_left) -> (v, omega)."""
     w_right, w_left = np.asarray(w_right), np.asarray(w_left)
     return wheel_radius * (w_right + w_left) / 2, wheel_radius * (w_right - w_left) / track_width
 
 
-def paper_inputs_to_unicycle(u1, u2, wheel_radius, track_width) -> tuple[np.ndarray, np.ndarray]:
+def paper_inputs_to_unicycle(u1: npt.ArrayLike, u2: npt.ArrayLike, wheel_radius: Values, track_width: Values
+                             ) -> tuple[np.ndarray, np.ndarray]:
     """The paper's (u1, u2) = (w_r + w_l, w_r - w_l) -> (v, omega)."""
     return wheel_radius * np.asarray(u1) / 2, wheel_radius * np.asarray(u2) / track_width
 
@@ -51,7 +58,7 @@ def point_jacobian(yaw: float, distance: float) -> np.ndarray:
     )
 
 
-def integrate_arc(pose: np.ndarray, v, omega, dt: float) -> np.ndarray:
+def integrate_arc(pose: npt.ArrayLike, v: npt.ArrayLike, omega: npt.ArrayLike, dt: float) -> np.ndarray:
     """Exact unicycle motion for constant (v, omega) over dt: an arc, or a line when omega = 0.
 
     Broadcasts: pose (..., 3), v and omega (...).
@@ -68,5 +75,5 @@ def integrate_arc(pose: np.ndarray, v, omega, dt: float) -> np.ndarray:
     return np.stack([x + chord * np.cos(mid), y + chord * np.sin(mid), phi + dphi], axis=-1)
 
 
-def wrap_angle(angle):
+def wrap_angle(angle: npt.ArrayLike) -> np.ndarray:
     return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi

@@ -39,5 +39,5 @@ def states(tracks: list[MoverTrack], time: float) -> tuple[np.ndarray, np.ndarra
     """(m, 2) positions and velocities of every mover at `time`."""
     if not tracks:
         return np.empty((0, 2)), np.empty((0, 2))
-    pos, vel = zip(*(t.state(time) for t in tracks))
+    pos, vel = zip(*(t.state(time) for t in tracks), strict=True)
     return np.array(pos), np.array(vel)

@@ -99,9 +99,10 @@ def _ray_stadiums(obs: Obstacles, origin: np.ndarray, directions: np.ndarray) ->
     core = Obstacles(obs.geom_ids, np.full(len(obs), BOX), obs.center, obs.axes,
                      np.column_stack([obs.half[:, 0], obs.radius]), np.zeros(len(obs)))
     ends = obs.axes[:, :, 0] * obs.half[:, :1]
-    return np.minimum.reduce([_ray_boxes(core, origin, directions),
-                              ray_circles(origin, directions, obs.center + ends, obs.radius),
-                              ray_circles(origin, directions, obs.center - ends, obs.radius)])
+    nearest: np.ndarray = np.minimum.reduce([_ray_boxes(core, origin, directions),
+                                             ray_circles(origin, directions, obs.center + ends, obs.radius),
+                                             ray_circles(origin, directions, obs.center - ends, obs.radius)])
+    return nearest
 
 
 def empty() -> Obstacles:
@@ -123,11 +124,11 @@ def from_model(model: mujoco.MjModel, data: mujoco.MjData) -> Obstacles:
     rows = [_footprint(model, data, g) for g in ids]
     if not rows:
         return empty()
-    kind, center, axes, half, radius = (np.array(x) for x in zip(*rows))
+    kind, center, axes, half, radius = (np.array(x) for x in zip(*rows, strict=True))
     return Obstacles(ids, kind, center, axes, half, radius)
 
 
-def _footprint(m: mujoco.MjModel, d: mujoco.MjData, g: int):
+def _footprint(m: mujoco.MjModel, d: mujoco.MjData, g: int) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float]:
     G = mujoco.mjtGeom
     kind, size = mujoco.mjtGeom(int(m.geom_type[g])), m.geom_size[g]
     rot = d.geom_xmat[g].reshape(3, 3)

@@ -7,8 +7,8 @@ this way, so the scenario parser validates every one of them with the same code.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 Check = Callable[[Any], str | None]  # returns an error message, or None when the value is fine

@@ -33,7 +33,8 @@ class Recording:
     def __getattr__(self, name: str) -> np.ndarray:
         arrays = self.__dict__.get("arrays", {})
         if name in arrays:
-            return arrays[name]
+            array: np.ndarray = arrays[name]
+            return array
         raise AttributeError(f"{type(self).__name__} has no {name!r}")
 
     @property
@@ -46,6 +47,8 @@ class Recording:
         meta = {"scenario": self.scenario, "names": list(self.names), "mover_names": list(self.mover_names),
                 "control_period": self.control_period, "sim_s": self.sim_s, "wall_s": self.wall_s,
                 "render_s": self.render_s, "warnings": self.warnings}
+        # Any: numpy's stub would let a `**` mapping of arrays bind the `allow_pickle: bool` keyword.
+        arrays: dict[str, Any] = self.arrays
         np.savez_compressed(path, meta=json.dumps(meta), goals=self.goals, safety_radius=self.safety_radius,
-                            **self.arrays)
+                            **arrays)
         return path

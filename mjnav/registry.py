@@ -12,13 +12,13 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable, Iterator
 from importlib import metadata
-from typing import Any, Generic, Protocol, TypeVar
+from typing import Any, ClassVar, Generic, Protocol, TypeVar
 
 from mjnav.params import Param
 
 
 class Declared(Protocol):
-    PARAMS: dict[str, Param]
+    PARAMS: ClassVar[dict[str, Param]]
 
 
 T = TypeVar("T", bound=Declared)

@@ -7,8 +7,10 @@ follows one robot. Goal markers, trails and sensing circles are drawn as extra s
 from __future__ import annotations
 
 import copy
+import itertools
 import time as clock
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -101,13 +103,13 @@ class VideoRecorder(Observer):
 
     def capture(self, world: MujocoWorld, sensed: np.ndarray | None = None) -> None:
         positions = world.positions()
-        for trail, p in zip(self._trails, positions):
+        for trail, p in zip(self._trails, positions, strict=True):
             trail.append(p.copy())
         self._renderer.update_scene(world.data, camera=self.camera)
         self._decorate(self._renderer.scene, positions)
         if self.options.sensed_links and sensed is not None:
             agents = np.vstack([positions, world.mover_states()[0]])
-            for i, j in zip(*np.nonzero(sensed)):
+            for i, j in zip(*np.nonzero(sensed), strict=True):
                 self._segment(self._renderer.scene, positions[i], agents[j], [*self._colors[i], 0.6], 1.0)
         self._writer.add_image(self._renderer.render())
         self.frames += 1
@@ -149,7 +151,8 @@ class VideoRecorder(Observer):
             if self.options.sensing_circles:
                 self._ring(scn, positions[k], self._sensing[k], color)
 
-    def _add(self, scn, kind, size, pos, rgba) -> None:
+    def _add(self, scn: mujoco.MjvScene, kind: mujoco.mjtGeom, size: Sequence[float], pos: Sequence[float],
+             rgba: Sequence[float]) -> mujoco.MjvGeom | None:
         if scn.ngeom >= scn.maxgeom:
             return None
         geom = scn.geoms[scn.ngeom]
@@ -159,7 +162,8 @@ class VideoRecorder(Observer):
         scn.ngeom += 1
         return geom
 
-    def _segment(self, scn, start, end, rgba, width: float) -> None:
+    def _segment(self, scn: mujoco.MjvScene, start: np.ndarray, end: np.ndarray, rgba: Sequence[float],
+                 width: float) -> None:
         if scn.ngeom >= scn.maxgeom:
             return
         geom = scn.geoms[scn.ngeom]
@@ -169,15 +173,15 @@ class VideoRecorder(Observer):
                              np.array([start[0], start[1], 0.005]), np.array([end[0], end[1], 0.005]))
         scn.ngeom += 1
 
-    def _trail(self, scn, trail: deque, color) -> None:
+    def _trail(self, scn: mujoco.MjvScene, trail: deque[np.ndarray], color: Sequence[float]) -> None:
         points = list(trail)[::2] + ([trail[-1]] if trail else [])
-        for start, end in zip(points[:-1], points[1:]):
+        for start, end in itertools.pairwise(points):
             self._segment(scn, start, end, [*color, 0.8], 2.0)
 
-    def _ring(self, scn, center, radius: float, color) -> None:
+    def _ring(self, scn: mujoco.MjvScene, center: np.ndarray, radius: float, color: Sequence[float]) -> None:
         angles = np.linspace(0, 2 * np.pi, RING_SEGMENTS + 1)
         ring = center + radius * np.column_stack([np.cos(angles), np.sin(angles)])
-        for start, end in zip(ring[:-1], ring[1:]):
+        for start, end in itertools.pairwise(ring):
             self._segment(scn, start, end, [*color, 0.5], 1.0)
 
 

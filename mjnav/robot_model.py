@@ -8,6 +8,7 @@ exactly what the scenario asked for.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TypeVar
 
 import mujoco
 
@@ -45,7 +46,10 @@ def build_robot(body: RobotBody, rgba: tuple[float, float, float] | None = None,
     return spec
 
 
-def _require(element, what: str):
+_Element = TypeVar("_Element")
+
+
+def _require(element: _Element | None, what: str) -> _Element:
     if element is None:
         raise KeyError(what)
     return element
@@ -77,7 +81,7 @@ def _resize(spec: mujoco.MjSpec, body: RobotBody) -> None:
         site = spec.site(site_name)
         if site is not None:
             site.pos[2] = chassis.pos[2] + hc + 0.005
-    for side, body_name, geom_name in zip((1.0, -1.0), C.WHEEL_BODIES, C.WHEEL_GEOMS):
+    for side, body_name, geom_name in zip((1.0, -1.0), C.WHEEL_BODIES, C.WHEEL_GEOMS, strict=True):
         _require(spec.body(body_name), body_name).pos = [0.0, side * L / 2, 0.0]
         wheel = _require(spec.geom(geom_name), geom_name)
         wheel.size = [R, R, C.WHEEL_HALF_WIDTH]

@@ -181,7 +181,7 @@ class Simulation:
     def _decide(self, observations: list[Any]) -> tuple[list[Decision], np.ndarray]:
         decide_us = np.zeros(self.n_robots)
         decisions = []
-        for k, (controller, obs) in enumerate(zip(self.controllers, observations)):
+        for k, (controller, obs) in enumerate(zip(self.controllers, observations, strict=True)):
             t0 = clock.perf_counter()
             decisions.append(controller.decide(obs))
             decide_us[k] = (clock.perf_counter() - t0) * 1e6

@@ -17,4 +17,5 @@ class NavigationTask:
     def reached(self, poses: np.ndarray) -> np.ndarray:
         """(n,) bool for poses (n, 3) or positions (n, 2)."""
         scaled = (poses[:, :2] - self.centers) / self.axes
-        return np.sum(scaled**2, axis=1) <= 1.0
+        inside: np.ndarray = np.sum(scaled**2, axis=1) <= 1.0
+        return inside

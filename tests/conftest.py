@@ -6,7 +6,7 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from mjnav import constants  # noqa: E402
+from mjnav import constants
 
 MODEL = constants.DEFAULT_ROBOT_MODEL
 

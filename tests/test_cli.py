@@ -22,7 +22,7 @@ def test_run_writes_metrics_and_recording(tmp_path, capsys):
                  "--metrics", str(metrics_path)])
     assert code == 0
     result = json.loads(metrics_path.read_text())
-    assert REQUIRED_KEYS <= set(result)
+    assert set(result) >= REQUIRED_KEYS
     assert result["n_robots"] == 2 and result["sim_s"] == 2.0
     assert "min_separation" in capsys.readouterr().out
     rec = np.load(tmp_path / "swap_2.npz")

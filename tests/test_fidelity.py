@@ -4,7 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjnav import compose, constants, fidelity, kinematics, metrics, scenario
+from mjnav import compose, constants, fidelity, kinematics, scenario
 from mjnav.worlds import UnicycleWorld
 from tests.conftest import run, scenario_xml
 

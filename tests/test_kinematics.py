@@ -40,10 +40,10 @@ def test_integrate_arc_matches_fine_euler(v, omega):
 
 
 def test_point_jacobian_matches_finite_differences():
-    pose, l, eps = np.array([0.2, 0.1, 1.1]), 0.1, 1e-6
-    jac = kinematics.point_jacobian(pose[2], l)
+    pose, d, eps = np.array([0.2, 0.1, 1.1]), 0.1, 1e-6
+    jac = kinematics.point_jacobian(pose[2], d)
     for k in range(3):
         step = np.zeros(3)
         step[k] = eps
-        fd = (kinematics.lookahead_point(pose + step, l) - kinematics.lookahead_point(pose - step, l)) / (2 * eps)
+        fd = (kinematics.lookahead_point(pose + step, d) - kinematics.lookahead_point(pose - step, d)) / (2 * eps)
         np.testing.assert_allclose(jac[:, k], fd, atol=1e-8)

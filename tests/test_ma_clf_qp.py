@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from mjnav import kinematics, scenario
+from mjnav.controllers import ma_clf_qp as M
 from mjnav.controllers import make_controller
 from mjnav.controllers.base import RELAXED, SOLVED, Observation
-from mjnav.controllers import ma_clf_qp as M
 from mjnav.task import NavigationTask
 from tests.conftest import scenario_xml
 
@@ -63,7 +63,8 @@ def test_lie_derivative_matches_motion_of_the_lookahead_point():
     axes = M.clf_axes(spec.goal.axes, cfg["lookahead"])
     rng = np.random.default_rng(1)
     for _ in range(20):
-        pose, goal, u = np.array([*rng.uniform(-1, 1, 2), rng.uniform(-3, 3)]), rng.uniform(-1, 1, 2), rng.uniform(-20, 20, 2)
+        pose = np.array([*rng.uniform(-1, 1, 2), rng.uniform(-3, 3)])
+        goal, u = rng.uniform(-1, 1, 2), rng.uniform(-20, 20, 2)
         lg_h, _, h0 = M.clf_row(pose, goal, axes, cfg, geo)
         v, omega = kinematics.paper_inputs_to_unicycle(u[0], u[1], geo.wheel_radius, geo.track_width)
         dt = 1e-6
@@ -78,7 +79,9 @@ def test_linearised_distance_is_first_order_accurate_and_never_above_the_true_di
         p0, jac = rng.normal(size=2), rng.normal(size=(2, 2)) * 0.05
         others, u_lin = rng.normal(size=(3, 2)), rng.normal(size=2)
         dist, grad = M.linearise(p0, jac, others, u_lin)
-        true = lambda u: np.linalg.norm(p0 + jac @ u - others, axis=1)  # noqa: E731
+        def true(u, p0=p0, jac=jac, others=others):
+            return np.linalg.norm(p0 + jac @ u - others, axis=1)
+
         np.testing.assert_allclose(dist, true(u_lin))
         direction = rng.normal(size=2)
         errors = []

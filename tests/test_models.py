@@ -18,7 +18,9 @@ def test_model_file_loads_and_steps_without_warnings(path: Path):
     data = mujoco.MjData(model)
     data.ctrl[:] = 0.5 * model.actuator_ctrlrange[:, 1]
     mujoco.mj_step(model, data, nstep=1000)
-    assert all(w.number == 0 for w in data.warning), [mujoco.mjtWarning(k).name for k, w in enumerate(data.warning) if w.number]
+    assert all(w.number == 0 for w in data.warning), [
+        mujoco.mjtWarning(k).name for k, w in enumerate(data.warning) if w.number
+    ]
     assert np.all(np.isfinite(data.qpos))
 
 

@@ -4,15 +4,15 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjnav import compose, metrics, obstacles, scenario
-from tests.conftest import run
-from tests.conftest import scenario_xml
+from mjnav import compose, obstacles, scenario
+from tests.conftest import run, scenario_xml
 
 WALL = '<geom name="wall" type="box" size="0.1 1 0.3" pos="0 0 0.3"/>'
 
 
 def footprints(world: str) -> obstacles.Obstacles:
-    scene = compose.compile_scene(scenario.loads(scenario_xml('<robot name="a" pos="-4 -4" goal="-3 -4"/>', world=world)))
+    scene = compose.compile_scene(
+        scenario.loads(scenario_xml('<robot name="a" pos="-4 -4" goal="-3 -4"/>', world=world)))
     data = mujoco.MjData(scene.model)
     mujoco.mj_forward(scene.model, data)
     return obstacles.from_model(scene.model, data)
@@ -43,9 +43,11 @@ def stadium_outline(a, b, radius, n=8000):
 
 
 SHAPES = [
-    ('<geom type="box" size="0.4 0.2 0.3" pos="1 0.5 0.3" euler="0 0 30"/>', box_outline((1, 0.5), (0.4, 0.2), np.radians(30))),
+    ('<geom type="box" size="0.4 0.2 0.3" pos="1 0.5 0.3" euler="0 0 30"/>',
+     box_outline((1, 0.5), (0.4, 0.2), np.radians(30))),
     ('<geom type="cylinder" size="0.3 0.2" pos="-1 1 0.2"/>', circle_outline((-1, 1), 0.3)),
-    ('<geom type="capsule" fromto="-1 -1 0.2 0.5 -0.5 0.2" size="0.15"/>', stadium_outline((-1, -1), (0.5, -0.5), 0.15)),
+    ('<geom type="capsule" fromto="-1 -1 0.2 0.5 -0.5 0.2" size="0.15"/>',
+     stadium_outline((-1, -1), (0.5, -0.5), 0.15)),
     ('<geom type="sphere" size="0.25" pos="2 -1 0.25"/>', circle_outline((2, -1), 0.25)),
 ]
 
@@ -85,7 +87,8 @@ def test_static_obstacles_exclude_floor_robots_and_movers():
 
 @pytest.mark.parametrize("mode,expected", [("line_of_sight", False), ("range", True)])
 def test_a_wall_hides_robots_only_in_line_of_sight_mode(mode, expected):
-    scn = scenario.loads(scenario_xml('<robot name="a" pos="-0.6 0" goal="-0.6 1"/><robot name="b" pos="0.6 0" goal="0.6 1"/>',
+    scn = scenario.loads(scenario_xml('<robot name="a" pos="-0.6 0" goal="-0.6 1"/>'
+                                      '<robot name="b" pos="0.6 0" goal="0.6 1"/>',
                                       world=WALL, sensor=f'type="{mode}"'))
     rec = run(scn, duration=0.1).recording
     assert rec.sensed[0, 0, 1] == expected and rec.sensed[0, 1, 0] == expected
@@ -94,7 +97,8 @@ def test_a_wall_hides_robots_only_in_line_of_sight_mode(mode, expected):
 def test_a_robot_coming_round_the_corner_is_sensed_from_then_on():
     # b drives north past the wall's end; a waits still behind the wall
     scn = scenario.loads(scenario_xml(
-        '<robot name="a" pos="-0.6 0" yaw="1.5708" goal="-0.6 0.1"/><robot name="b" pos="0.7 -0.2" yaw="1.5708" goal="0.7 3.2"/>',
+        '<robot name="a" pos="-0.6 0" yaw="1.5708" goal="-0.6 0.1"/>'
+        '<robot name="b" pos="0.7 -0.2" yaw="1.5708" goal="0.7 3.2"/>',
         world=WALL, sensor='type="line_of_sight" radius="3"', controller='horizon="0.5"', head='duration="12"'))
     rec = run(scn, duration=8).recording
     seen = rec.sensed[:, 0, 1]
@@ -117,7 +121,8 @@ def test_a_crossing_mover_is_avoided():
     # the mover walks south across the robot's straight path and would hit it at t ~ 3 s
     text = scenario_xml('<robot name="a" pos="-2 0" goal="3 0"/>', controller='horizon="0.5"', sensor='radius="2"',
                         head='duration="20"').replace(
-        "</robots>", '</robots><movers><mover name="m" radius="0.2" speed="0.5" path="0 1.5; 0 -4" loop="false"/></movers>')
+        "</robots>",
+        '</robots><movers><mover name="m" radius="0.2" speed="0.5" path="0 1.5; 0 -4" loop="false"/></movers>')
     result = run(scenario.loads(text)).metrics
     assert result["mover_collisions"] == 0
     assert result["n_reached"] == 1

@@ -51,8 +51,10 @@ def error_of(text: str) -> scenario.ScenarioError:
     "text,element,attribute,words",
     [
         (scenario_xml(ROBOT, controller='sensing_radus="2"'), "controller", "sensing_radus", "unknown attribute"),
-        (scenario_xml('<robot name="a" pos="0 0" goal="2 0" wheel_radus="0.1"/>'), "robot name='a'", "wheel_radus", "unknown attribute"),
-        (scenario_xml(ROBOT).replace("<world>", "<wrld>").replace("</world>", "</wrld>"), "wrld", None, "unknown element"),
+        (scenario_xml('<robot name="a" pos="0 0" goal="2 0" wheel_radus="0.1"/>'), "robot name='a'", "wheel_radus",
+         "unknown attribute"),
+        (scenario_xml(ROBOT).replace("<world>", "<wrld>").replace("</world>", "</wrld>"), "wrld", None,
+         "unknown element"),
         (scenario_xml('<robt pos="0 0" goal="1 1"/>'), "robt", None, "unknown element"),
         (scenario_xml('<robot name="a" pos="0 zero" goal="2 0"/>'), "robot name='a'", "pos", "2 numbers"),
         (scenario_xml('<robot name="a" pos="0 0 0" goal="2 0"/>'), "robot name='a'", "pos", "got 3"),
@@ -98,7 +100,8 @@ def test_malformed_xml_gives_file_and_line(write_scene):
 def test_bad_world_mjcf_names_the_line(write_scene):
     from mjnav import compose
 
-    text = scenario_xml(ROBOT, world='\n    <geom type="box" size="1 1 1" pos="5 5 0"/>\n    <geom type="boxx" size="1"/>\n')
+    text = scenario_xml(ROBOT, world='\n    <geom type="box" size="1 1 1" pos="5 5 0"/>'
+                                     '\n    <geom type="boxx" size="1"/>\n')
     path = write_scene(text)
     scn = scenario.load(path)
     with pytest.raises(scenario.ScenarioError) as info:

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjnav import compose, constants, metrics, scenario
+from mjnav import compose, constants, scenario
 from mjnav.worlds import MujocoWorld
 from tests.conftest import run as run_scenario
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import abc
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -55,7 +55,7 @@ class Decision:
 class Controller(abc.ABC):
     """One robot's controller. Subclasses declare PARAMS (their XML attributes)."""
 
-    PARAMS: dict[str, Param] = {}
+    PARAMS: ClassVar[dict[str, Param]] = {}
 
     def __init__(self, body: RobotBody, config: dict[str, Any], period: float, seed: int = 0) -> None:
         self.body = body

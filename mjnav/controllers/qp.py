@@ -8,21 +8,22 @@ Set up once; each solve only updates q, l, u and the values of A (dense in, patt
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import osqp
 import scipy.sparse as sp
 
-SETTINGS = dict(
-    verbose=False,
-    eps_abs=1e-7,
-    eps_rel=1e-7,
-    eps_prim_inf=1e-6,
-    eps_dual_inf=1e-6,
-    polishing=True,
-    warm_starting=True,
-    max_iter=20000,
-)
+SETTINGS: dict[str, Any] = {
+    "verbose": False,
+    "eps_abs": 1e-7,
+    "eps_rel": 1e-7,
+    "eps_prim_inf": 1e-6,
+    "eps_dual_inf": 1e-6,
+    "polishing": True,
+    "warm_starting": True,
+    "max_iter": 20000,
+}
 
 _SOLVED = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
 _INFEASIBLE = (
@@ -41,7 +42,7 @@ class QPResult:
 
 
 class QPWorkspace:
-    def __init__(self, P: np.ndarray, pattern: np.ndarray, **settings) -> None:
+    def __init__(self, P: np.ndarray, pattern: np.ndarray, **settings: Any) -> None:
         """P: dense (n, n) cost matrix; pattern: (m, n) bool, the entries of A that may be non-zero."""
         self.pattern = np.asarray(pattern, dtype=bool)
         self._pattern_t = self.pattern.T  # CSC stores A column by column

@@ -42,7 +42,7 @@ def build(
 ) -> Scenario:
     """A validated scenario; `robots` are (element, attributes) pairs: "robot" or a generator name."""
     root = etree.Element("scenario", _attrs({"name": name, "duration": duration, "seed": seed}))
-    for tag, values in zip(SECTIONS, (physics, robot_defaults, controller, sensor)):
+    for tag, values in zip(SECTIONS, (physics, robot_defaults, controller, sensor), strict=True):
         if values:
             etree.SubElement(root, tag, _attrs(values))
     if world:

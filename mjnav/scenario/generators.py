@@ -11,7 +11,7 @@ from __future__ import annotations
 import abc
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -48,7 +48,7 @@ class Layout:
 class Generator(abc.ABC):
     """A registered robot generator. `generate` gets its parsed attributes and a seeded rng."""
 
-    PARAMS: dict[str, Param] = {}
+    PARAMS: ClassVar[dict[str, Param]] = {}
     REQUIRED: tuple[str, ...] = ()
 
     @abc.abstractmethod
@@ -67,7 +67,7 @@ SEED = Param("int", None, "seed of this layout (default: from the scenario seed)
 class Circle(Generator):
     """Robots evenly spaced on a circle, each going to its antipode."""
 
-    PARAMS = {
+    PARAMS: ClassVar[dict[str, Param]] = {
         "count": Param("int", None, "number of robots", at_least(1)),
         "radius": Param("float", None, "circle radius", positive, unit="m"),
         "center": Param("vec2", (0.0, 0.0), "circle centre x y", unit="m"),
@@ -92,7 +92,7 @@ class Circle(Generator):
 class Line(Generator):
     """A column of robots from `from` to `to`; each goal is its start plus `shift`."""
 
-    PARAMS = {
+    PARAMS: ClassVar[dict[str, Param]] = {
         "count": Param("int", None, "number of robots", at_least(1)),
         "from": Param("vec2", None, "first start x y", unit="m"),
         "to": Param("vec2", None, "last start x y", unit="m"),
@@ -139,7 +139,7 @@ def scatter(rng: np.random.Generator, count: int, spacing: float, low: np.ndarra
 class RandomField(Generator):
     """Random starts and goals in a rectangle, `min_spacing` apart, clear of generated pillars."""
 
-    PARAMS = {
+    PARAMS: ClassVar[dict[str, Param]] = {
         "count": Param("int", None, "number of robots", at_least(1)),
         "area": Param("vec4", None, "rectangle x_min y_min x_max y_max", unit="m"),
         "min_spacing": Param("float", 0.8, "least distance between two starts and between two goals",
@@ -165,7 +165,7 @@ class RandomField(Generator):
 class Pillars(Generator):
     """A seeded field of cylindrical pillars in a square, with robots going between random points."""
 
-    PARAMS = {
+    PARAMS: ClassVar[dict[str, Param]] = {
         "count": Param("int", None, "number of robots", at_least(0)),
         "pillars": Param("int", None, "number of pillars", at_least(0)),
         "half_size": Param("float", 5.0, "the field is the square [-s, s]^2 around the centre", positive,
@@ -204,7 +204,7 @@ class Pillars(Generator):
 def _placements(prefix: str, starts: np.ndarray, goals: np.ndarray) -> list[Placement]:
     return [Placement(f"{prefix}{k}", (float(s[0]), float(s[1])), (float(g[0]), float(g[1])),
                       heading((float(s[0]), float(s[1])), (float(g[0]), float(g[1]))))
-            for k, (s, g) in enumerate(zip(starts, goals))]
+            for k, (s, g) in enumerate(zip(starts, goals, strict=True))]
 
 
 def seeded_rng(own_seed: int | None, scenario_seed: int, position: int) -> np.random.Generator:

@@ -52,7 +52,7 @@ MOVER_OWN = {
     "path": Param("str", None, "waypoints 'x y; x y; ...'", unit="m"),
     "loop": Param("bool", True, "return to the first waypoint and go on"),
 }
-XML_PARSER = dict(remove_comments=True, resolve_entities=False, no_network=True)
+XML_PARSER = {"remove_comments": True, "resolve_entities": False, "no_network": True}
 
 
 def load(path: str | Path, overrides: dict[str, str] | None = None) -> Scenario:
@@ -253,9 +253,10 @@ class _Parser:
                     break
         return parts if own else parts[1:]
 
-    def moved_sensor_attributes(self, el: Any) -> tuple[dict[str, str], dict[str, tuple[str, Any]]]:
+    def moved_sensor_attributes(self, el: Any) -> tuple[dict[str, str], dict[str, tuple[str, Any, str]]]:
         """Controller attributes of `el`, and the sensor settings still written there (deprecated)."""
-        attrs, moved = {}, {}
+        attrs: dict[str, str] = {}
+        moved: dict[str, tuple[str, Any, str]] = {}
         if el is None:
             return attrs, moved
         for key, text in el.attrib.items():
@@ -292,7 +293,7 @@ class _Parser:
         return values
 
     def sensor_attributes(self, el: Any, base: dict[str, Any],
-                          moved: dict[str, tuple[str, Any]] | None = None) -> dict[str, Any]:
+                          moved: dict[str, tuple[str, Any, str]] | None = None) -> dict[str, Any]:
         """Sensor settings: common ones plus the type's; `moved` are (text, element, attribute) written elsewhere."""
         common = config.SENSOR_PARAMS
         moved = moved or {}
@@ -301,7 +302,8 @@ class _Parser:
             type_text = moved["type"][0]
         stype = type_text if type_text is not None else base.get("type", common["type"].default)
         if stype not in SENSORS:
-            where = (el, "type") if el is not None and "type" in el.attrib else moved.get("type", (None, el, "type"))[1:]
+            where = ((el, "type") if el is not None and "type" in el.attrib
+                     else moved.get("type", (None, el, "type"))[1:])
             raise self.error(f"unknown sensor {stype!r}; known: {', '.join(SENSORS.names())}", *where)
         params = {**common, **SENSORS.params(stype)}
         if base and base.get("type") != stype:

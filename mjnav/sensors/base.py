@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -39,7 +40,7 @@ class Reading:
 class Sensor(abc.ABC):
     """All the robots that use one sensor type. Subclasses declare PARAMS and what they NEED."""
 
-    PARAMS: dict[str, Param] = {}
+    PARAMS: ClassVar[dict[str, Param]] = {}
     NEEDS: tuple[str, ...] = ()  # World methods beyond poses and velocities, e.g. ("cast_rays",)
 
     def __init__(self, robots: np.ndarray, specs: list[SensorSpec], seed: int = 0) -> None:
@@ -55,6 +56,6 @@ class Sensor(abc.ABC):
 def in_range(positions: np.ndarray, radii: np.ndarray, agents: np.ndarray, own: np.ndarray) -> np.ndarray:
     """(k, n + m) bool: robot `own[i]` at positions[i] has agent j within radii[i] (never itself)."""
     gaps = np.linalg.norm(positions[:, None, :] - agents[None, :, :], axis=-1)
-    sensed = gaps <= radii[:, None]
+    sensed: np.ndarray = gaps <= radii[:, None]
     sensed[np.arange(len(own)), own] = False
     return sensed

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from mjnav.params import Param, at_least
@@ -17,7 +19,9 @@ class LineOfSightSensor(Sensor):
     """Senses an agent in range only when the ray from the robot's centre to it hits it first;
     senses obstacles through a ring of `rays` scan rays (an obstacle behind another is unknown)."""
 
-    PARAMS = {"rays": Param("int", 36, "scan rays for obstacles, evenly spaced", at_least(4))}
+    PARAMS: ClassVar[dict[str, Param]] = {
+        "rays": Param("int", 36, "scan rays for obstacles, evenly spaced", at_least(4)),
+    }
     NEEDS = ("cast_rays",)
 
     def sense(self, world: World, snap: Snapshot) -> Reading:

@@ -19,4 +19,4 @@ class RangeSensor(Sensor):
         if len(world.obstacles) == 0:
             return Reading(agents, [np.empty(0, dtype=int) for _ in self.robots])
         reach = [world.obstacles.closest(p)[1] for p in positions]
-        return Reading(agents, [np.flatnonzero(d <= r) for d, r in zip(reach, self.radius)])
+        return Reading(agents, [np.flatnonzero(d <= r) for d, r in zip(reach, self.radius, strict=True)])

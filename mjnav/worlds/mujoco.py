@@ -49,25 +49,29 @@ class MujocoWorld:
         return float(self.data.time)
 
     def positions(self) -> np.ndarray:
-        return self.data.qpos[self._pos_cols].copy()
+        positions: np.ndarray = self.data.qpos[self._pos_cols].copy()
+        return positions
 
     def poses(self) -> np.ndarray:
         """(n, 3): x, y, yaw of every robot's base."""
         w, x, y, z = self.data.qpos[self._quat_cols].T
         yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-        return np.column_stack([self.data.qpos[self._pos_cols], yaw])
+        poses: np.ndarray = np.column_stack([self.data.qpos[self._pos_cols], yaw])
+        return poses
 
     def velocities(self) -> np.ndarray:
         """(n, 2): linear velocity of every robot's base in the world frame."""
-        return self.data.qvel[self._vel_cols].copy()
+        velocities: np.ndarray = self.data.qvel[self._vel_cols].copy()
+        return velocities
 
     def wheel_speeds(self) -> np.ndarray:
         """(n, 2): measured (right, left) wheel speeds."""
-        return self.data.qvel[self._wheel_cols].copy()
+        wheels: np.ndarray = self.data.qvel[self._wheel_cols].copy()
+        return wheels
 
     def set_wheel_speeds(self, wheels: np.ndarray) -> np.ndarray:
         """Write (n, 2) (right, left) wheel-speed targets, clamped to the actuator range."""
-        clamped = np.clip(wheels, self._ctrl_range[..., 0], self._ctrl_range[..., 1])
+        clamped: np.ndarray = np.clip(wheels, self._ctrl_range[..., 0], self._ctrl_range[..., 1])
         self.data.ctrl[self._act_cols] = clamped
         return clamped
 

@@ -42,23 +42,27 @@ class UnicycleWorld:
         return kinematics.wheels_to_unicycle(self._wheels[:, 0], self._wheels[:, 1], self._radius, self._track)
 
     def positions(self) -> np.ndarray:
-        return self._pose[:, :2].copy()
+        positions: np.ndarray = self._pose[:, :2].copy()
+        return positions
 
     def poses(self) -> np.ndarray:
-        pose = self._pose.copy()
+        pose: np.ndarray = self._pose.copy()
         pose[:, 2] = kinematics.wrap_angle(pose[:, 2])
         return pose
 
     def velocities(self) -> np.ndarray:
         v, _ = self._unicycle()
-        return v[:, None] * np.column_stack([np.cos(self._pose[:, 2]), np.sin(self._pose[:, 2])])
+        velocities: np.ndarray = v[:, None] * np.column_stack([np.cos(self._pose[:, 2]), np.sin(self._pose[:, 2])])
+        return velocities
 
     def wheel_speeds(self) -> np.ndarray:
-        return self._wheels.copy()
+        wheels: np.ndarray = self._wheels.copy()
+        return wheels
 
     def set_wheel_speeds(self, wheels: np.ndarray) -> np.ndarray:
         self._wheels = np.clip(wheels, -self._limit, self._limit)
-        return self._wheels.copy()
+        applied: np.ndarray = self._wheels.copy()
+        return applied
 
     def step(self) -> None:
         v, omega = self._unicycle()
