@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/mjnav run scenes/circle_15.xml --video videos/circle_15.mp4 --metrics videos/circle_15.json
+	$(BIN)/mjnav run circle_15 --video videos/circle_15.mp4 --metrics videos/circle_15.json
 
 lint: $(STAMP)
 	$(BIN)/ruff check mjnav tests

@@ -8,8 +8,8 @@ from __future__ import annotations
 import argparse
 import itertools
 
-from mjnav import compose, constants, metrics, scenario
-from mjnav.simulation import simulate
+import mjnav
+from mjnav import resources
 
 KEYS = ("n_reached", "collisions", "safety_violations", "min_separation", "makespan", "infeasible_steps")
 
@@ -21,12 +21,11 @@ def main() -> None:
     parser.add_argument("--avoid-points", nargs="+", default=["lookahead", "center"])
     parser.add_argument("--tie-breaks", nargs="+", default=["right"])
     args = parser.parse_args()
-    path = constants.SCENES_DIR / f"{args.scene}.xml"
     print("| horizon | avoid_point | tie_break | " + " | ".join(KEYS) + " |")
     print("|---" * (3 + len(KEYS)) + "|")
     for horizon, point, tie in itertools.product(args.horizons, args.avoid_points, args.tie_breaks):
         overrides = {"horizon": horizon, "avoid_point": point, "tie_break": tie}
-        result = metrics.compute(simulate(compose.compile_scene(scenario.load(path, overrides))))
+        result = mjnav.load(args.scene, overrides).run().metrics
         cells = ["-" if result[k] is None else f"{result[k]:.3g}" if isinstance(result[k], float) else str(result[k]) for k in KEYS]
         print(f"| {horizon} | {point} | {tie} | " + " | ".join(cells) + " |", flush=True)
 

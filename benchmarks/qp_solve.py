@@ -10,10 +10,9 @@ import time
 
 import numpy as np
 
-from mjnav import compose, constants, metrics, scenario
+import mjnav
 from mjnav.controllers import make_controller
 from mjnav.controllers.base import Observation
-from mjnav.simulation import simulate
 
 
 def random_observations(count: int, seed: int = 0) -> list[Observation]:
@@ -29,8 +28,8 @@ def random_observations(count: int, seed: int = 0) -> list[Observation]:
 
 
 def controller_figures(count: int) -> None:
-    spec = scenario.load(constants.SCENES_DIR / "circle_15.xml").robots[0]
-    ctrl = make_controller(spec.body, spec.controller, 0.02)
+    spec = mjnav.load_scenario("circle_15").robots[0]
+    ctrl = make_controller(spec.body, spec.controller.settings(), 0.02)
     ctrl.first_step = False
     solve, wall = [], []
     for obs in random_observations(count):
@@ -45,8 +44,7 @@ def controller_figures(count: int) -> None:
 
 def scene_figures(names: list[str]) -> None:
     for name in names:
-        scene = compose.compile_scene(scenario.load(constants.SCENES_DIR / f"{name}.xml"))
-        m = metrics.compute(simulate(scene))
+        m = mjnav.load(name).run().metrics
         steps_per_s = m["control_steps"] / max(m["wall_s"], 1e-9)
         print(f"{name}: {m['n_robots']} robots, {m['sim_s']:.1f} sim s in {m['wall_s']:.2f} s "
               f"(x{m['realtime_factor']:.2f} real time), {steps_per_s:,.0f} robot-decisions/s, "

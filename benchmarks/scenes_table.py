@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import sys
 
-from mjnav import compose, constants, metrics, scenario
-from mjnav.simulation import simulate
+import mjnav
+from mjnav import resources
 
 KEYS = ("n_reached", "n_robots", "collisions", "safety_violations", "min_separation", "obstacle_collisions",
         "min_obstacle_clearance", "mover_collisions", "mover_collisions_blamed", "makespan", "mean_time_to_goal",
@@ -16,11 +16,11 @@ KEYS = ("n_reached", "n_robots", "collisions", "safety_violations", "min_separat
 
 
 def main() -> None:
-    names = sys.argv[1:] or sorted(p.stem for p in constants.SCENES_DIR.glob("*.xml"))
+    names = sys.argv[1:] or list(resources.scene_names())
     print("| scene | " + " | ".join(KEYS) + " |")
     print("|---" * (1 + len(KEYS)) + "|")
     for name in names:
-        result = metrics.compute(simulate(compose.compile_scene(scenario.load(constants.SCENES_DIR / f"{name}.xml"))))
+        result = mjnav.load(name).run().metrics
         cells = ["-" if result[k] is None else f"{result[k]:.3g}" if isinstance(result[k], float) else str(result[k])
                  for k in KEYS]
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)

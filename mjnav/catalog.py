@@ -14,6 +14,7 @@ from mjnav.scenario.generators import GENERATORS
 from mjnav.sensors import SENSORS
 
 _UNIT_IN_DOC = re.compile(r"\s*\(([^()]*)\)\s*$")
+UNITS = {"m", "s", "rad", "rad/s", "m/s", "m/s^2", "1/s", "Hz", "kg"}
 
 
 def default_config() -> dict[str, Any]:
@@ -34,7 +35,7 @@ def describe(param: Param) -> tuple[str, str, str]:
     """(unit, default, doc) of a parameter as a listing shows them."""
     doc, unit = param.doc, param.unit
     match = _UNIT_IN_DOC.search(doc)
-    if not unit and match:
+    if not unit and match and match.group(1) in UNITS:
         unit, doc = match.group(1), doc[: match.start()]
     default = "-" if param.default is None else _text(param.default)
     if param.choices:

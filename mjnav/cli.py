@@ -111,6 +111,22 @@ def _parser() -> argparse.ArgumentParser:
 
     scenes = sub.add_parser("scenes", help="the shipped scenes (usable by name)")
     scenes.set_defaults(handler=_scenes)
+
+    from mjnav import stress
+
+    st = sub.add_parser("stress", help="the stress suite: scenario families on default settings, over seeds")
+    st.add_argument("--families", nargs="+", choices=sorted(stress.FAMILIES), metavar="FAMILY",
+                    help=f"families to run (default all: {', '.join(stress.FAMILIES)})")
+    st.add_argument("--seeds", default="0-4", type=stress.parse_seeds, help="seeds, e.g. 0-4 or 0,3,7 (default 0-4)")
+    st.add_argument("--noise", choices=("off", "on", "both"), default="both",
+                    help="declared sensor noise (position, velocity, latency, dropout): off, on or both")
+    st.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco")
+    st.add_argument("--workers", type=_positive_int, default=stress.default_workers(), help="parallel processes")
+    st.add_argument("--quick", action="store_true",
+                    help="the short suite of `make test`: the quick families, one seed, noise off and on")
+    st.add_argument("--json", type=Path, help="write every run and the summary as JSON")
+    st.add_argument("--markdown", action="store_true", help="print the summary as a Markdown table")
+    st.set_defaults(handler=_stress)
     return parser
 
 
@@ -236,6 +252,28 @@ def _list(args: argparse.Namespace) -> int:
     from mjnav import catalog
 
     print(catalog.table(), end="")
+    return 0
+
+
+def _stress(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from mjnav import stress
+
+    families = args.families or [f.name for f in stress.FAMILIES.values() if f.quick or not args.quick]
+    seeds = [0] if args.quick else args.seeds
+    noise = {"off": [False], "on": [True], "both": [False, True]}[args.noise]
+    total = len(families) * len(seeds) * len(noise)
+    with tqdm(total=total, unit="run", leave=False) as bar:
+        def advance(row: dict[str, Any]) -> None:
+            bar.set_description(f"{row['family']} seed {row['seed']}")
+            bar.update()
+
+        rows = stress.run_suite(families, seeds, noise, world=args.world, workers=args.workers, progress=advance)
+    summary = stress.summarise(rows)
+    print(stress.table(summary, "github" if args.markdown else "simple"))
+    if args.json is not None:
+        print(f"json: {stress.write_json(rows, summary, args.json)}")
     return 0
 
 

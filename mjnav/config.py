@@ -8,7 +8,7 @@ of them into plain data.
 from __future__ import annotations
 
 from mjnav import constants
-from mjnav.params import Param, at_least, non_negative, positive
+from mjnav.params import Param, at_least, in_range, non_negative, positive
 
 INTEGRATORS = ("euler", "implicitfast", "implicit", "rk4")
 
@@ -54,6 +54,13 @@ CONTROLLER_PARAMS: dict[str, Param] = {
 SENSOR_PARAMS: dict[str, Param] = {
     "type": Param("str", "range", "sensor name in the registry"),
     "radius": Param("float", 1.5, "range within which agents and obstacles are sensed", positive, unit="m"),
+    "position_noise": Param("float", 0.0, "bound of the error of a sensed position (uniform in a disc)",
+                            non_negative, unit="m"),
+    "velocity_noise": Param("float", 0.0, "bound of the error of a sensed velocity (uniform in a disc)",
+                            non_negative, unit="m/s"),
+    "latency": Param("int", 0, "readings describe the world this many control periods ago", at_least(0)),
+    "dropout": Param("float", 0.0, "probability that a reading of a tracked agent is lost in a step "
+                     "(the last one is held, its velocity unknown)", in_range(0.0, 0.9)),
 }
 
 # Attributes that moved: old (element, attribute) -> new (element, attribute). Still read, with a warning.

@@ -31,6 +31,13 @@ def at_least(bound: float) -> Check:
     return check
 
 
+def in_range(low: float, high: float) -> Check:
+    def check(value: Any) -> str | None:
+        return None if low <= value <= high else f"must be in [{low:g}, {high:g}], got {_fmt(value)}"
+
+    return check
+
+
 def _fmt(value: Any) -> str:
     if isinstance(value, tuple):
         return " ".join(f"{v:g}" for v in value)

@@ -3,10 +3,18 @@
 Robots are grouped by sensor type (`mjnav.sensors`); each group is sensed in one call. The
 observation of robot i holds its own state and goal, and only the agents and obstacles its
 sensor reported, with the clearance i must keep from each.
+
+Every sensor type can declare imperfect readings (`<sensor position_noise velocity_noise
+latency dropout>`): the state of a sensed agent is read `latency` control periods late, with
+an error uniform in a disc of the declared bound, seeded per robot. A dropped reading of an
+agent seen before is held at its last position, with an unknown (NaN) velocity and its age; a
+dropped first sighting is simply not made yet. The observation carries the bounds and ages, so
+the controller can keep the margin they call for.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +46,11 @@ class Sensing:
             members = np.array([i for i, r in enumerate(robots) if r.sensor.type == kind], dtype=int)
             specs = [robots[i].sensor for i in members]
             self.sensors.append(SENSORS.get(kind)(members, specs, seed=seed * 1_000_003 + k))
+        self.specs = [r.sensor for r in robots]
+        self.period = scenario.control_period
+        self.rngs = [np.random.default_rng([seed, i]) for i in range(self.n)]
+        self.history: deque[Snapshot] = deque(maxlen=max(s.latency for s in self.specs) + 1)
+        self.held: list[dict[int, tuple[np.ndarray, float]]] = [{} for _ in range(self.n)]  # j -> (position, time)
         safety = np.array([r.controller.safety_radius for r in robots])
         body = np.array([r.body.body_radius for r in robots])
         margin = np.array([r.controller.obstacle_margin for r in robots])
@@ -63,10 +76,12 @@ class Sensing:
         return Sensed(agents, obstacles)
 
     def observations(self, world: World, snap: Snapshot, sensed: Sensed) -> list[Observation]:
-        """Each robot's own observation, built from what it sensed."""
+        """Each robot's own observation, built from what it sensed (degraded as its sensor declares)."""
+        self.history.append(snap)
         result = []
         for i in range(self.n):
-            ids = np.flatnonzero(sensed.agents[i])
+            ids, positions, velocities, age = self._readings(i, snap, np.flatnonzero(sensed.agents[i]))
+            spec = self.specs[i]
             result.append(Observation(
                 time=snap.time,
                 pose=snap.poses[i],
@@ -74,9 +89,47 @@ class Sensing:
                 goal=self.goals[i],
                 goal_axes=self.goal_axes[i],
                 neighbor_ids=ids,
-                neighbor_positions=snap.agents[ids],
-                neighbor_velocities=snap.agent_velocities[ids],
+                neighbor_positions=positions,
+                neighbor_velocities=velocities,
                 neighbor_clearance=self.clearance[i, ids],
+                neighbor_age=age,
+                position_error=spec.position_noise,
+                velocity_error=spec.velocity_noise,
                 obstacles=world.obstacles.subset(sensed.obstacles[i]),
             ))
         return result
+
+    def _readings(self, i: int, snap: Snapshot,
+                  ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """Positions, velocities and ages of the agents robot i sensed: exact, or as its sensor degrades them."""
+        spec = self.specs[i]
+        if not (spec.latency or spec.position_noise or spec.velocity_noise or spec.dropout):
+            return ids, snap.agents[ids], snap.agent_velocities[ids], None
+        rng = self.rngs[i]
+        past = self.history[max(len(self.history) - 1 - spec.latency, 0)]
+        positions = past.agents[ids] + _disc(rng, len(ids), spec.position_noise)
+        velocities = past.agent_velocities[ids] + _disc(rng, len(ids), spec.velocity_noise)
+        age = np.full(len(ids), snap.time - past.time)
+        lost = rng.random(len(ids)) < spec.dropout
+        held = self.held[i]
+        keep = np.ones(len(ids), dtype=bool)
+        for row in np.flatnonzero(lost):
+            j = int(ids[row])
+            if j in held:  # a tracked agent: hold its last reading, velocity unknown
+                positions[row], seen = held[j]
+                velocities[row] = np.nan
+                age[row] = snap.time - seen
+            else:  # never read yet: not detected this step
+                keep[row] = False
+        for row in np.flatnonzero(~lost):
+            held[int(ids[row])] = (positions[row].copy(), past.time)
+        return ids[keep], positions[keep], velocities[keep], age[keep]
+
+
+def _disc(rng: np.random.Generator, count: int, bound: float) -> np.ndarray:
+    """`count` points uniform in the disc of radius `bound` (zeros when the bound is 0)."""
+    if bound <= 0:
+        return np.zeros((count, 2))
+    angle = rng.uniform(0, 2 * np.pi, count)
+    radius = bound * np.sqrt(rng.uniform(0, 1, count))
+    return np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])

@@ -84,11 +84,15 @@ def _frozen(values: Mapping[str, Any]) -> Mapping[str, Any]:
 
 @dataclass(frozen=True)
 class SensorSpec:
-    """A robot's sensor: its registered `type`, range and the type's own parameters."""
+    """A robot's sensor: its registered `type`, range, declared error bounds and the type's own parameters."""
 
     type: str
     radius: float
     params: Mapping[str, Any] = field(default_factory=dict)
+    position_noise: float = 0.0  # bound of the position error of a reading (m), uniform in a disc
+    velocity_noise: float = 0.0  # bound of the velocity error (m/s), uniform in a disc
+    latency: int = 0  # readings describe the world this many control periods ago
+    dropout: float = 0.0  # probability that a reading of a tracked agent is lost in a step
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "params", _frozen(self.params))

@@ -85,12 +85,13 @@ def test_static_obstacles_exclude_floor_robots_and_movers():
     assert [scene.model.geom(g).name for g in obs.geom_ids] == ["wall"]
 
 
+@pytest.mark.parametrize("world", ["mujoco", "unicycle"])
 @pytest.mark.parametrize("mode,expected", [("line_of_sight", False), ("range", True)])
-def test_a_wall_hides_robots_only_in_line_of_sight_mode(mode, expected):
+def test_a_wall_hides_robots_only_in_line_of_sight_mode(mode, expected, world):
     scn = scenario.loads(scenario_xml('<robot name="a" pos="-0.6 0" goal="-0.6 1"/>'
                                       '<robot name="b" pos="0.6 0" goal="0.6 1"/>',
                                       world=WALL, sensor=f'type="{mode}"'))
-    rec = run(scn, duration=0.1).recording
+    rec = run(scn, duration=0.1, world=world).recording
     assert rec.sensed[0, 0, 1] == expected and rec.sensed[0, 1, 0] == expected
 
 
@@ -136,3 +137,19 @@ def test_mover_follows_its_path_at_constant_speed():
     assert track.state(5.0)[0] == pytest.approx([2, 0.5]) and track.state(5.0)[1] == pytest.approx([0, 0.5])
     period = track.total / 0.5
     assert track.state(period + 1.0)[0] == pytest.approx([0.5, 0])  # loops
+
+
+def test_the_ideal_world_reports_overlaps_as_contacts():
+    from mjnav.worlds import UnicycleWorld
+
+    scn = scenario.loads(scenario_xml('<robot name="a" pos="-0.35 0" goal="-0.35 1"/>'
+                                      '<robot name="b" pos="0.25 0" goal="0.25 1"/>', world=WALL))
+    world = UnicycleWorld(compose.compile_scene(scn))
+    contacts = world.contacts()
+    assert contacts.robots.tolist() == [] and contacts.obstacles.tolist() == []
+    world._pose[1, 0] = -0.1  # b now inside the wall, still 0.25 m from a
+    contacts = world.contacts()
+    assert [0, 1] not in contacts.robots.tolist()
+    assert len(contacts.obstacles) == 1 and contacts.obstacles[0][0] == 1
+    world._pose[1, 0] = -0.2  # 0.15 m from a: bodies of 0.1 m overlap
+    assert world.contacts().robots.tolist() == [[0, 1]]

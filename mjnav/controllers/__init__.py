@@ -4,13 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from mjnav.controllers.base import Controller, Decision, Observation, Status
+from mjnav.controllers.base import CONTROLLERS, Controller, Decision, Observation, Status, register
 from mjnav.params import Param
-from mjnav.registry import Registry
 from mjnav.spec import RobotBody
-
-CONTROLLERS: Registry[Controller] = Registry("controller", "mjnav.controllers")
-register = CONTROLLERS.register
 
 
 def controller_names() -> tuple[str, ...]:

@@ -16,6 +16,7 @@ import numpy as np
 
 from mjnav.obstacles import Obstacles
 from mjnav.params import Param
+from mjnav.registry import Registry
 from mjnav.spec import RobotBody, RobotSpec
 
 
@@ -40,6 +41,10 @@ class Observation:
     neighbor_clearance: np.ndarray | None = None  # (k,) centre distance to keep; None: safety_radius
     obstacles: Obstacles | None = None  # footprints of the sensed static obstacles
     goal_axes: tuple[float, float] = (0.15, 0.15)  # semi-axes of the goal ellipse (robot centre)
+    # (k,) seconds since each reading was true (latency, or a held reading after a dropout); None: 0
+    neighbor_age: np.ndarray | None = None
+    position_error: float = 0.0  # declared bound of a sensed position's error (m)
+    velocity_error: float = 0.0  # declared bound of a sensed velocity's error (m/s)
 
 
 @dataclass(frozen=True)
@@ -73,3 +78,7 @@ class Controller(abc.ABC):
 
     @abc.abstractmethod
     def decide(self, obs: Observation) -> Decision: ...
+
+
+CONTROLLERS: Registry[Controller] = Registry("controller", "mjnav.controllers")
+register = CONTROLLERS.register

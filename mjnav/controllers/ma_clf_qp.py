@@ -70,8 +70,7 @@ from typing import Any
 import numpy as np
 
 from mjnav import kinematics
-from mjnav.controllers import register
-from mjnav.controllers.base import FAILED, RELAXED, SOLVED, Controller, Decision, Observation
+from mjnav.controllers.base import FAILED, RELAXED, SOLVED, Controller, Decision, Observation, register
 from mjnav.controllers.qp import QPWorkspace
 from mjnav.params import Param, at_least, non_negative, positive
 from mjnav.spec import RobotBody, RobotSpec
@@ -221,6 +220,8 @@ def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float) -> np.ndarr
 
 @register("ma-clf-qp")
 class MaClfQp(Controller):
+    """MA-CLF-QP (AAMAS 2024): minimum-effort QP with a CLF on the look-ahead point and avoidance rows."""
+
     PARAMS = PARAMS
 
     def __init__(self, body: RobotBody, config: dict[str, Any], period: float, seed: int = 0) -> None:

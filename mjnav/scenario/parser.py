@@ -211,10 +211,10 @@ class _Parser:
     def scenario_defaults(self, sections: dict[str, Any]) -> _Defaults:
         body_el = sections.get("robot_defaults")
         ctrl_el = sections.get("controller")
-        body_attrs, goal_attrs = self.split(body_el, {}, config.ROBOT_PARAMS, config.GOAL_PARAMS)
-        body = self.attributes(_Attrs(body_el, body_attrs), config.ROBOT_PARAMS)
+        values = self.attributes(body_el, {**config.ROBOT_PARAMS, **config.GOAL_PARAMS})
+        body = {k: v for k, v in values.items() if k in config.ROBOT_PARAMS}
+        goal = {k: v for k, v in values.items() if k in config.GOAL_PARAMS}
         self.robot_body(body, body_el if body_el is not None else sections.get("robots"))  # checked where written
-        goal = self.attributes(_Attrs(body_el, goal_attrs), config.GOAL_PARAMS)
         ctrl_attrs, sensor_moved = self.moved_sensor_attributes(ctrl_el)
         controller = self.controller_attributes(_Attrs(ctrl_el, ctrl_attrs), {})
         if ctrl_el is not None and "goal_axes" in ctrl_el.attrib:
@@ -240,18 +240,6 @@ class _Parser:
             return param.parse(text)
         except ValueError as err:
             raise self.error(str(err), el, key) from None
-
-    def split(self, el: Any, own: dict[str, Param], *groups: dict[str, Param]) -> list[dict[str, str]]:
-        """Attributes of `el` sorted into `own` and each group (unknown ones stay for the caller)."""
-        parts: list[dict[str, str]] = [{} for _ in range(len(groups) + 1)]
-        if el is None:
-            return parts
-        for key, text in el.attrib.items():
-            for k, params in enumerate((own, *groups)):
-                if key in params:
-                    parts[k][key] = text
-                    break
-        return parts if own else parts[1:]
 
     def moved_sensor_attributes(self, el: Any) -> tuple[dict[str, str], dict[str, tuple[str, Any, str]]]:
         """Controller attributes of `el`, and the sensor settings still written there (deprecated)."""
@@ -428,10 +416,12 @@ class _Parser:
             goal=Goal(placement.goal, settings.goal["goal_axes"]),
             body=self.robot_body(settings.body, el),
             sensor=SensorSpec(sensor["type"], sensor["radius"],
-                              {k: v for k, v in sensor.items() if k not in config.SENSOR_PARAMS}),
+                              {k: v for k, v in sensor.items() if k not in config.SENSOR_PARAMS},
+                              sensor["position_noise"], sensor["velocity_noise"], sensor["latency"],
+                              sensor["dropout"]),
             controller=ControllerSpec(
                 ctrl["type"], ctrl["safety_radius"], ctrl["obstacle_margin"],
-                {k: v for k, v in ctrl.items() if k not in ("safety_radius", "obstacle_margin", "rate")},
+                {k: v for k, v in ctrl.items() if k not in config.CONTROLLER_PARAMS},
             ),
             line=el.sourceline,
         )

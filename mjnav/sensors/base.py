@@ -14,6 +14,7 @@ from typing import ClassVar
 import numpy as np
 
 from mjnav.params import Param
+from mjnav.registry import Registry
 from mjnav.spec import SensorSpec
 from mjnav.worlds.base import World
 
@@ -59,3 +60,7 @@ def in_range(positions: np.ndarray, radii: np.ndarray, agents: np.ndarray, own: 
     sensed: np.ndarray = gaps <= radii[:, None]
     sensed[np.arange(len(own)), own] = False
     return sensed
+
+
+SENSORS: Registry[Sensor] = Registry("sensor", "mjnav.sensors")
+register = SENSORS.register

@@ -7,8 +7,7 @@ from typing import ClassVar
 import numpy as np
 
 from mjnav.params import Param, at_least
-from mjnav.sensors import register
-from mjnav.sensors.base import Reading, Sensor, Snapshot, in_range
+from mjnav.sensors.base import Reading, Sensor, Snapshot, in_range, register
 from mjnav.worlds.base import World
 
 SIGHT_REACH = 1.0  # m: rays towards a candidate go this far past the radius, to hit its body
@@ -16,8 +15,11 @@ SIGHT_REACH = 1.0  # m: rays towards a candidate go this far past the radius, to
 
 @register("line_of_sight")
 class LineOfSightSensor(Sensor):
-    """Senses an agent in range only when the ray from the robot's centre to it hits it first;
-    senses obstacles through a ring of `rays` scan rays (an obstacle behind another is unknown)."""
+    """Senses agents in range and in view (the first thing a ray hits), obstacles through `rays` scan rays.
+
+    An agent counts as seen when the ray from the robot's centre towards it hits it first; an
+    obstacle hidden behind another stays unknown.
+    """
 
     PARAMS: ClassVar[dict[str, Param]] = {
         "rays": Param("int", 36, "scan rays for obstacles, evenly spaced", at_least(4)),

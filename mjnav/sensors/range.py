@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjnav.sensors import register
-from mjnav.sensors.base import Reading, Sensor, Snapshot, in_range
+from mjnav.sensors.base import Reading, Sensor, Snapshot, in_range, register
 from mjnav.worlds.base import World
 
 
