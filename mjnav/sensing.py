@@ -56,6 +56,9 @@ class Sensing:
         margin = np.array([r.controller.obstacle_margin for r in robots])
         mover_radius = np.array([m.radius for m in scenario.movers])
         # centre distance robot i keeps from agent j: r from robots, body + margin + radius from movers
+        kinds = np.array([r.controller.type for r in robots])
+        self.cooperative = np.hstack([kinds[:, None] == kinds[None, :],
+                                      np.zeros((self.n, len(scenario.movers)), dtype=bool)])
         self.clearance = np.hstack([
             np.repeat(safety[:, None], self.n, axis=1),
             body[:, None] + margin[:, None] + mover_radius[None, :],
@@ -80,7 +83,7 @@ class Sensing:
         self.history.append(snap)
         result = []
         for i in range(self.n):
-            ids, positions, velocities, age = self._readings(i, snap, np.flatnonzero(sensed.agents[i]))
+            ids, positions, velocities, headings, rates, age = self._readings(i, snap, np.flatnonzero(sensed.agents[i]))
             spec = self.specs[i]
             result.append(Observation(
                 time=snap.time,
@@ -92,6 +95,10 @@ class Sensing:
                 neighbor_positions=positions,
                 neighbor_velocities=velocities,
                 neighbor_clearance=self.clearance[i, ids],
+                neighbor_cooperative=self.cooperative[i, ids],
+                neighbor_headings=headings,
+                neighbor_yaw_rates=rates,
+                yaw_rate=float(snap.agent_yaw_rates[i]),
                 neighbor_age=age,
                 position_error=spec.position_noise,
                 velocity_error=spec.velocity_noise,
@@ -99,16 +106,21 @@ class Sensing:
             ))
         return result
 
-    def _readings(self, i: int, snap: Snapshot,
-                  ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """Positions, velocities and ages of the agents robot i sensed: exact, or as its sensor degrades them."""
+    def _readings(self, i: int, snap: Snapshot, ids: np.ndarray) -> tuple[
+            np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """Ids, positions, velocities, headings, yaw rates and ages of what robot i sensed.
+
+        Exact, or degraded as its sensor declares.
+        """
         spec = self.specs[i]
         if not (spec.latency or spec.position_noise or spec.velocity_noise or spec.dropout):
-            return ids, snap.agents[ids], snap.agent_velocities[ids], None
+            return (ids, snap.agents[ids], snap.agent_velocities[ids], snap.agent_headings[ids],
+                    snap.agent_yaw_rates[ids], None)
         rng = self.rngs[i]
         past = self.history[max(len(self.history) - 1 - spec.latency, 0)]
         positions = past.agents[ids] + _disc(rng, len(ids), spec.position_noise)
         velocities = past.agent_velocities[ids] + _disc(rng, len(ids), spec.velocity_noise)
+        headings, rates = past.agent_headings[ids].copy(), past.agent_yaw_rates[ids].copy()
         age = np.full(len(ids), snap.time - past.time)
         lost = rng.random(len(ids)) < spec.dropout
         held = self.held[i]
@@ -117,13 +129,13 @@ class Sensing:
             j = int(ids[row])
             if j in held:  # a tracked agent: hold its last reading, velocity unknown
                 positions[row], seen = held[j]
-                velocities[row] = np.nan
+                velocities[row], headings[row], rates[row] = np.nan, np.nan, np.nan
                 age[row] = snap.time - seen
             else:  # never read yet: not detected this step
                 keep[row] = False
         for row in np.flatnonzero(~lost):
             held[int(ids[row])] = (positions[row].copy(), past.time)
-        return ids[keep], positions[keep], velocities[keep], age[keep]
+        return ids[keep], positions[keep], velocities[keep], headings[keep], rates[keep], age[keep]
 
 
 def _disc(rng: np.random.Generator, count: int, bound: float) -> np.ndarray:

@@ -175,8 +175,10 @@ class Simulation:
         world = self.world
         poses, velocities = world.poses(), world.velocities()
         mover_pos, mover_vel = world.mover_states()
+        unknown = np.full(len(mover_pos), np.nan)
         return Snapshot(world.time, poses, velocities, np.vstack([poses[:, :2], mover_pos]),
-                        np.vstack([velocities, mover_vel]))
+                        np.vstack([velocities, mover_vel]), np.concatenate([poses[:, 2], unknown]),
+                        np.concatenate([world.yaw_rates(), unknown]))
 
     def _decide(self, observations: list[Any]) -> tuple[list[Decision], np.ndarray]:
         decide_us = np.zeros(self.n_robots)

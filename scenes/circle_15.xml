@@ -1,11 +1,9 @@
-<!-- The paper's 15-robot case: robots evenly spaced on a circle swap to their antipodes.
-     horizon="0.5": the paper propagates one control period (20 ms), which on these torque-limited
-     MuJoCo robots lets them touch and jam (see README, "Horizon"); 0.5 s is the measured choice. -->
+<!-- The paper's 15-robot case: robots evenly spaced on a circle swap to their antipodes. -->
 <scenario name="circle_15" duration="60">
   <physics timestep="0.002" integrator="implicitfast"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml" wheel_radius="0.033"
                   track_width="0.16" body_radius="0.1" max_wheel_speed="20"/>
-  <controller type="ma-clf-qp" rate="50" safety_radius="0.3" horizon="0.5" lookahead="0.1" alpha="1.0" scp_iterations="1"/>
+  <controller type="ma-clf-qp" rate="50" safety_radius="0.3" lookahead="0.1" alpha="1.0" scp_iterations="1"/>
   <sensor radius="1.5"/>
   <robots>
     <circle count="15" radius="3" center="0 0"/>

@@ -2,7 +2,7 @@
 <scenario name="crossing" duration="60">
   <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
-  <controller type="ma-clf-qp" rate="50" safety_radius="0.3" horizon="0.5"/>
+  <controller type="ma-clf-qp" rate="50" safety_radius="0.3"/>
   <sensor radius="1.5"/>
   <robots>
     <line count="8" from="-4.5 -2.45" to="-4.5 2.45" shift="9 0" prefix="east"/>

@@ -2,7 +2,7 @@
 <scenario name="doorway" duration="90">
   <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
-  <controller type="ma-clf-qp" rate="50" safety_radius="0.3" horizon="0.5" obstacle_margin="0.04" deadlock_patience="2" retreat_time="3"/>
+  <controller type="ma-clf-qp" rate="50" safety_radius="0.3"/>
   <sensor radius="1.5"/>
   <world>
     <geom name="wall_south" type="box" size="0.1 2.825 0.25" pos="0 -3.175 0.25" rgba="0.45 0.45 0.5 1"/>

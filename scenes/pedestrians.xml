@@ -2,7 +2,7 @@
 <scenario name="pedestrians" duration="60">
   <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
-  <controller type="ma-clf-qp" rate="50" safety_radius="0.3" horizon="0.5"/>
+  <controller type="ma-clf-qp" rate="50" safety_radius="0.3"/>
   <sensor radius="2.0"/>
   <robots>
     <line count="4" from="-4 -1.5" to="-4 1.5" shift="8 0" prefix="east"/>

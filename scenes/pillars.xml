@@ -3,7 +3,7 @@
 <scenario name="pillars" duration="90">
   <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
-  <controller type="ma-clf-qp" rate="50" safety_radius="0.3" horizon="0.5" obstacle_margin="0.04" deadlock_patience="2" retreat_time="3"/>
+  <controller type="ma-clf-qp" rate="50" safety_radius="0.3"/>
   <sensor radius="1.5"/>
   <robots>
     <pillars count="30" pillars="18" seed="7" prefix="r"/>

@@ -2,7 +2,7 @@
 <scenario name="swap_2" duration="30">
   <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
-  <controller type="ma-clf-qp" rate="50" safety_radius="0.3" horizon="0.5"/>
+  <controller type="ma-clf-qp" rate="50" safety_radius="0.3"/>
   <sensor radius="1.5"/>
   <robots>
     <robot name="a" pos="-2 0" yaw="0" goal="2 0"/>

@@ -3,7 +3,7 @@
 <scenario name="warehouse" duration="120">
   <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
-  <controller type="ma-clf-qp" rate="50" safety_radius="0.3" horizon="0.5" obstacle_margin="0.04" deadlock_patience="2" retreat_time="3"/>
+  <controller type="ma-clf-qp" rate="50" safety_radius="0.3"/>
   <sensor type="line_of_sight" radius="2.0" rays="72"/>
   <world>
     <geom name="shelf_0" type="box" size="2.5 0.3 0.6" pos="0 -2.4 0.6" rgba="0.6 0.45 0.3 1"/>

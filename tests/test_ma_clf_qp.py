@@ -1,5 +1,9 @@
 """The MA-CLF-QP maths, checked against independent computations."""
 
+import dataclasses
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -18,8 +22,9 @@ def robot_spec(controller: str = ""):
     return scn.robots[0]
 
 
-def controller(extra: str = ""):
-    spec = robot_spec(extra)
+def controller(extra: str = "", preset: str = "paper"):
+    """The paper preset unless asked: most maths checks here are of the paper's formulation."""
+    spec = robot_spec(f'preset="{preset}" {extra}')
     ctrl = make_controller(spec.body, spec.controller.settings(), PERIOD)
     ctrl.first_step = False  # tests look at steps with the avoidance rows in place
     return ctrl
@@ -187,7 +192,7 @@ def test_inside_goal_set_the_robot_stays_put():
 
 
 def test_first_step_solves_without_avoidance_rows():
-    spec = robot_spec('tie_break="none"')
+    spec = robot_spec('tie_break="none" preset="paper"')
     ctrl = make_controller(spec.body, spec.controller.settings(), PERIOD)
     # a robot right ahead: its centre 0.505 m from ours, 0.405 m from the look-ahead point
     obs = observation([0, 0, 0], [5, 0], [[0.505, 0.0]])
@@ -255,3 +260,112 @@ def test_horizon_limits_the_closing_speed_to_margin_over_horizon(horizon):
     r_eff = ctrl.config["safety_radius"] + ctrl.config["lookahead"]
     allowed = min((d - r_eff) / horizon, 0.66)
     assert decision.v == pytest.approx(allowed, rel=1e-3)
+
+
+# -- the default preset (issue 8): actuation-aware, braking-aware, reciprocal -------------------
+
+def default_controller(extra: str = ""):
+    return controller(extra, preset="default")
+
+
+def wheels_of(decision, ctrl) -> np.ndarray:
+    return np.array(kinematics.unicycle_to_wheels(decision.v, decision.omega, ctrl.geo.wheel_radius,
+                                                  ctrl.geo.track_width))
+
+
+def test_default_commands_respect_the_acceleration_limit():
+    """Each wheel changes by at most max_acceleration * dt / R per control period."""
+    ctrl = default_controller()
+    step = ctrl.body.max_acceleration * PERIOD / ctrl.geo.wheel_radius
+    rng = np.random.default_rng(5)
+    previous = np.zeros(2)
+    for k in range(300):
+        n = rng.integers(0, 4)
+        obs = observation([*rng.uniform(-0.2, 0.2, 2), rng.uniform(-3, 3)], rng.uniform(-5, 5, 2),
+                          rng.uniform(-1.5, 1.5, (n, 2)), rng.normal(0, 0.4, (n, 2)))
+        wheels = wheels_of(ctrl.decide(obs), ctrl)
+        assert np.all(np.abs(wheels - previous) <= step * (1 + 1e-9) + 1e-9), k
+        assert np.all(np.abs(wheels) <= ctrl.geo.max_wheel_speed * (1 + 1e-12))
+        previous = wheels
+
+
+def test_paper_preset_has_no_acceleration_limit():
+    ctrl = controller()  # paper
+    d = ctrl.decide(observation([0, 0, 0], [5, 0]))
+    assert d.v == pytest.approx(ctrl.geo.max_wheel_speed * ctrl.geo.wheel_radius, rel=1e-5)
+    slow = default_controller().decide(observation([0, 0, 0], [5, 0]))
+    assert slow.v == pytest.approx(ctrl.body.max_acceleration * PERIOD, rel=1e-6)  # one period of a_max
+
+
+def ramp_up(ctrl, obs, steps=40):
+    for _ in range(steps):
+        d = ctrl.decide(obs)
+    return d
+
+
+def test_nan_neighbour_velocity_keeps_a_worst_case_row_and_is_counted():
+    far = observation([0, 0, 0], [5, 0])
+    # a neighbour 0.6 m ahead whose velocity is unknown: assumed to come at max_neighbor_speed
+    unknown = observation([0, 0, 0], [5, 0], [[0.6, 0.0]], [[np.nan, np.nan]])
+    known = observation([0, 0, 0], [5, 0], [[0.6, 0.0]], [[0.0, 0.0]])
+    free, blind, seen = default_controller(), default_controller(), default_controller()
+    ramp_up(free, far), ramp_up(blind, far), ramp_up(seen, far)  # all at full speed
+    d_free, d_blind, d_seen = free.decide(far), blind.decide(unknown), seen.decide(known)
+    assert d_blind.unknown_readings == 1 and d_seen.unknown_readings == 0
+    assert d_blind.v < d_seen.v <= d_free.v + 1e-9  # the unknown one is treated as worse than still
+    assert d_blind.v < d_free.v - 0.05
+
+
+def test_nan_neighbour_position_brakes_and_is_counted():
+    ctrl = default_controller()
+    ramp_up(ctrl, observation([0, 0, 0], [5, 0]))
+    v_before = ctrl.decide(observation([0, 0, 0], [5, 0])).v
+    d = ctrl.decide(observation([0, 0, 0], [5, 0], [[np.nan, 0.0]], [[0.0, 0.0]]))
+    assert d.unknown_readings == 1 and d.status == RELAXED
+    assert d.v == pytest.approx(v_before - ctrl.body.max_acceleration * PERIOD, rel=1e-6)
+
+
+@pytest.mark.parametrize("cooperative", [True, False])
+def test_arrived_robot_gives_way_when_approached(cooperative):
+    """A robot standing on its goal moves away from a neighbour coming at it too fast."""
+    ctrl = default_controller('tie_break="none"')
+    pose = np.array([0.0, 0.0, np.pi / 2])  # facing +y; the neighbour comes from +x
+    goal = kinematics.lookahead_point(pose, ctrl.config["lookahead"])
+    assert ctrl.at_goal(observation(pose, goal))
+    still = ctrl.decide(observation(pose, goal, [[0.6, 0.0]], [[0.0, 0.0]]))
+    assert abs(still.v) < 1e-6 and abs(still.omega) < 1e-6  # nobody coming: it stays put
+    obs = Observation(0.0, pose, np.zeros(2), goal, np.array([1]), np.array([[0.5, 0.0]]),
+                      np.array([[-0.6, 0.0]]), neighbor_cooperative=np.array([cooperative]),
+                      neighbor_headings=np.array([np.pi if cooperative else np.nan]),
+                      neighbor_yaw_rates=np.array([0.0 if cooperative else np.nan]))
+    x, other = pose.copy(), obs.neighbor_positions.copy()
+    for _ in range(12):  # the neighbour keeps coming at 0.6 m/s (it does not brake)
+        d = ctrl.decide(dataclasses.replace(obs, pose=x, neighbor_positions=other))
+        x = kinematics.integrate_arc(x, d.v, d.omega, PERIOD)
+        other = other + PERIOD * obs.neighbor_velocities
+    # its avoidance point moved away from the neighbour (towards -x)
+    point = kinematics.lookahead_point(x, ctrl.avoid_lookahead)
+    start = kinematics.lookahead_point(pose, ctrl.avoid_lookahead)
+    assert point[0] < start[0] - 0.01
+
+
+def test_paper_preset_equals_the_old_formulation():
+    """Decisions recorded from the controller before issue 8 (commit e9e8371), horizon 0.3, no tie-break."""
+    spec = robot_spec('horizon="0.3" preset="paper" tie_break="none"')
+    ctrl = make_controller(spec.body, spec.controller.settings(), PERIOD)
+    for (pose, goal, pos, vel), (v, omega, status) in zip(PAPER_CASES, PAPER_EXPECTED, strict=True):
+        d = ctrl.decide(observation(pose, goal, pos, vel))
+        assert (d.v, d.omega, d.status) == pytest.approx((v, omega, status), abs=1e-9)
+
+
+def test_hard_clf_matches_soft_when_feasible_and_falls_back_otherwise():
+    soft, hard = controller(), controller('clf="hard"')
+    obs = observation([0, 0, 0], [5, 0])
+    assert hard.decide(obs).v == pytest.approx(soft.decide(obs).v, rel=1e-6)
+    # a still neighbour straight ahead blocks the CLF's wish: the hard CLF row makes it infeasible
+    block = observation([0, 0, 0], [5, 0], [[0.41, 0.0]])
+    assert hard.decide(block).status == RELAXED
+
+
+PAPER_DATA = json.loads((Path(__file__).parent / "data" / "paper_cases.json").read_text())
+PAPER_CASES, PAPER_EXPECTED = PAPER_DATA["cases"], PAPER_DATA["expected"]

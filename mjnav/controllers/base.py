@@ -41,6 +41,13 @@ class Observation:
     neighbor_clearance: np.ndarray | None = None  # (k,) centre distance to keep; None: safety_radius
     obstacles: Obstacles | None = None  # footprints of the sensed static obstacles
     goal_axes: tuple[float, float] = (0.15, 0.15)  # semi-axes of the goal ellipse (robot centre)
+    # (k,) bool: the neighbour runs this controller and shares the avoidance (robots: True,
+    # movers: False); None: every neighbour is cooperative
+    neighbor_cooperative: np.ndarray | None = None
+    # (k,) heading and yaw rate of each sensed robot (NaN for movers or unknown); None: unknown
+    neighbor_headings: np.ndarray | None = None
+    neighbor_yaw_rates: np.ndarray | None = None
+    yaw_rate: float = float("nan")  # own measured yaw rate (rad/s); NaN: unknown
     # (k,) seconds since each reading was true (latency, or a held reading after a dropout); None: 0
     neighbor_age: np.ndarray | None = None
     position_error: float = 0.0  # declared bound of a sensed position's error (m)
@@ -55,6 +62,7 @@ class Decision:
     solve_us: float = 0.0  # solver time (excluding Python), summed over iterations
     iterations: int = 1
     clf_slack: float = 0.0
+    unknown_readings: int = 0  # sensed neighbours with a NaN position or velocity (worst case assumed)
 
 
 class Controller(abc.ABC):

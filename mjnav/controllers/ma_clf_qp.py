@@ -1,5 +1,39 @@
 """MA-CLF-QP (Khan, Baranwal, Sukumar, AAMAS 2024): one small QP per robot per control step.
 
+Two presets share the CLF, the cost and the QP (issue 8):
+
+preset="default" (safe by default): the avoidance rows change, the rest is the paper's.
+    min  u1^2 + u2^2 + rho delta
+    s.t. CLF (5b) as below (soft, or hard with clf="hard")
+         w_prev - a dt / R <= w_r, w_l <= w_prev + a dt / R, |w| <= w_max    wheels, one period
+         n_ij . (J u) dt >= -dt s_i'(j)         for every sensed j          avoidance, hard
+  - The wheels' reach: a = max_acceleration (the model's torque cap), so the command is one the
+    wheels can follow within a period (centred on the previous command, which the actuators
+    track; the measured state enters the safety rows instead).
+  - Avoidance points: X_i = centre + l_a heading (l_a = avoid_lookahead, default half the CLF
+    look-ahead) for this robot, and the same point of a sensed robot from its sensed heading
+    (a mover: its centre). d = |X_i - X_j|, reach = clearance + l_a + l_a (or + 0), margin
+    m = d - reach; |c_i - c_j| >= |X_i - X_j| - 2 l_a, so d >= reach keeps the centres apart.
+  - Stopping horizon tau = R w_max / a + lag (lag = actuation_lag, default one period): the pair's
+    closing speed may be at most S = m / tau. Proportional braking (the largest wheel step a dt / R
+    scaling every wheel towards 0) shrinks every component of the point's velocity by at least
+    dt / (R w_max / a) a period, so it keeps every such row satisfiable at once.
+  - Responsibility (Wang, Ames, Egerstedt 2017): with s_i = -n . V_i (own, measured) and
+    s_j = n . V_j (sensed) the closing speeds now, a cooperative neighbour leaves this robot half
+    of the slack, s_i' <= s_i + (S - s_i - s_j) / 2; a mover or a neighbour of unknown velocity
+    (NaN: assumed to come at max_neighbor_speed) leaves it all, s_i' <= S - max(s_j, 0). No
+    credit for a neighbour moving away beyond its half (no ratchet); a robot on its goal gives
+    way by half when something comes at it faster than S. A NaN position: brake (counted).
+  - Linearised at the current geometry along the pair's shared normal (not at the previous
+    solution): the true distance is convex in the relative displacement, so the two halves add
+    up to a guarantee for the pair.
+  - Fallback when infeasible: each row relaxed to what the least-violating reachable input
+    achieves (always solvable, counted).
+
+preset="paper": the paper's literal formulation, the rest of this docstring (horizon = dt
+unless set, no wheel-rate limit, the neighbour propagated with its sensed velocity, rows
+linearised at the previous solution, the first step without (5c)).
+
 Decision variable z = (u1, u2, delta) with the paper's inputs u1 = w_r + w_l, u2 = w_r - w_l
 (so the cost ||u||^2 of (5a) is twice the sum of squared wheel speeds) and a CLF slack delta:
 
@@ -76,13 +110,25 @@ from mjnav.params import Param, at_least, non_negative, positive
 from mjnav.spec import RobotBody, RobotSpec
 
 PARAMS: dict[str, Param] = {
+    "preset": Param("str", "default", "avoidance formulation: stopping-aware reciprocal (default) or the "
+                    "paper's literal one", choices=("default", "paper")),
+    "clf": Param("str", "soft", "CLF row with a slack (soft) or without (hard)", choices=("soft", "hard")),
+    "actuation_lag": Param("float", None, "actuation lag in the braking margin (s); default one control "
+                           "period", non_negative),
+    "reciprocity": Param("str", "split", "preset default: split the slack (Wang et al.) or take a fixed half "
+                         "share", choices=("split", "share")),
+    "avoid_lookahead": Param("float", None, "preset default: distance of the avoidance point ahead of the "
+                             "centre (m); default half the CLF look-ahead", positive),
+    "max_neighbor_speed": Param("float", None, "speed assumed for a neighbour whose velocity is unknown "
+                                "(m/s); default the robot's own top speed", non_negative),
     "lookahead": Param("float", 0.1, "look-ahead distance l of the CLF point (m)", positive),
     "alpha": Param("float", 1.0, "CLF decay rate alpha (1/s)", positive),
     "finite_time_gain": Param("float", 4.0, "kappa of alpha(h) = alpha h + kappa sqrt(h)", non_negative),
     "scp_iterations": Param("int", 1, "SCP re-linearisations per step", at_least(1)),
     "scp_tolerance": Param("float", 1e-3, "SCP stops when the input moves less (rad/s)", positive),
     "horizon": Param(
-        "float", None, "look-ahead time of the avoidance constraint (s); default the control period",
+        "float", None, "look-ahead time of the avoidance constraint (s); preset paper: default the "
+        "control period; preset default: the stopping horizon, default R w_max / a + actuation_lag",
         positive,
     ),
     "avoid_point": Param("str", "lookahead", "propagated point", choices=("center", "lookahead")),
@@ -98,9 +144,12 @@ PARAMS: dict[str, Param] = {
 }
 
 IMPOSSIBLE = 1e10  # right-hand side of a row nothing can satisfy
+HELD_SLACK = 0.05  # CLF slack (rad/s of u) above which the robot counts as held back by its safety rows
+HELD_RAMP_S = 1.0  # seconds held back until the tie-break swing is full
+HELD_TOLERANCE = 1e-6  # a row this close to its bound binds
 PROGRESS_STEP = 0.05  # m: getting this much closer to the goal counts as progress
 BLOCKING_COS = 0.5  # tie-breaking: a neighbour within 60 degrees of the heading is "ahead"
-ROW_CLF, ROW_WHEEL_R, ROW_WHEEL_L, ROW_SLACK, FIRST_AVOID = range(5)
+ROW_CLF, ROW_WHEEL_R, ROW_WHEEL_L, ROW_SLACK, ROW_TURN, FIRST_AVOID = range(6)
 
 
 @dataclass(frozen=True)
@@ -141,9 +190,14 @@ def clf_row(pose: np.ndarray, goal: np.ndarray, axes: tuple[float, float], cfg: 
     return lg_h, -class_k(h, cfg["alpha"], cfg["finite_time_gain"]), h
 
 
-def propagation(obs: Observation, cfg: dict[str, Any], geo: Geometry, tau: float):
-    """Own propagated point x~(u) = p0 + J u, and the radius it must keep from neighbour centres."""
-    lookahead = cfg["lookahead"] if cfg["avoid_point"] == "lookahead" else 0.0
+def propagation(obs: Observation, cfg: dict[str, Any], geo: Geometry, tau: float,
+                distance: float | None = None):
+    """Own propagated point x~(u) = p0 + J u, and the radius it must keep from neighbour centres.
+
+    The point is `distance` ahead of the centre (default the CLF look-ahead), the centre with
+    avoid_point="center".
+    """
+    lookahead = (cfg["lookahead"] if distance is None else distance) if cfg["avoid_point"] == "lookahead" else 0.0
     yaw = obs.pose[2]
     p0 = kinematics.lookahead_point(obs.pose, lookahead)
     g = kinematics.input_matrix(yaw, geo.wheel_radius, geo.track_width)
@@ -184,6 +238,19 @@ def unit_rows(coef: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return coef, np.where(ok, rhs / safe, np.where(rhs > 1e-12, IMPOSSIBLE, -np.inf))
 
 
+def stopping_horizon(body: RobotBody, period: float, lag: float) -> float:
+    """tau = R w_max / a_max + lag: time to brake from top wheel speed, plus the actuation lag.
+
+    Braking proportionally (every wheel speed scaled towards 0 by the largest step the torque cap
+    allows, a dt / R on the fastest wheel) shrinks every component of the controlled point's
+    velocity by the same fraction, at least dt / (R w_max / a) per period. A row that lets the
+    margin shrink by at most the fraction dt / tau per period therefore stays satisfiable by
+    braking for every neighbour at once when tau >= R w_max / a; the lag adds the time the
+    wheels keep their old speed after a new command.
+    """
+    return body.wheel_radius * body.max_wheel_speed / body.max_acceleration + lag
+
+
 def sensed_points(obs: Observation) -> np.ndarray:
     """Everything sensed around the robot as points: neighbour centres, nearest obstacle points."""
     if obs.obstacles is None or len(obs.obstacles) == 0:
@@ -191,18 +258,24 @@ def sensed_points(obs: Observation) -> np.ndarray:
     return np.vstack([obs.neighbor_positions, obs.obstacles.closest(obs.pose[:2])[0]])
 
 
-def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float) -> np.ndarray:
+def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float, held: float = 0.0) -> np.ndarray:
     """The goal the CLF aims at: the real one, swung right around X_p while something blocks ahead.
 
     Blockers are the sensed robots and movers, and the nearest points of the sensed obstacles.
 
     Blocking weight of neighbour j: (distance closeness) x (bearing closeness to the heading) x
     (nearer than the goal), each ramping linearly from 0 to 1, so the swing changes continuously.
+    `held` in [0, 1] is a floor on the weight: how long the robot has been held back by its
+    safety rows (a ring of robots jammed side by side has no blocker ahead, yet must turn).
     """
     blockers = sensed_points(obs)
     if cfg["tie_break"] == "none" or len(blockers) == 0:
         return obs.goal
-    heading = np.array([np.cos(obs.pose[2]), np.sin(obs.pose[2])])
+    # "ahead" is towards the goal, not along the heading: a swing that depended on the heading
+    # would move as the robot turns and feed back into the turn (an oscillation, seen in MuJoCo
+    # once the wheels' reach per period is limited)
+    to_goal = obs.goal - obs.pose[:2]
+    heading = to_goal / max(float(np.linalg.norm(to_goal)), 1e-9)
     offset = blockers - obs.pose[:2]
     dist = np.maximum(np.linalg.norm(offset, axis=1), 1e-9)
     reach = cfg["tie_break_range"]
@@ -210,7 +283,7 @@ def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float) -> np.ndarr
     ahead = np.clip((offset @ heading / dist - BLOCKING_COS) / (1 - BLOCKING_COS), 0.0, 1.0)
     # a robot beyond the goal is not in the way
     before_goal = np.clip((np.linalg.norm(obs.goal - obs.pose[:2]) - dist) / r_eff, 0.0, 1.0)
-    angle = -cfg["tie_break_angle"] * float(np.max(near * ahead * before_goal))
+    angle = -cfg["tie_break_angle"] * max(float(np.max(near * ahead * before_goal)), held)
     if angle == 0.0:
         return obs.goal
     point = kinematics.lookahead_point(obs.pose, cfg["lookahead"])
@@ -230,8 +303,24 @@ class MaClfQp(Controller):
         # each robot's patience differs (seeded), so two stuck robots do not back off in step
         self.patience = config["deadlock_patience"] * (1.0 + rng.uniform())
         self.geo = Geometry(body.wheel_radius, body.track_width, body.max_wheel_speed)
-        horizon = config["horizon"] if config["horizon"] is not None else period
+        self.paper = config["preset"] == "paper"
+        horizon = config["horizon"]
+        if self.paper and horizon is None:
+            horizon = period
+        lag = config["actuation_lag"] if config["actuation_lag"] is not None else period
+        if horizon is None:
+            horizon = stopping_horizon(body, period, lag)
+        self.horizon = horizon
         self.margin_rate = min(period / horizon, 1.0)  # share of the distance margin one step may use
+        # default preset without a set horizon: tau from the speeds now (see `speed_horizon`)
+        self.speed_dependent = not self.paper and config["horizon"] is None
+        self.lag = lag
+        # actuation: wheel-speed change one control period allows (torque cap / max_acceleration)
+        self.wheel_step = np.inf if self.paper else body.max_acceleration * period / body.wheel_radius
+        self.avoid_lookahead = (config["avoid_lookahead"] if config["avoid_lookahead"] is not None
+                                else config["lookahead"] / 2)
+        self.unknown_speed = (config["max_neighbor_speed"] if config["max_neighbor_speed"] is not None
+                              else body.max_wheel_speed * body.wheel_radius)
         self.capacity = config["max_neighbors"]
         self.obstacle_capacity = 2 * config["max_obstacles"]  # a centre row and a look-ahead row
         self.obstacle_clearance = body.body_radius + config["obstacle_margin"]
@@ -240,6 +329,7 @@ class MaClfQp(Controller):
         pattern[ROW_CLF] = True
         pattern[ROW_WHEEL_R, :2] = pattern[ROW_WHEEL_L, :2] = True
         pattern[ROW_SLACK, 2] = True
+        pattern[ROW_TURN, 1] = True
         pattern[FIRST_AVOID:, :2] = True  # robot rows, then obstacle rows
         # 1/2 z'Pz: u1^2 + u2^2, and a tiny quadratic on the slack for strict convexity
         self.qp = QPWorkspace(np.diag([2.0, 2.0, 1e-6]), pattern)
@@ -250,6 +340,8 @@ class MaClfQp(Controller):
         self.u_prev = np.zeros(2)
         self.first_step = True
         self.stuck_s = 0.0
+        self.turn_band = (-np.inf, np.inf)
+        self.held_s = 0.0  # time the safety rows have kept the CLF from being met (decays when free)
         self.retreat_s = 0.0
         self.best_distance = np.inf
 
@@ -267,25 +359,102 @@ class MaClfQp(Controller):
         point = kinematics.lookahead_point(obs.pose, self.config["lookahead"])
         return clf(point, obs.goal, clf_axes(obs.goal_axes, self.config["lookahead"]))[0] <= 0.0
 
+    # -- wheels ---------------------------------------------------------------------------------
+
+    def wheel_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Wheel speeds (right, left) reachable within one period from the previous command."""
+        w = self.geo.max_wheel_speed
+        prev = np.array([(self.u_prev[0] + self.u_prev[1]) / 2, (self.u_prev[0] - self.u_prev[1]) / 2])
+        return np.maximum(prev - self.wheel_step, -w), np.minimum(prev + self.wheel_step, w)
+
+    def brake_input(self) -> np.ndarray:
+        """The previous command scaled towards 0 as far as one period allows (same direction of motion)."""
+        if not np.isfinite(self.wheel_step):
+            return np.zeros(2)
+        u = self.u_prev
+        fastest = max(abs(u[0] + u[1]), abs(u[0] - u[1])) / 2
+        scale = max(0.0, 1.0 - self.wheel_step / fastest) if fastest > 0 else 0.0
+        return scale * u
+
+    def speed_horizon(self, fastest: np.ndarray) -> np.ndarray:
+        """tau(v) = v / a + dt + lag, v the fastest wheel's rim speed of the faster robot of the pair.
+
+        Proportional braking cuts every wheel speed by the fraction a dt / (R w_fast) a period,
+        so a row allowing the margin to shrink by dt / tau a period stays satisfiable when
+        tau >= R w_fast / a; the extra dt covers the speed the next command may add, the lag the
+        wheels' delay. Both robots of a pair measure both speeds, so they use the same tau. At top
+        speed this is the fixed `stopping_horizon` + dt.
+        """
+        if not self.speed_dependent:
+            return np.full(np.shape(fastest), self.horizon)
+        # never below this robot's own top-speed stopping horizon (measured: the speed-only tau let
+        # slow pairs near a parked robot close too fast, a pair 6 cm inside r in MuJoCo)
+        return np.maximum(np.asarray(fastest) / self.body.max_acceleration + self.period + self.lag, self.horizon)
+
+    def turn_limit(self, obs: Observation, aim: np.ndarray) -> tuple[float, float]:
+        """Band of u2 (= L omega / R): never turn towards the aim faster than the wheels can stop in time.
+
+        The CLF is myopic: with the slack's linear penalty it spins at full rate towards an aim
+        off to the side, and with the wheels' reach limited to a dt / R a period it cannot stop
+        when aligned, overshoots and spins back (a limit cycle, seen in MuJoCo). Braking the yaw
+        rate at omega' = 2 a / L stops within the remaining heading error e when
+        |omega| <= sqrt(2 omega' |e|); the band never excludes what one period can reach.
+        """
+        if self.paper:
+            return -np.inf, np.inf
+        offset = aim - obs.pose[:2]
+        error = float(kinematics.wrap_angle(np.arctan2(offset[1], offset[0]) - obs.pose[2]))
+        if abs(error) > np.pi / 2:  # the aim is behind: the CLF reverses rather than spins
+            return -np.inf, np.inf
+        yaw_accel = 2 * self.body.max_acceleration / self.geo.track_width
+        prev = kinematics.paper_inputs_to_unicycle(self.u_prev[0], self.u_prev[1], self.geo.wheel_radius,
+                                                   self.geo.track_width)[1]
+        reachable = abs(float(prev)) - yaw_accel * self.period
+        limit = max(np.sqrt(2 * yaw_accel * abs(error)), reachable) * self.geo.track_width / self.geo.wheel_radius
+        return (-np.inf, limit) if error >= 0 else (-limit, np.inf)
+
+    def own_rim_speed(self, obs: Observation) -> float:
+        """R max(|w_r|, |w_l|) = |v| + |omega| L / 2, measured (or the previous command)."""
+        half = self.geo.track_width / 2
+        if np.isfinite(obs.yaw_rate) and np.all(np.isfinite(obs.velocity)):
+            v = float(obs.velocity @ np.array([np.cos(obs.pose[2]), np.sin(obs.pose[2])]))
+            return abs(v) + abs(obs.yaw_rate) * half
+        v_cmd, omega = kinematics.paper_inputs_to_unicycle(self.u_prev[0], self.u_prev[1], self.geo.wheel_radius,
+                                                           self.geo.track_width)
+        return float(abs(v_cmd) + abs(omega) * half)
+
+    # -- decision -------------------------------------------------------------------------------
+
     def decide(self, obs: Observation) -> Decision:
         cfg, geo = self.config, self.geo
         p0, jac, r_eff = propagation(obs, cfg, geo, self.period)
         axes = clf_axes(obs.goal_axes, cfg["lookahead"])
-        lg_h, clf_rhs, _ = clf_row(obs.pose, self.aim(obs, r_eff), axes, cfg, geo)
-        now, others, clearance = self.nearest(obs, p0)
-        reach = clearance + (r_eff - cfg["safety_radius"])  # + l for the look-ahead point
+        aim = self.aim(obs, r_eff)
+        self.turn_band = self.turn_limit(obs, aim)
+        lg_h, clf_rhs, _ = clf_row(obs.pose, aim, axes, cfg, geo)
         q = np.array([0.0, 0.0, self.slack_cost])
-        # Algorithm 1, line 3: the very first solve has no avoidance constraints.
-        if self.first_step:
-            others, reach = others[:0], reach[:0]
+        if self.paper:
+            now, others, clearance = self.nearest(obs, p0)
+            reach = clearance + (r_eff - cfg["safety_radius"])  # + l for the look-ahead point
+            # Algorithm 1, line 3: the very first solve has no avoidance constraints.
+            if self.first_step:
+                others, reach = others[:0], reach[:0]
+            margin = np.maximum(np.linalg.norm(p0 - now[: len(others)], axis=1) - reach, 0.0)
+            bound = reach + (1.0 - self.margin_rate) * margin
+            unknown = 0
+        else:
+            # the avoidance point may sit closer to the centre than the CLF's look-ahead point
+            p0, jac, r_eff = propagation(obs, cfg, geo, self.period, self.avoid_lookahead)
+            fixed, unknown, blind = self.reciprocal_rows(obs, p0, jac, r_eff)
+            if blind:  # a neighbour at an unknown place: brake as hard as the wheels allow
+                self.first_step = False
+                return self.command(self.brake_input(), RELAXED, 0.0, 0, 0.0, unknown)
         self.first_step = False
-        margin = np.maximum(np.linalg.norm(p0 - now[: len(others)], axis=1) - reach, 0.0)
-        bound = reach + (1.0 - self.margin_rate) * margin
         walls = self.obstacle_rows(obs, geo, p0, jac)
 
         u_lin, solved, total_us, iterations, x = self.u_prev, None, 0.0, 0, None
-        for iterations in range(1, cfg["scp_iterations"] + 1):
-            rows = avoidance_rows(p0, jac, others, u_lin, bound)
+        for iterations in range(1, (cfg["scp_iterations"] if self.paper else 1) + 1):
+            rows = avoidance_rows(p0, jac, others, u_lin, bound) if self.paper else fixed
             result = self.qp.solve(*self.assemble(lg_h, clf_rhs, rows, walls), q)
             total_us += result.run_time_us
             if not result.solved:
@@ -296,13 +465,119 @@ class MaClfQp(Controller):
             if moved < cfg["scp_tolerance"]:
                 break
         status = SOLVED
-        if solved is None:
+        if solved is None and self.paper:
             status, x, extra_us = self.fallback(lg_h, clf_rhs, p0, jac, others, bound, walls, q)
             total_us += extra_us
-        u = self.limit(x[:2])
+        elif solved is None:
+            status, x, extra_us = self.fallback_rows(lg_h, clf_rhs, fixed, walls, q)
+            total_us += extra_us
+        slack = float(max(x[2], 0.0))
+        if not self.paper:  # held back: the CLF is not met because a robot row binds
+            coef, rhs = fixed
+            binding = len(rhs) > 0 and bool(np.any(coef @ x[:2] <= rhs + HELD_TOLERANCE))
+            held = binding and slack > HELD_SLACK
+            self.held_s = min(self.held_s + self.period, HELD_RAMP_S) if held else max(self.held_s - self.period, 0.0)
+        return self.command(x[:2], status, total_us, iterations, slack, unknown)
+
+    def command(self, u, status, solve_us, iterations, slack, unknown) -> Decision:
+        u = self.limit(u)
         self.u_prev = u
-        v, omega = kinematics.paper_inputs_to_unicycle(u[0], u[1], geo.wheel_radius, geo.track_width)
-        return Decision(float(v), float(omega), status, total_us, iterations, float(max(x[2], 0.0)))
+        v, omega = kinematics.paper_inputs_to_unicycle(u[0], u[1], self.geo.wheel_radius, self.geo.track_width)
+        return Decision(float(v), float(omega), status, solve_us, iterations, slack, unknown)
+
+    def reciprocal_rows(self, obs: Observation, p0: np.ndarray, jac: np.ndarray, r_eff: float):
+        """Default preset: one avoidance row per sensed neighbour, coef . u >= rhs.
+
+        Both robots of a pair constrain the same distance d = |X_i - X_j| between their avoidance
+        points (the look-ahead point of each, from the sensed heading; a mover's centre), which
+        must stay >= reach = clearance + l_i + l_j (so the centres stay >= clearance apart). With
+        m = d - reach the pair's total closing speed may be at most S = m / tau (tau the stopping
+        horizon), which braking can always keep up with (see `stopping_horizon`). Closing speeds
+        now: own s_i = -n . V_i (previous command), neighbour's s_j = n . V_j (sensed).
+          - cooperative neighbour (Wang, Ames, Egerstedt 2017: each takes half of the slack):
+            s_i' <= s_i + (S - s_i - s_j) / 2. A neighbour moving away gives no room beyond its
+            half (no ratchet); one coming faster than S makes this robot give way by half, even
+            when it stands on its goal;
+          - mover (non-cooperative): s_i' <= S - max(s_j, 0), all of the responsibility;
+          - velocity unknown (NaN): s_j = max_neighbor_speed, all of the responsibility.
+        Row: d + n . (x~_i(u) - X_i) >= d - dt s_i', the distance linearised at the current
+        geometry, along the normal n both robots of the pair share. The true distance is convex
+        in the pair's relative displacement, so if both rows hold the pair's distance after the
+        step is at least d - dt (s_i' + s_j') >= d - dt S. (Linearising at the previous solution
+        instead, as the paper does, credits each robot with the second-order gain of its own
+        sideways motion; two robots driving side by side both claim it and creep together,
+        measured 1-3 mm per step at 20 Hz.) Returns ((coef, rhs), unknown readings, blind).
+        """
+        now, vel, clearance, coop, heading, rate, age = self.nearest_all(obs, p0)
+        # a reading `age` old: carried forward at its velocity; what it may have done meanwhile
+        # (braking or accelerating at most a, the declared errors) widens the reach
+        known = np.all(np.isfinite(vel), axis=1)
+        now = now + np.where(known[:, None], vel * age[:, None], 0.0)
+        slop = (obs.position_error + obs.velocity_error * age + 0.5 * self.body.max_acceleration * age**2
+                + np.where(known, 0.0, self.unknown_speed * age))
+        bad_pos = ~np.all(np.isfinite(now), axis=1)
+        lookahead = r_eff - self.config["safety_radius"]  # own avoidance point (0: the centre)
+        has_heading = np.isfinite(heading)
+        # a robot with a heading but no yaw rate: its point's velocity is unknown
+        bad_vel = (~np.all(np.isfinite(vel), axis=1) | (has_heading & ~np.isfinite(rate) & (lookahead > 0))) & ~bad_pos
+        unknown = int(np.sum(bad_pos | bad_vel))
+        if bad_pos.any():
+            return (np.empty((0, 2)), np.empty(0)), unknown, True
+        theta = np.where(has_heading, heading, 0.0)
+        ahead = np.column_stack([np.cos(theta), np.sin(theta)])
+        across = np.column_stack([-np.sin(theta), np.cos(theta)])
+        l_j = np.where(has_heading, lookahead, 0.0)
+        points = now + l_j[:, None] * ahead
+        spin = l_j * np.where(np.isfinite(rate), rate, 0.0)  # the point's speed across the heading
+        point_vel = np.where(bad_vel[:, None], 0.0, vel + spin[:, None] * across)
+        reach = clearance + lookahead + l_j + slop
+        offset = p0 - points
+        d = np.linalg.norm(offset, axis=1)
+        normal = offset / np.maximum(d, 1e-9)[:, None]
+        their_rim = np.linalg.norm(np.where(bad_vel[:, None], 0.0, vel), axis=1) + \
+            np.abs(np.where(np.isfinite(rate), rate, 0.0)) * self.geo.track_width / 2
+        their_rim = np.where(bad_vel, self.unknown_speed, their_rim)
+        tau = self.speed_horizon(np.maximum(self.own_rim_speed(obs), their_rim))
+        total = np.maximum(d - reach, 0.0) / tau  # S: the pair's closing speed allowed
+        own = -(normal @ self.own_point_velocity(obs, jac))
+        other = np.sum(normal * point_vel, axis=1) + obs.velocity_error  # its closing speed, worst case
+        if self.config["reciprocity"] == "split":
+            shared = 0.5 * (total + own - other)
+        else:  # "share": half of S, and the neighbour's closing beyond its half
+            shared = 0.5 * total - np.maximum(other - 0.5 * total, 0.0)
+        allowed = np.where(coop & ~bad_vel, shared, total - np.maximum(other, 0.0))
+        allowed = np.where(bad_vel, total - self.unknown_speed, allowed)
+        return unit_rows(normal @ jac, -self.period * allowed), unknown, False
+
+    def own_point_velocity(self, obs: Observation, jac: np.ndarray) -> np.ndarray:
+        """Velocity of the own avoidance point: measured (linear velocity and yaw rate) when known.
+
+        The neighbour's share is computed from what it measures of us, so using the same measured
+        state here makes the two halves add up to the pair's slack even while the wheels lag the
+        command; without a measured yaw rate, the previous command stands in.
+        """
+        if np.isfinite(obs.yaw_rate) and np.all(np.isfinite(obs.velocity)):
+            yaw, l_a = obs.pose[2], self.avoid_lookahead if self.config["avoid_point"] == "lookahead" else 0.0
+            return obs.velocity + l_a * obs.yaw_rate * np.array([-np.sin(yaw), np.cos(yaw)])
+        return (jac @ self.u_prev) / self.period
+
+    def nearest_all(self, obs: Observation, p0: np.ndarray):
+        """Sensed neighbours (at most max_neighbors, nearest first; unknown positions always kept)."""
+        now, vel = obs.neighbor_positions, obs.neighbor_velocities
+        k = len(now)
+        clearance = (obs.neighbor_clearance if obs.neighbor_clearance is not None
+                     else np.full(k, self.config["safety_radius"]))
+        coop = (np.asarray(obs.neighbor_cooperative, dtype=bool) if obs.neighbor_cooperative is not None
+                else np.ones(k, dtype=bool))
+        heading = obs.neighbor_headings if obs.neighbor_headings is not None else np.full(k, np.nan)
+        rate = obs.neighbor_yaw_rates if obs.neighbor_yaw_rates is not None else np.full(k, np.nan)
+        age = obs.neighbor_age if obs.neighbor_age is not None else np.zeros(k)
+        fields: list[np.ndarray] = [now, vel, clearance, coop, heading, rate, age]
+        if k > self.capacity:
+            dist = np.linalg.norm(now - p0, axis=1)
+            order = np.argsort(np.where(np.isfinite(dist), dist, -1.0))[: self.capacity]
+            fields = [x[order] for x in fields]
+        return tuple(fields)
 
     def aim(self, obs: Observation, r_eff: float) -> np.ndarray:
         """The CLF's target: the (tie-break swung) goal, or a retreat point while backing off.
@@ -326,7 +601,7 @@ class MaClfQp(Controller):
             if self.stuck_s >= self.patience:
                 self.stuck_s, self.retreat_s = 0.0, cfg["retreat_time"]
                 return self.retreat_point(obs)
-        return detour_goal(obs, cfg, r_eff)
+        return detour_goal(obs, cfg, r_eff, min(self.held_s / HELD_RAMP_S, 1.0))
 
     def retreat_point(self, obs: Observation) -> np.ndarray:
         blockers = sensed_points(obs)
@@ -352,11 +627,13 @@ class MaClfQp(Controller):
         n . (x~(u) - q) >= bound, q the closest footprint point, x~ the point after one period,
         clearance body radius + obstacle_margin for both points. The centre row keeps the body
         clear in any direction; the look-ahead row keeps the robot from turning its nose into
-        a wall faster than its wheels can brake. Returns (coef, rhs, standing): rows
-        coef . u >= rhs, and the rhs that u = 0 satisfies.
+        a wall faster than its wheels can brake. The step may use up the margin m = dist -
+        clearance at the rate dt/horizon (paper), or at most dt S with S the braking speed of the
+        whole margin (default: the obstacle does not move, the robot takes all of it).
+        Returns (coef, rhs): rows coef . u >= rhs.
         """
         if obs.obstacles is None or len(obs.obstacles) == 0:
-            return np.empty((0, 2)), np.empty(0), np.empty(0)
+            return np.empty((0, 2)), np.empty(0)
         g = kinematics.input_matrix(obs.pose[2], geo.wheel_radius, geo.track_width)
         centre_jac = self.period * kinematics.point_jacobian(obs.pose[2], 0.0) @ g
         points = [(obs.pose[:2], centre_jac)]
@@ -371,15 +648,18 @@ class MaClfQp(Controller):
             normal = (point - surface) * np.sign(dist)[:, None]
             normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
             clearance = self.obstacle_clearance
-            bound = clearance + (1.0 - self.margin_rate) * np.maximum(dist - clearance, 0.0)
+            margin = np.maximum(dist - clearance, 0.0)
+            rate = self.margin_rate if self.paper else min(self.period / float(
+                self.speed_horizon(np.array(self.own_rim_speed(obs)))), 1.0)
+            bound = clearance + (1.0 - rate) * margin
             coef, rhs = unit_rows(normal @ point_jac, bound - dist)
             coefs.append(coef)
             rhss.append(rhs)
-        coef, rhs = np.vstack(coefs), np.concatenate(rhss)
-        return coef, rhs, np.minimum(rhs, 0.0)
+        return np.vstack(coefs), np.concatenate(rhss)
 
     def assemble(self, lg_h: np.ndarray, clf_rhs: float, rows: tuple[np.ndarray, np.ndarray],
-                 walls: tuple[np.ndarray, np.ndarray, np.ndarray], relaxed: bool = False):
+                 walls: tuple[np.ndarray, np.ndarray], relaxed_at: np.ndarray | None = None):
+        """QP data. `relaxed_at`: lower each wall row to what that input achieves, soften the CLF."""
         coef, rhs = rows
         m = FIRST_AVOID + self.capacity + self.obstacle_capacity
         A = np.zeros((m, 3))
@@ -387,33 +667,71 @@ class MaClfQp(Controller):
         scale = max(float(np.linalg.norm(lg_h)), 1e-12)
         A[ROW_CLF] = [*(lg_h / scale), -1.0]
         upper[ROW_CLF] = clf_rhs / scale
-        w = self.geo.max_wheel_speed
         A[ROW_WHEEL_R, :2] = [0.5, 0.5]  # w_r = (u1 + u2) / 2
         A[ROW_WHEEL_L, :2] = [0.5, -0.5]  # w_l = (u1 - u2) / 2
-        lower[ROW_WHEEL_R:ROW_SLACK], upper[ROW_WHEEL_R:ROW_SLACK] = -w, w
+        lower[ROW_WHEEL_R:ROW_SLACK], upper[ROW_WHEEL_R:ROW_SLACK] = self.wheel_box()
         A[ROW_SLACK, 2], lower[ROW_SLACK] = 1.0, 0.0
+        if self.config["clf"] == "hard" and relaxed_at is None:
+            upper[ROW_SLACK] = 0.0
+        A[ROW_TURN, 1] = 1.0
+        if relaxed_at is None:  # the fallback may turn as it must
+            lower[ROW_TURN], upper[ROW_TURN] = self.turn_band
         k = len(rhs)
         A[FIRST_AVOID:FIRST_AVOID + k, :2] = coef
         lower[FIRST_AVOID:FIRST_AVOID + k] = rhs
-        wall_coef, wall_rhs, wall_standing = walls
+        wall_coef, wall_rhs = walls
         first = FIRST_AVOID + self.capacity
         w = len(wall_rhs)
         A[first:first + w, :2] = wall_coef
-        lower[first:first + w] = wall_standing if relaxed else wall_rhs
+        lower[first:first + w] = wall_rhs if relaxed_at is None else np.minimum(wall_rhs, wall_coef @ relaxed_at)
         return A, lower, upper
 
     def fallback(self, lg_h, clf_rhs, p0, jac, others, bound, walls, q):
-        """Re-linearise at u = 0 and lower each bound only to what u = 0 achieves (so it is feasible)."""
-        zero = np.zeros(2)
-        standing = np.linalg.norm(p0 - others, axis=1)  # propagated distance if this robot stops
-        rows = avoidance_rows(p0, jac, others, zero, np.minimum(bound, standing))
-        result = self.qp.solve(*self.assemble(lg_h, clf_rhs, rows, walls, relaxed=True), q)
+        """Re-linearise at the braking input u_b and lower each bound only to what u_b achieves.
+
+        u_b is u = 0 in the paper preset (no acceleration limit) and the previous command scaled
+        down by one period of braking otherwise; it satisfies every relaxed row and lies in the
+        wheel box, so the fallback always has a solution. The CLF is soft here even when `clf` is
+        hard.
+        """
+        brake = self.brake_input()
+        standing = np.linalg.norm(p0 + jac @ brake - others, axis=1)  # propagated distance at u_b
+        rows = avoidance_rows(p0, jac, others, brake, np.minimum(bound, standing))
+        result = self.qp.solve(*self.assemble(lg_h, clf_rhs, rows, walls, relaxed_at=brake), q)
         if result.solved:
             return RELAXED, result.x, result.run_time_us
-        return FAILED, np.zeros(3), result.run_time_us
+        return FAILED, np.array([*brake, 0.0]), result.run_time_us
+
+    def fallback_rows(self, lg_h, clf_rhs, rows, walls, q):
+        """Default preset: relax each row only to what the least-violating reachable input achieves.
+
+        The candidate inputs are a grid over the one-period wheel box plus the braking input u_b;
+        the one that maximises the smallest row slack (robot and wall rows) is u*, and each row's
+        bound is lowered to min(bound, row(u*)), so u* is feasible and the fallback always has a
+        solution; within that the QP still minimises effort and the CLF slack. A robot that is
+        being closed on faster than it can avoid thus evades as well as its wheels allow (rather
+        than only braking).
+        """
+        coef, rhs = rows
+        wall_coef, wall_rhs = walls
+        lo, hi = self.wheel_box()
+        grid = np.linspace(0.0, 1.0, 9)
+        w_r, w_l = np.meshgrid(lo[0] + grid * (hi[0] - lo[0]), lo[1] + grid * (hi[1] - lo[1]))
+        candidates = np.vstack([np.column_stack([(w_r + w_l).ravel(), (w_r - w_l).ravel()]), self.brake_input()])
+        all_coef, all_rhs = np.vstack([coef, wall_coef]), np.concatenate([rhs, wall_rhs])
+        if len(all_rhs):
+            worst = np.min(candidates @ all_coef.T - all_rhs, axis=1)
+            best = candidates[int(np.argmax(worst))]
+        else:
+            best = self.brake_input()
+        relaxed = (coef, np.minimum(rhs, coef @ best))
+        result = self.qp.solve(*self.assemble(lg_h, clf_rhs, relaxed, walls, relaxed_at=best), q)
+        if result.solved:
+            return RELAXED, result.x, result.run_time_us
+        return FAILED, np.array([*best, 0.0]), result.run_time_us
 
     def limit(self, u: np.ndarray) -> np.ndarray:
-        """Clip solver round-off so the wheel speeds never exceed the limit."""
-        w = self.geo.max_wheel_speed
-        w_r, w_l = np.clip([(u[0] + u[1]) / 2, (u[0] - u[1]) / 2], -w, w)
+        """Clip solver round-off so the wheel speeds never leave the limit or the one-period box."""
+        lo, hi = self.wheel_box()
+        w_r, w_l = np.clip([(u[0] + u[1]) / 2, (u[0] - u[1]) / 2], lo, hi)
         return np.array([w_r + w_l, w_r - w_l])

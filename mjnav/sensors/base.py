@@ -28,6 +28,8 @@ class Snapshot:
     velocities: np.ndarray  # (n, 2) robots
     agents: np.ndarray  # (n + m, 2) positions of robots, then movers
     agent_velocities: np.ndarray  # (n + m, 2)
+    agent_headings: np.ndarray  # (n + m,) robots' yaw; NaN for movers
+    agent_yaw_rates: np.ndarray  # (n + m,) robots' yaw rates; NaN for movers
 
 
 @dataclass(frozen=True)

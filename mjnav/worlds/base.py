@@ -57,6 +57,10 @@ class World(Protocol):
         """(n, 2): linear velocity of every robot in the world frame."""
         ...
 
+    def yaw_rates(self) -> np.ndarray:
+        """(n,): yaw rate of every robot in the world frame (rad/s)."""
+        ...
+
     def wheel_speeds(self) -> np.ndarray:
         """(n, 2): measured (right, left) wheel speeds."""
         ...

@@ -64,6 +64,13 @@ class MujocoWorld:
         velocities: np.ndarray = self.data.qvel[self._vel_cols].copy()
         return velocities
 
+    def yaw_rates(self) -> np.ndarray:
+        """(n,): world-frame yaw rate of every robot's base (free-joint angular velocity is local)."""
+        omega = self.data.qvel[self._vel_cols[:, :1] + np.arange(3, 6)]  # (n, 3) in the base frame
+        zrow = self.data.xmat[self.index.base_body].reshape(-1, 3, 3)[:, 2, :]
+        rates: np.ndarray = np.einsum("nk,nk->n", zrow, omega)
+        return rates
+
     def wheel_speeds(self) -> np.ndarray:
         """(n, 2): measured (right, left) wheel speeds."""
         wheels: np.ndarray = self.data.qvel[self._wheel_cols].copy()

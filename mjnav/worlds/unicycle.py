@@ -55,6 +55,10 @@ class UnicycleWorld:
         velocities: np.ndarray = v[:, None] * np.column_stack([np.cos(self._pose[:, 2]), np.sin(self._pose[:, 2])])
         return velocities
 
+    def yaw_rates(self) -> np.ndarray:
+        rates: np.ndarray = self._unicycle()[1].copy()
+        return rates
+
     def wheel_speeds(self) -> np.ndarray:
         wheels: np.ndarray = self._wheels.copy()
         return wheels

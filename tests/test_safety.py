@@ -1,0 +1,67 @@
+"""The safety guarantee, tested: default settings, scenes nobody tuned.
+
+In the ideal unicycle world no two robots get closer than r (README, "Safety"); in MuJoCo no
+robot touches another and no pair comes closer than r - 1 cm.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mjnav import scenario, stress
+from tests.conftest import run
+
+SAFETY_RADIUS = 0.3
+
+
+def _apart(q: tuple[float, float], others: list[tuple[float, float]]) -> bool:
+    return all(np.hypot(q[0] - o[0], q[1] - o[1]) > SAFETY_RADIUS + 0.02 for o in others)
+
+
+@st.composite
+def crowds(draw: st.DrawFn) -> str:
+    """2-6 robots in a 3 x 3 m square: random starts, goals either random or swapped through the middle.
+
+    Swaps (each goal near the antipode of the start) make the head-on meetings that break naive
+    avoidance; every pair of starts and of goals is more than r apart.
+    """
+    count = draw(st.integers(2, 6))
+    swap = draw(st.booleans())
+    coordinate = st.floats(-1.5, 1.5, allow_nan=False)
+    jitter = st.floats(-0.1, 0.1, allow_nan=False)
+    starts: list[tuple[float, float]] = []
+    goals: list[tuple[float, float]] = []
+    for _ in range(count):
+        starts.append(draw(st.tuples(coordinate, coordinate).filter(lambda q: _apart(q, starts))))
+        if swap:
+            goal = (-starts[-1][0] + draw(jitter), -starts[-1][1] + draw(jitter))
+            if not _apart(goal, goals):
+                goal = draw(st.tuples(coordinate, coordinate).filter(lambda q: _apart(q, goals)))
+        else:
+            goal = draw(st.tuples(coordinate, coordinate).filter(lambda q: _apart(q, goals)))
+        goals.append(goal)
+    points = [starts, goals]
+    robots = "".join(f'<robot name="r{k}" pos="{s[0]:.4f} {s[1]:.4f}" goal="{g[0]:.4f} {g[1]:.4f}"/>'
+                     for k, (s, g) in enumerate(zip(points[0], points[1], strict=True)))
+    return f'<scenario duration="12"><robots>{robots}</robots></scenario>'
+
+
+@settings(max_examples=25, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+@given(crowds())
+def test_no_two_ideal_robots_ever_closer_than_r(text):
+    result = run(scenario.loads(text), world="unicycle")
+    assert result.metrics["min_separation"] >= SAFETY_RADIUS - 1e-6, result.metrics
+    assert result.metrics["collisions"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family", [name for name, f in stress.FAMILIES.items() if f.quick])
+@pytest.mark.parametrize("noise", [False, True], ids=["exact", "noisy"])
+def test_quick_stress_families_are_safe_in_mujoco(family, noise):
+    row = stress.execute(stress.Run(family, 0, noise, "mujoco"))
+    assert row["collisions"] == 0, row
+    assert row["obstacle_collisions"] == 0, row
+    assert row["safety_violations"] == 0, row  # no pair below r - 1 cm
+    assert row["n_reached"] == row["n_robots"], row
