@@ -104,7 +104,7 @@ from typing import Any
 import numpy as np
 
 from mjnav import kinematics
-from mjnav.controllers.base import FAILED, RELAXED, SOLVED, Controller, Decision, Observation, register
+from mjnav.controllers.base import FAILED, RELAXED, SOLVED, Controller, Decision, Observation, Status, register
 from mjnav.controllers.qp import QPWorkspace
 from mjnav.params import Param, at_least, non_negative, positive
 from mjnav.spec import RobotBody, RobotSpec
@@ -170,7 +170,7 @@ def clf(point: np.ndarray, goal: np.ndarray, axes: tuple[float, float]) -> tuple
 
 def class_k(h: float, alpha: float, kappa: float) -> float:
     """alpha(h) = alpha h + kappa sign(h) sqrt|h|."""
-    return alpha * h + kappa * np.copysign(np.sqrt(abs(h)), h)
+    return float(alpha * h + kappa * np.copysign(np.sqrt(abs(h)), h))
 
 
 def clf_axes(goal_axes: tuple[float, float], lookahead: float) -> tuple[float, float]:
@@ -191,7 +191,7 @@ def clf_row(pose: np.ndarray, goal: np.ndarray, axes: tuple[float, float], cfg: 
 
 
 def propagation(obs: Observation, cfg: dict[str, Any], geo: Geometry, tau: float,
-                distance: float | None = None):
+                distance: float | None = None) -> tuple[np.ndarray, np.ndarray, float]:
     """Own propagated point x~(u) = p0 + J u, and the radius it must keep from neighbour centres.
 
     The point is `distance` ahead of the centre (default the CLF look-ahead), the centre with
@@ -205,7 +205,8 @@ def propagation(obs: Observation, cfg: dict[str, Any], geo: Geometry, tau: float
     return p0, jac, cfg["safety_radius"] + lookahead
 
 
-def linearise(p0: np.ndarray, jac: np.ndarray, others: np.ndarray, u_lin: np.ndarray):
+def linearise(p0: np.ndarray, jac: np.ndarray, others: np.ndarray, u_lin: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
     """Equation (4): ||x~_i(u) - x~_j|| ~ dist_j + grad_j . (u - u_lin), exact at u = u_lin."""
     delta = (p0 + jac @ u_lin) - others
     dist = np.linalg.norm(delta, axis=1)
@@ -288,7 +289,8 @@ def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float, held: float
         return obs.goal
     point = kinematics.lookahead_point(obs.pose, cfg["lookahead"])
     c, s = np.cos(angle), np.sin(angle)
-    return point + np.array([[c, -s], [s, c]]) @ (obs.goal - point)
+    swung: np.ndarray = point + np.array([[c, -s], [s, c]]) @ (obs.goal - point)
+    return swung
 
 
 @register("ma-clf-qp")
@@ -389,7 +391,9 @@ class MaClfQp(Controller):
             return np.full(np.shape(fastest), self.horizon)
         # never below this robot's own top-speed stopping horizon (measured: the speed-only tau let
         # slow pairs near a parked robot close too fast, a pair 6 cm inside r in MuJoCo)
-        return np.maximum(np.asarray(fastest) / self.body.max_acceleration + self.period + self.lag, self.horizon)
+        tau: np.ndarray = np.maximum(np.asarray(fastest) / self.body.max_acceleration + self.period + self.lag,
+                                     self.horizon)
+        return tau
 
     def turn_limit(self, obs: Observation, aim: np.ndarray) -> tuple[float, float]:
         """Band of u2 (= L omega / R): never turn towards the aim faster than the wheels can stop in time.
@@ -452,8 +456,12 @@ class MaClfQp(Controller):
         self.first_step = False
         walls = self.obstacle_rows(obs, geo, p0, jac)
 
-        u_lin, solved, total_us, iterations, x = self.u_prev, None, 0.0, 0, None
-        for iterations in range(1, (cfg["scp_iterations"] if self.paper else 1) + 1):
+        u_lin: np.ndarray = self.u_prev
+        solved: np.ndarray | None = None
+        x: np.ndarray | None = None
+        total_us, iterations = 0.0, 0
+        for iteration in range(1, (cfg["scp_iterations"] if self.paper else 1) + 1):
+            iterations = iteration
             rows = avoidance_rows(p0, jac, others, u_lin, bound) if self.paper else fixed
             result = self.qp.solve(*self.assemble(lg_h, clf_rhs, rows, walls), q)
             total_us += result.run_time_us
@@ -464,13 +472,14 @@ class MaClfQp(Controller):
             u_lin = solved
             if moved < cfg["scp_tolerance"]:
                 break
-        status = SOLVED
+        status: Status = SOLVED
         if solved is None and self.paper:
             status, x, extra_us = self.fallback(lg_h, clf_rhs, p0, jac, others, bound, walls, q)
             total_us += extra_us
         elif solved is None:
             status, x, extra_us = self.fallback_rows(lg_h, clf_rhs, fixed, walls, q)
             total_us += extra_us
+        assert x is not None  # set by the last solve or by the fallback
         slack = float(max(x[2], 0.0))
         if not self.paper:  # held back: the CLF is not met because a robot row binds
             coef, rhs = fixed
@@ -479,13 +488,15 @@ class MaClfQp(Controller):
             self.held_s = min(self.held_s + self.period, HELD_RAMP_S) if held else max(self.held_s - self.period, 0.0)
         return self.command(x[:2], status, total_us, iterations, slack, unknown)
 
-    def command(self, u, status, solve_us, iterations, slack, unknown) -> Decision:
+    def command(self, u: np.ndarray, status: Status, solve_us: float, iterations: int, slack: float,
+                unknown: int) -> Decision:
         u = self.limit(u)
         self.u_prev = u
         v, omega = kinematics.paper_inputs_to_unicycle(u[0], u[1], self.geo.wheel_radius, self.geo.track_width)
         return Decision(float(v), float(omega), status, solve_us, iterations, slack, unknown)
 
-    def reciprocal_rows(self, obs: Observation, p0: np.ndarray, jac: np.ndarray, r_eff: float):
+    def reciprocal_rows(self, obs: Observation, p0: np.ndarray, jac: np.ndarray, r_eff: float
+                        ) -> tuple[tuple[np.ndarray, np.ndarray], int, bool]:
         """Default preset: one avoidance row per sensed neighbour, coef . u >= rhs.
 
         Both robots of a pair constrain the same distance d = |X_i - X_j| between their avoidance
@@ -561,7 +572,7 @@ class MaClfQp(Controller):
             return obs.velocity + l_a * obs.yaw_rate * np.array([-np.sin(yaw), np.cos(yaw)])
         return (jac @ self.u_prev) / self.period
 
-    def nearest_all(self, obs: Observation, p0: np.ndarray):
+    def nearest_all(self, obs: Observation, p0: np.ndarray) -> tuple[np.ndarray, ...]:
         """Sensed neighbours (at most max_neighbors, nearest first; unknown positions always kept)."""
         now, vel = obs.neighbor_positions, obs.neighbor_velocities
         k = len(now)
@@ -609,9 +620,10 @@ class MaClfQp(Controller):
             return obs.goal
         nearest = blockers[np.argmin(np.linalg.norm(blockers - obs.pose[:2], axis=1))]
         away = obs.pose[:2] - nearest
-        return obs.pose[:2] + away / max(np.linalg.norm(away), 1e-9)
+        point: np.ndarray = obs.pose[:2] + away / max(np.linalg.norm(away), 1e-9)
+        return point
 
-    def nearest(self, obs: Observation, p0: np.ndarray):
+    def nearest(self, obs: Observation, p0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Neighbour centres now, propagated one period, and their clearances; at most max_neighbors."""
         now, vel = obs.neighbor_positions, obs.neighbor_velocities
         clearance = (obs.neighbor_clearance if obs.neighbor_clearance is not None
@@ -621,7 +633,8 @@ class MaClfQp(Controller):
             now, vel, clearance = now[order], vel[order], clearance[order]
         return now, now + self.period * vel, clearance
 
-    def obstacle_rows(self, obs: Observation, geo: Geometry, p0: np.ndarray, jac: np.ndarray):
+    def obstacle_rows(self, obs: Observation, geo: Geometry, p0: np.ndarray, jac: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
         """Supporting half-planes of the nearest sensed obstacles, for the centre and for X_p.
 
         n . (x~(u) - q) >= bound, q the closest footprint point, x~ the point after one period,
@@ -658,7 +671,8 @@ class MaClfQp(Controller):
         return np.vstack(coefs), np.concatenate(rhss)
 
     def assemble(self, lg_h: np.ndarray, clf_rhs: float, rows: tuple[np.ndarray, np.ndarray],
-                 walls: tuple[np.ndarray, np.ndarray], relaxed_at: np.ndarray | None = None):
+                 walls: tuple[np.ndarray, np.ndarray], relaxed_at: np.ndarray | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """QP data. `relaxed_at`: lower each wall row to what that input achieves, soften the CLF."""
         coef, rhs = rows
         m = FIRST_AVOID + self.capacity + self.obstacle_capacity
@@ -686,7 +700,9 @@ class MaClfQp(Controller):
         lower[first:first + w] = wall_rhs if relaxed_at is None else np.minimum(wall_rhs, wall_coef @ relaxed_at)
         return A, lower, upper
 
-    def fallback(self, lg_h, clf_rhs, p0, jac, others, bound, walls, q):
+    def fallback(self, lg_h: np.ndarray, clf_rhs: float, p0: np.ndarray, jac: np.ndarray, others: np.ndarray,
+                 bound: np.ndarray, walls: tuple[np.ndarray, np.ndarray], q: np.ndarray
+                 ) -> tuple[Status, np.ndarray, float]:
         """Re-linearise at the braking input u_b and lower each bound only to what u_b achieves.
 
         u_b is u = 0 in the paper preset (no acceleration limit) and the previous command scaled
@@ -702,7 +718,8 @@ class MaClfQp(Controller):
             return RELAXED, result.x, result.run_time_us
         return FAILED, np.array([*brake, 0.0]), result.run_time_us
 
-    def fallback_rows(self, lg_h, clf_rhs, rows, walls, q):
+    def fallback_rows(self, lg_h: np.ndarray, clf_rhs: float, rows: tuple[np.ndarray, np.ndarray],
+                      walls: tuple[np.ndarray, np.ndarray], q: np.ndarray) -> tuple[Status, np.ndarray, float]:
         """Default preset: relax each row only to what the least-violating reachable input achieves.
 
         The candidate inputs are a grid over the one-period wheel box plus the braking input u_b;
