@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench stress clean
 
 # Re-installs whenever pyproject.toml changes (dependencies, extras, package layout).
 $(STAMP): pyproject.toml
@@ -22,6 +22,11 @@ lint: $(STAMP)
 
 test: lint
 	$(BIN)/python -m pytest -n 2 --dist loadgroup -q
+
+# The full stress suite (every family, seeds 0-4, sensor noise off and on; about 40 min on 2 cores).
+# `make test` runs its short version (tests/test_safety.py, as `mjnav stress --quick`).
+stress: $(STAMP)
+	$(BIN)/mjnav stress --seeds 0-4 --json videos/stress.json --markdown
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/qp_solve.py

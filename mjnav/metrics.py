@@ -43,6 +43,7 @@ def compute(rec: Recording) -> dict[str, Any]:
         "min_obstacle_clearance": (_float(rec.obstacle_clearance.min())
                                    if np.isfinite(rec.obstacle_clearance).any() else None),
         "infeasible_steps": int(np.sum(rec.status != SOLVED)),
+        "unknown_readings": int(np.sum(rec.unknown_readings)),
         "control_steps": int(rec.status.size),
         "wall_s": round(rec.wall_s, 3) if rec.wall_s is not None else None,
         "render_s": round(rec.render_s, 3),

@@ -74,18 +74,21 @@ class Trajectory(PerStep):
 
 
 class Decisions(PerStep):
-    """command (T, n, 2) v omega, wheel_command (T, n, 2) as applied, status, solve_us, decide_us, clf_slack."""
+    """command (T, n, 2) v omega, wheel_command (T, n, 2) as applied, status, solve_us, decide_us, clf_slack,
+    unknown_readings (sensed neighbours with a NaN position or velocity, taken as the worst case)."""
 
     def layout(self, sim: Simulation) -> dict[str, tuple[tuple[int, ...], Any]]:
         n = sim.n_robots
         return {"command": ((n, 2), float), "wheel_command": ((n, 2), float), "status": ((n,), np.int8),
-                "solve_us": ((n,), float), "decide_us": ((n,), float), "clf_slack": ((n,), float)}
+                "solve_us": ((n,), float), "decide_us": ((n,), float), "clf_slack": ((n,), float),
+                "unknown_readings": ((n,), np.int16)}
 
     def values(self, sim: Simulation, state: StepState) -> dict[str, Any]:
         d = state.decisions
         return {"command": state.commands, "wheel_command": state.wheel_commands,
                 "status": [x.status for x in d], "solve_us": [x.solve_us for x in d],
-                "decide_us": state.decide_us, "clf_slack": [x.clf_slack for x in d]}
+                "decide_us": state.decide_us, "clf_slack": [x.clf_slack for x in d],
+                "unknown_readings": [x.unknown_readings for x in d]}
 
 
 class SensedAgents(PerStep):
