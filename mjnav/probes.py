@@ -1,8 +1,8 @@
 """Probes: each recorded quantity owns its arrays; the recording is the union of their outputs.
 
-A probe is told when the run starts (`prepare`), after every control decision (`control`),
-after every physics step (`physics`) and when the robots' arrival changes (`arrival`), and
-hands over its arrays at the end (`finalize`). Adding a per-step quantity is one probe.
+A probe is told when the run starts (`prepare`), after every control decision (`control`) and
+after every physics step (`physics`), and hands over copies of its arrays (`finalize`).
+Adding a per-step quantity is one probe: `Simulation(..., probes=lambda: [*default_probes(), Mine()])`.
 """
 
 from __future__ import annotations
@@ -146,7 +146,7 @@ class Separation(Probe):
 
     def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
         pairs = sorted(self.contacts)
-        return {"min_gap": np.array(self.min_gap), "pair_min_gap": self.pair_min,
+        return {"min_gap": np.array(self.min_gap), "pair_min_gap": self.pair_min.copy(),
                 "contact_pairs": np.array(pairs, dtype=int).reshape(-1, 2),
                 "contact_time": np.array([self.contacts[p] for p in pairs])}
 
@@ -188,7 +188,7 @@ class Arrival(Probe):
         self.reach_time[first] = time
 
     def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
-        return {"reach_time": self.reach_time}
+        return {"reach_time": self.reach_time.copy()}
 
 
 def default_probes() -> list[Probe]:

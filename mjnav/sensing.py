@@ -56,7 +56,9 @@ class Sensing:
         margin = np.array([r.controller.obstacle_margin for r in robots])
         mover_radius = np.array([m.radius for m in scenario.movers])
         # centre distance robot i keeps from agent j: r from robots, body + margin + radius from movers
-        kinds = np.array([r.controller.type for r in robots])
+        # robots share the avoidance only when they run the same rule (type and its avoidance settings)
+        kinds = np.array([repr((r.controller.type, r.controller.params.get("preset"),
+                                r.controller.params.get("reciprocity"))) for r in robots])
         self.cooperative = np.hstack([kinds[:, None] == kinds[None, :],
                                       np.zeros((self.n, len(scenario.movers)), dtype=bool)])
         self.clearance = np.hstack([
@@ -133,8 +135,9 @@ class Sensing:
                 age[row] = snap.time - seen
             else:  # never read yet: not detected this step
                 keep[row] = False
-        for row in np.flatnonzero(~lost):
-            held[int(ids[row])] = (positions[row].copy(), past.time)
+        # hold only what is tracked: an agent this robot did not read (or hold) this step is forgotten
+        self.held[i] = {int(ids[row]): (held[int(ids[row])] if lost[row] else (positions[row].copy(), past.time))
+                        for row in np.flatnonzero(keep)}
         return ids[keep], positions[keep], velocities[keep], headings[keep], rates[keep], age[keep]
 
 

@@ -12,8 +12,9 @@ progress bar, a stopwatch, a video) is an `Observer`, never part of the loop its
 
 from __future__ import annotations
 
+import dataclasses
 import time as clock
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -84,7 +85,8 @@ class Simulation:
     """A scenario running in a world ("mujoco" physics or "unicycle" ideal robots)."""
 
     def __init__(self, scenario: Scenario, *, world: str = "mujoco", duration: float | None = None,
-                 observers: Sequence[Observer] = (), scene: CompiledScene | None = None) -> None:
+                 observers: Sequence[Observer] = (), scene: CompiledScene | None = None,
+                 probes: Callable[[], list[Probe]] = default_probes) -> None:
         self.scenario = scenario
         self.scene = scene if scene is not None else compile_scene(scenario)
         self.world_kind = world
@@ -92,6 +94,9 @@ class Simulation:
         self.observers = list(observers)
         self.n_robots = len(scenario.robots)
         self.n_agents = self.n_robots + len(scenario.movers)
+        self.make_probes = probes  # a factory: every reset starts fresh probes
+        self._wheel_radius = np.array([r.body.wheel_radius for r in scenario.robots])
+        self._track_width = np.array([r.body.track_width for r in scenario.robots])
         self._started = False
         self._closed = False
 
@@ -115,7 +120,7 @@ class Simulation:
                             seed=self.seed * CONTROLLER_SEED_STRIDE + k)
             for k, r in enumerate(self.scenario.robots)]
         self.task = NavigationTask(self.scenario)
-        self.probes: list[Probe] = default_probes()
+        self.probes: list[Probe] = self.make_probes()
         self.arrival = Arrival()
         for probe in (*self.probes, self.arrival):
             probe.prepare(self)
@@ -165,7 +170,7 @@ class Simulation:
                 observer.on_physics_step(self)
         self.reached = self.task.reached(world.poses())
         self.arrival.update(world.time, self.reached)
-        state = StepState(**{**state.__dict__, "reached": self.reached})
+        state = dataclasses.replace(state, reached=self.reached)
         self.last_state = state
         for observer in self.observers:
             observer.on_step(self, state)
@@ -188,14 +193,6 @@ class Simulation:
             decisions.append(controller.decide(obs))
             decide_us[k] = (clock.perf_counter() - t0) * 1e6
         return decisions, decide_us
-
-    @property
-    def _wheel_radius(self) -> np.ndarray:
-        return np.array([r.body.wheel_radius for r in self.scenario.robots])
-
-    @property
-    def _track_width(self) -> np.ndarray:
-        return np.array([r.body.track_width for r in self.scenario.robots])
 
     # -- results -----------------------------------------------------------------------------
 

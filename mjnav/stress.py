@@ -129,12 +129,15 @@ def execute(run: Run) -> dict[str, Any]:
 
     scn = scenario_of(run)
     result = Simulation(scn, world=run.world).run(seed=run.seed)
-    m = result.metrics
-    r = min(robot.controller.safety_radius for robot in scn.robots)
+    m, rec = result.metrics, result.recording
+    upper = np.triu_indices(rec.n_robots, 1)
+    # each pair against its own r (the smaller of the two robots' safety radii), as the metrics judge it
+    pair_r = np.minimum(rec.safety_radius[:, None], rec.safety_radius[None, :])[upper]
+    deepest = float(np.min(rec.pair_min_gap[upper] - pair_r)) if len(pair_r) else None
     return {**asdict(run), **{k: m[k] for k in (
         "n_robots", "n_reached", "collisions", "obstacle_collisions", "mover_collisions_blamed",
         "safety_violations", "min_separation", "makespan", "infeasible_steps", "wall_s")},
-            "deepest_violation": None if m["min_separation"] is None else round(m["min_separation"] - r, 4)}
+            "deepest_violation": None if deepest is None else round(deepest, 4)}
 
 
 def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -236,6 +236,8 @@ def unit_rows(coef: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray
     ok = scale > 1e-9
     safe = np.where(ok, scale, 1.0)
     coef = np.where(ok[:, None], coef / safe[:, None], 0.0)
+    # a NaN (an unknown reading) is a row nothing satisfies, never a dropped one
+    rhs = np.where(np.isnan(rhs), IMPOSSIBLE, rhs)
     return coef, np.where(ok, rhs / safe, np.where(rhs > 1e-12, IMPOSSIBLE, -np.inf))
 
 
