@@ -369,3 +369,11 @@ def test_hard_clf_matches_soft_when_feasible_and_falls_back_otherwise():
 
 PAPER_DATA = json.loads((Path(__file__).parent / "data" / "paper_cases.json").read_text())
 PAPER_CASES, PAPER_EXPECTED = PAPER_DATA["cases"], PAPER_DATA["expected"]
+
+
+def test_a_nan_reading_never_removes_a_row_in_either_preset():
+    coef, rhs = M.unit_rows(np.array([[1.0, 0.0], [0.0, 0.0]]), np.array([np.nan, np.nan]))
+    assert np.all(rhs >= M.IMPOSSIBLE / 10)  # nothing satisfies them: never dropped as -inf
+    paper = controller()
+    blind = paper.decide(observation([0, 0, 0], [5, 0], [[0.6, 0.0]], [[np.nan, np.nan]]))
+    assert blind.status != SOLVED and blind.v <= 0.0 + 1e-9  # it does not drive on into the unknown
