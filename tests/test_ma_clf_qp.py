@@ -372,7 +372,7 @@ PAPER_CASES, PAPER_EXPECTED = PAPER_DATA["cases"], PAPER_DATA["expected"]
 
 
 def test_a_nan_reading_never_removes_a_row_in_either_preset():
-    coef, rhs = M.unit_rows(np.array([[1.0, 0.0], [0.0, 0.0]]), np.array([np.nan, np.nan]))
+    _, rhs = M.unit_rows(np.array([[1.0, 0.0], [0.0, 0.0]]), np.array([np.nan, np.nan]))
     assert np.all(rhs >= M.IMPOSSIBLE / 10)  # nothing satisfies them: never dropped as -inf
     paper = controller()
     blind = paper.decide(observation([0, 0, 0], [5, 0], [[0.6, 0.0]], [[np.nan, np.nan]]))
