@@ -71,12 +71,6 @@ class Goal:
     center: Point
     axes: Point
 
-    def value(self, point: Any) -> Any:
-        """(x - xG)^2 / a^2 + (y - yG)^2 / b^2 - 1: <= 0 inside. Broadcasts over leading axes."""
-        dx = point[..., 0] - self.center[0]
-        dy = point[..., 1] - self.center[1]
-        return (dx / self.axes[0]) ** 2 + (dy / self.axes[1]) ** 2 - 1.0
-
 
 def _frozen(values: Mapping[str, Any]) -> Mapping[str, Any]:
     return MappingProxyType(dict(values))

@@ -36,8 +36,8 @@ class Family:
 
 
 def _document(name: str, duration: float, robots: str, sensor: str, controller: str = "", world: str = "",
-              movers: str = "", seed: int = 0) -> str:
-    return (f'<scenario name="{name}" duration="{duration:g}" seed="{seed}">'
+              movers: str = "") -> str:
+    return (f'<scenario name="{name}" duration="{duration:g}">'
             f'<controller {controller}/><sensor {sensor}/>'
             + (f"<world>{world}</world>" if world else "")
             + f"<robots>{robots}</robots>"

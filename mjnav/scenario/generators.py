@@ -186,7 +186,7 @@ class Pillars(Generator):
     def generate(self, values: dict[str, Any], rng: np.random.Generator, keepouts: list[Keepout]) -> Layout:
         centre, half = np.array(values["center"]), values["half_size"]
         edge = half - 1.0  # pillars keep a metre from the border, robots 0.4 m
-        if edge <= 0 or half <= 0.4:
+        if edge <= 0:
             raise ValueError("half_size: must exceed 1 m (pillars keep 1 m from the border)")
         pillars = scatter(rng, values["pillars"], values["pillar_spacing"], centre - edge, centre + edge, [], 0.0)
         # pillars are keep-outs of radius 0: `clearance` is measured from their centres
