@@ -12,6 +12,7 @@ from mjnav.controllers.base import SOLVED
 from mjnav.recording import Recording
 
 VIOLATION_TOLERANCE = 0.01  # m: a pair violates safety when closer than r - 1 cm
+WAITING_SPEED = 0.05  # m/s: a robot slower than this before it has arrived is waiting
 
 
 def compute(rec: Recording) -> dict[str, Any]:
@@ -34,6 +35,7 @@ def compute(rec: Recording) -> dict[str, Any]:
         "min_separation": _float(pair_gap.min()) if len(pair_gap) else None,
         "mean_time_to_goal": _float(times.mean()) if len(times) else None,
         "makespan": _float(times.max()) if reached.all() else None,
+        "mean_wait_s": _float(waiting_time(rec).mean()) if n else None,
         "qp_solve_us_median": _float(np.median(solve)) if len(solve) else None,
         "qp_solve_us_p99": _float(np.percentile(solve, 99)) if len(solve) else None,
         "control_us_median": _float(np.median(decide)) if len(decide) else None,
@@ -53,6 +55,17 @@ def compute(rec: Recording) -> dict[str, Any]:
                             if rec.wall_s is not None else None),
         "mujoco_warnings": dict(rec.warnings),
     }
+
+
+def waiting_time(rec: Recording) -> np.ndarray:
+    """(n,) seconds each robot spent slower than WAITING_SPEED before it arrived (or until the end)."""
+    if len(rec.time) == 0:
+        return np.zeros(rec.n_robots)
+    arrived = np.where(np.isnan(rec.reach_time), np.inf, rec.reach_time)
+    before = rec.time[:, None] < arrived[None, :]
+    slow = np.linalg.norm(rec.velocity, axis=2) < WAITING_SPEED
+    wait: np.ndarray = np.sum(before & slow, axis=0) * rec.control_period
+    return wait
 
 
 def sensed_fraction(rec: Recording) -> dict[str, dict[str, float]]:

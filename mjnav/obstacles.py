@@ -56,6 +56,32 @@ class Obstacles:
         distance = np.where(inside, -gap, gap - self.radius)
         return surface, distance
 
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """(p,) signed distance from each point to the nearest footprint (inf without obstacles)."""
+        points = np.atleast_2d(points)
+        if len(self) == 0:
+            return np.full(len(points), np.inf)
+        distance: np.ndarray = self.closest_many(points)[1].min(axis=1)
+        return distance
+
+    def closest_many(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`closest` for many points at once: (p, k, 2) footprint points and (p, k) signed distances."""
+        local = np.einsum("kji,pkj->pki", self.axes, points[:, None, :] - self.center[None])
+        clamped = np.clip(local, -self.half, self.half)
+        # inside a box: its nearest face, at minus the depth
+        room = self.half - np.abs(local)
+        inside = (self.kind == BOX)[None] & np.all(room > 0, axis=2)
+        face = np.argmin(room, axis=2)
+        pushed = np.where(np.arange(2)[None, None, :] == face[..., None],
+                          np.sign(local + 1e-15) * self.half[None], local)
+        core = np.where(inside[..., None], pushed, clamped)
+        core_world = self.center[None] + np.einsum("kij,pkj->pki", self.axes, core)
+        offset = points[:, None, :] - core_world
+        gap = np.linalg.norm(offset, axis=2)
+        direction = offset / np.maximum(gap, 1e-12)[..., None]
+        surface = core_world + direction * self.radius[None, :, None]
+        return surface, np.where(inside, -gap, gap - self.radius[None])
+
     def ray_distances(self, origin: np.ndarray, directions: np.ndarray) -> np.ndarray:
         """(r, k) distance along each unit ray from `origin` to each footprint; inf where it misses.
 

@@ -105,6 +105,7 @@ class Sensing:
                 position_error=spec.position_noise,
                 velocity_error=spec.velocity_noise,
                 obstacles=world.obstacles.subset(sensed.obstacles[i]),
+                static_map=world.obstacles,
             ))
         return result
 

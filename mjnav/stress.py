@@ -136,7 +136,7 @@ def execute(run: Run) -> dict[str, Any]:
     deepest = float(np.min(rec.pair_min_gap[upper] - pair_r)) if len(pair_r) else None
     return {**asdict(run), **{k: m[k] for k in (
         "n_robots", "n_reached", "collisions", "obstacle_collisions", "mover_collisions_blamed",
-        "safety_violations", "min_separation", "makespan", "infeasible_steps", "wall_s")},
+        "safety_violations", "min_separation", "makespan", "mean_wait_s", "infeasible_steps", "wall_s")},
             "deepest_violation": None if deepest is None else round(deepest, 4)}
 
 
@@ -158,6 +158,7 @@ def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             "pairs_below_r_1cm": sum(m["safety_violations"] for m in members),
             "deepest_violation_m": min(deepest) if deepest else None,
             "makespan_max_s": max(makespans) if len(makespans) == len(members) else None,
+            "mean_wait_s": round(float(np.mean([m["mean_wait_s"] for m in members])), 2),
             "infeasible_steps": sum(m["infeasible_steps"] for m in members),
         })
     return summary

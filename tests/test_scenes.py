@@ -71,7 +71,8 @@ def test_crossing_all_reach_without_contact():
 
 
 def test_the_environment_scenes_ship():
-    assert {"warehouse.xml", "doorway.xml", "pedestrians.xml", "pillars.xml"} <= {p.name for p in SCENES}
+    assert {"warehouse.xml", "doorway.xml", "pedestrians.xml", "pillars.xml", "u_trap.xml", "long_wall.xml"} <= {
+        p.name for p in SCENES}
 
 
 @pytest.mark.slow
@@ -100,3 +101,12 @@ def test_pedestrians_all_reach_without_blamed_mover_contacts():
     result = run("pedestrians")
     assert result["mover_collisions_blamed"] == 0, result
     assert_success_and_safety(result, 0.3)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["u_trap", "long_wall"])
+def test_map_scenes_all_arrive_round_the_walls(name):
+    """A robot heading straight for its goal stops for good in front of these walls (route="none")."""
+    result = run(name)
+    assert_success_and_safety(result, 0.3)
+    assert result["obstacle_collisions"] == 0 and result["min_obstacle_clearance"] > 0.0, result

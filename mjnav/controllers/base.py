@@ -52,6 +52,9 @@ class Observation:
     neighbor_age: np.ndarray | None = None
     position_error: float = 0.0  # declared bound of a sensed position's error (m)
     velocity_error: float = 0.0  # declared bound of a sensed velocity's error (m/s)
+    # the static map the robot is given in advance (every obstacle footprint of its world, sensed
+    # or not), for planning routes; None: no map
+    static_map: Obstacles | None = None
 
 
 @dataclass(frozen=True)

@@ -18,12 +18,15 @@ preset="default" (safe by default): the avoidance rows change, the rest is the p
     closing speed may be at most S = m / tau. Proportional braking (the largest wheel step a dt / R
     scaling every wheel towards 0) shrinks every component of the point's velocity by at least
     dt / (R w_max / a) a period, so it keeps every such row satisfiable at once.
-  - Responsibility (Wang, Ames, Egerstedt 2017): with s_i = -n . V_i (own, measured) and
-    s_j = n . V_j (sensed) the closing speeds now, a cooperative neighbour leaves this robot half
-    of the slack, s_i' <= s_i + (S - s_i - s_j) / 2; a mover or a neighbour of unknown velocity
-    (NaN: assumed to come at max_neighbor_speed) leaves it all, s_i' <= S - max(s_j, 0). No
-    credit for a neighbour moving away beyond its half (no ratchet); a robot on its goal gives
-    way by half when something comes at it faster than S. A NaN position: brake (counted).
+  - Responsibility (Wang, Ames, Egerstedt 2017): with s_j = n . V_j the sensed neighbour's
+    closing speed now, a cooperative neighbour leaves this robot half, s_i' <= S / 2 - max(s_j -
+    S / 2, 0) (it also takes up what the neighbour closes beyond its own half, e.g. while its
+    wheels lag); a mover or a neighbour of unknown velocity (NaN: assumed to come at
+    max_neighbor_speed) leaves it all, s_i' <= S - max(s_j, 0). No credit for a neighbour moving
+    away (no ratchet, and no neighbour is obliged to keep moving away); a robot on its goal
+    gives way when something comes at it faster than its half. A NaN position: brake (counted).
+    reciprocity="split" keeps the closing speed now plus half the slack, s_i' <= s_i + (S - s_i -
+    s_j) / 2 (s_i = -n . V_i measured).
   - Linearised at the current geometry along the pair's shared normal (not at the previous
     solution): the true distance is convex in the relative displacement, so the two halves add
     up to a guarantee for the pair.
@@ -107,6 +110,7 @@ from mjnav import kinematics
 from mjnav.controllers.base import FAILED, RELAXED, SOLVED, Controller, Decision, Observation, Status, register
 from mjnav.controllers.qp import QPWorkspace
 from mjnav.params import Param, at_least, non_negative, positive
+from mjnav.routes import Route
 from mjnav.spec import RobotBody, RobotSpec
 
 PARAMS: dict[str, Param] = {
@@ -115,8 +119,9 @@ PARAMS: dict[str, Param] = {
     "clf": Param("str", "soft", "CLF row with a slack (soft) or without (hard)", choices=("soft", "hard")),
     "actuation_lag": Param("float", None, "actuation lag in the braking margin (s); default one control "
                            "period", non_negative),
-    "reciprocity": Param("str", "split", "preset default: split the slack (Wang et al.) or take a fixed half "
-                         "share", choices=("split", "share")),
+    "reciprocity": Param("str", "share", "preset default: each robot of a pair may close at half the allowed "
+                         "speed (share, Wang et al.) or keep its closing speed now plus half the slack (split)",
+                         choices=("share", "split")),
     "avoid_lookahead": Param("float", None, "preset default: distance of the avoidance point ahead of the "
                              "centre (m); default half the CLF look-ahead", positive),
     "max_neighbor_speed": Param("float", None, "speed assumed for a neighbour whose velocity is unknown "
@@ -139,6 +144,12 @@ PARAMS: dict[str, Param] = {
     "slack_weight": Param("float", 1e3, "CLF slack penalty rho (linear)", positive),
     "deadlock_patience": Param("float", 3.0, "seconds stuck before backing off (0: never)", non_negative),
     "retreat_time": Param("float", 1.5, "seconds spent backing off", positive),
+    "route": Param("str", "grid", "plan a route on the static map around its obstacles (grid: a cost-to-go "
+                   "field, followed by a carrot) or head straight for the goal (none)", choices=("grid", "none")),
+    "route_resolution": Param("float", 0.05, "cell size of the route grid (m)", positive),
+    "route_lookahead": Param("float", 2.0, "the carrot is at most this far along the route (m)", positive),
+    "route_margin": Param("float", 0.05, "route cells keep body_radius + obstacle_margin + this from "
+                          "obstacles (m)", non_negative),
     "max_neighbors": Param("int", 32, "avoidance rows; the nearest sensed robots are kept", at_least(1)),
     "max_obstacles": Param("int", 12, "nearest sensed obstacles constrained (two rows each)", at_least(1)),
 }
@@ -149,6 +160,9 @@ HELD_RAMP_S = 1.0  # seconds held back until the tie-break swing is full
 HELD_TOLERANCE = 1e-6  # a row this close to its bound binds
 PROGRESS_STEP = 0.05  # m: getting this much closer to the goal counts as progress
 BLOCKING_COS = 0.5  # tie-breaking: a neighbour within 60 degrees of the heading is "ahead"
+MOVING = 0.05  # m/s: slower than this is standing
+GIVE_WAY_RANGE = 0.5  # m beyond r: a robot on its goal steps aside of one coming at it from closer
+GIVE_WAY_STEP = 0.5  # m: how far aside it aims
 ROW_CLF, ROW_WHEEL_R, ROW_WHEEL_L, ROW_SLACK, ROW_TURN, FIRST_AVOID = range(6)
 
 
@@ -261,8 +275,9 @@ def sensed_points(obs: Observation) -> np.ndarray:
     return np.vstack([obs.neighbor_positions, obs.obstacles.closest(obs.pose[:2])[0]])
 
 
-def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float, held: float = 0.0) -> np.ndarray:
-    """The goal the CLF aims at: the real one, swung right around X_p while something blocks ahead.
+def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float, held: float = 0.0,
+                target: np.ndarray | None = None) -> np.ndarray:
+    """The goal the CLF aims at: `target` (default the goal), swung right around X_p while something blocks ahead.
 
     Blockers are the sensed robots and movers, and the nearest points of the sensed obstacles.
 
@@ -271,13 +286,14 @@ def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float, held: float
     `held` in [0, 1] is a floor on the weight: how long the robot has been held back by its
     safety rows (a ring of robots jammed side by side has no blocker ahead, yet must turn).
     """
+    goal = obs.goal if target is None else target
     blockers = sensed_points(obs)
     if cfg["tie_break"] == "none" or len(blockers) == 0:
-        return obs.goal
+        return goal
     # "ahead" is towards the goal, not along the heading: a swing that depended on the heading
     # would move as the robot turns and feed back into the turn (an oscillation, seen in MuJoCo
     # once the wheels' reach per period is limited)
-    to_goal = obs.goal - obs.pose[:2]
+    to_goal = goal - obs.pose[:2]
     heading = to_goal / max(float(np.linalg.norm(to_goal)), 1e-9)
     offset = blockers - obs.pose[:2]
     dist = np.maximum(np.linalg.norm(offset, axis=1), 1e-9)
@@ -285,13 +301,13 @@ def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float, held: float
     near = np.clip((reach - dist) / max(reach - r_eff, 1e-9), 0.0, 1.0)
     ahead = np.clip((offset @ heading / dist - BLOCKING_COS) / (1 - BLOCKING_COS), 0.0, 1.0)
     # a robot beyond the goal is not in the way
-    before_goal = np.clip((np.linalg.norm(obs.goal - obs.pose[:2]) - dist) / r_eff, 0.0, 1.0)
+    before_goal = np.clip((np.linalg.norm(goal - obs.pose[:2]) - dist) / r_eff, 0.0, 1.0)
     angle = -cfg["tie_break_angle"] * max(float(np.max(near * ahead * before_goal)), held)
     if angle == 0.0:
-        return obs.goal
+        return goal
     point = kinematics.lookahead_point(obs.pose, cfg["lookahead"])
     c, s = np.cos(angle), np.sin(angle)
-    swung: np.ndarray = point + np.array([[c, -s], [s, c]]) @ (obs.goal - point)
+    swung: np.ndarray = point + np.array([[c, -s], [s, c]]) @ (goal - point)
     return swung
 
 
@@ -348,6 +364,7 @@ class MaClfQp(Controller):
         self.held_s = 0.0  # time the safety rows have kept the CLF from being met (decays when free)
         self.retreat_s = 0.0
         self.best_distance = np.inf
+        self.route: Route | None = None
 
     @classmethod
     def check_robot(cls, robot: RobotSpec) -> tuple[str, str] | None:
@@ -507,10 +524,10 @@ class MaClfQp(Controller):
         m = d - reach the pair's total closing speed may be at most S = m / tau (tau the stopping
         horizon), which braking can always keep up with (see `stopping_horizon`). Closing speeds
         now: own s_i = -n . V_i (previous command), neighbour's s_j = n . V_j (sensed).
-          - cooperative neighbour (Wang, Ames, Egerstedt 2017: each takes half of the slack):
-            s_i' <= s_i + (S - s_i - s_j) / 2. A neighbour moving away gives no room beyond its
-            half (no ratchet); one coming faster than S makes this robot give way by half, even
-            when it stands on its goal;
+          - cooperative neighbour (Wang, Ames, Egerstedt 2017: each takes half):
+            s_i' <= S / 2 - max(s_j - S / 2, 0). A neighbour moving away gives no room (no
+            ratchet); one coming faster than its half makes this robot give way, even when it
+            stands on its goal (reciprocity="split": s_i' <= s_i + (S - s_i - s_j) / 2);
           - mover (non-cooperative): s_i' <= S - max(s_j, 0), all of the responsibility;
           - velocity unknown (NaN): s_j = max_neighbor_speed, all of the responsibility.
         Row: d + n . (x~_i(u) - X_i) >= d - dt s_i', the distance linearised at the current
@@ -605,7 +622,16 @@ class MaClfQp(Controller):
             if self.retreat_s <= 0:
                 self.best_distance = np.inf  # progress is measured afresh after backing off
             return self.retreat_point(obs)
-        distance = float(np.linalg.norm(obs.goal - obs.pose[:2]))
+        if self.at_goal(obs):
+            aside = self.give_way(obs)
+            if aside is not None:
+                return aside
+        route = self.route_of(obs)
+        position = obs.pose[:2]
+        on_route = route is not None and route.reachable(position)
+        # progress is measured along the route: a detour around a wall moves away from the goal
+        distance = route.cost_to_go(position) if route is not None and on_route else float(
+            np.linalg.norm(obs.goal - position))
         alone = len(obs.neighbor_ids) == 0 and (obs.obstacles is None or len(obs.obstacles) == 0)
         if distance < self.best_distance - PROGRESS_STEP or alone or self.at_goal(obs):
             self.best_distance, self.stuck_s = min(distance, self.best_distance), 0.0
@@ -613,8 +639,51 @@ class MaClfQp(Controller):
             self.stuck_s += self.period
             if self.stuck_s >= self.patience:
                 self.stuck_s, self.retreat_s = 0.0, cfg["retreat_time"]
+                if route is not None and len(obs.neighbor_positions):
+                    # blocked for long by robots: prefer another way round them, if there is one
+                    route.replan(obs.neighbor_positions, cfg["safety_radius"])
+                    self.best_distance = np.inf
                 return self.retreat_point(obs)
-        return detour_goal(obs, cfg, r_eff, min(self.held_s / HELD_RAMP_S, 1.0))
+        target = route.target(position) if route is not None and on_route else obs.goal
+        return detour_goal(obs, cfg, r_eff, min(self.held_s / HELD_RAMP_S, 1.0), target)
+
+    def give_way(self, obs: Observation) -> np.ndarray | None:
+        """A robot on its goal steps aside, off the line of a robot coming at it; None: stay.
+
+        With each robot of a pair taking half of the allowed closing speed, a robot standing on
+        its goal is never made to move by the rows alone, and one whose way it blocks could only
+        creep up to it; so the robot on its goal moves half a metre off the other's line, and the
+        CLF brings it back once the way is clear.
+        """
+        coop = (np.ones(len(obs.neighbor_ids), dtype=bool) if obs.neighbor_cooperative is None
+                else np.asarray(obs.neighbor_cooperative, dtype=bool))
+        pos, vel = obs.neighbor_positions[coop], obs.neighbor_velocities[coop]
+        known = np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(vel), axis=1)
+        pos, vel = pos[known], vel[known]
+        if len(pos) == 0:
+            return None
+        offset = obs.pose[:2] - pos
+        gap = np.maximum(np.linalg.norm(offset, axis=1), 1e-9)
+        coming = (np.sum(vel * offset, axis=1) / gap > MOVING) & (gap < self.config["safety_radius"] + GIVE_WAY_RANGE)
+        if not coming.any():
+            return None
+        k = int(np.argmin(np.where(coming, gap, np.inf)))
+        line = vel[k] / float(np.linalg.norm(vel[k]))
+        side = offset[k] - (offset[k] @ line) * line
+        norm = float(np.linalg.norm(side))
+        side = side / norm if norm > 1e-6 else np.array([line[1], -line[0]])  # dead ahead: to its right
+        aside: np.ndarray = obs.pose[:2] + GIVE_WAY_STEP * side
+        return aside
+
+    def route_of(self, obs: Observation) -> Route | None:
+        """The route to the goal on the robot's static map (planned once per goal); None without one."""
+        cfg = self.config
+        if cfg["route"] == "none" or obs.static_map is None or len(obs.static_map) == 0:
+            return None
+        if self.route is None or not np.array_equal(self.route.goal, obs.goal):
+            self.route = Route(obs.static_map, obs.pose[:2], obs.goal, self.obstacle_clearance + cfg["route_margin"],
+                               cfg["route_resolution"], cfg["route_lookahead"])
+        return self.route
 
     def retreat_point(self, obs: Observation) -> np.ndarray:
         blockers = sensed_points(obs)
