@@ -7,12 +7,20 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
+
 import mjnav
 from mjnav import resources
 
 KEYS = ("n_reached", "n_robots", "collisions", "safety_violations", "min_separation", "obstacle_collisions",
         "min_obstacle_clearance", "mover_collisions", "mover_collisions_blamed", "makespan", "mean_time_to_goal",
-        "infeasible_steps", "realtime_factor")
+        "mean_wait_s", "infeasible_steps", "realtime_factor", "lower_bound_s")
+
+
+def lower_bound(sim: mjnav.Simulation) -> float:
+    """The straight-line makespan bound: the longest start-to-goal distance at the robot's top speed."""
+    return max(float(np.hypot(*(np.asarray(r.goal.center) - np.asarray(r.start))))
+               / (r.body.wheel_radius * r.body.max_wheel_speed) for r in sim.scenario.robots)
 
 
 def main() -> None:
@@ -20,7 +28,8 @@ def main() -> None:
     print("| scene | " + " | ".join(KEYS) + " |")
     print("|---" * (1 + len(KEYS)) + "|")
     for name in names:
-        result = mjnav.load(name).run().metrics
+        sim = mjnav.load(name)
+        result = {**sim.run().metrics, "lower_bound_s": lower_bound(sim)}
         cells = ["-" if result[k] is None else f"{result[k]:.3g}" if isinstance(result[k], float) else str(result[k])
                  for k in KEYS]
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)

@@ -349,6 +349,27 @@ def test_arrived_robot_gives_way_when_approached(cooperative):
     assert point[0] < start[0] - 0.01
 
 
+def test_a_robot_on_its_goal_steps_off_the_line_of_one_creeping_up_to_it():
+    """Each robot takes only half, so the rows alone never move it: it steps aside instead."""
+    ctrl = default_controller()
+    pose = np.array([0.0, 0.02, 0.0])
+    goal = kinematics.lookahead_point(pose, ctrl.config["lookahead"])
+    obs = Observation(0.0, pose, np.zeros(2), goal, np.array([1]), np.array([[0.7, 0.0]]),
+                      np.array([[-0.1, 0.0]]), neighbor_cooperative=np.array([True]),
+                      neighbor_headings=np.array([np.pi]), neighbor_yaw_rates=np.array([0.0]))
+    x = pose.copy()
+    for _ in range(150):  # the neighbour creeps along y = 0 at 0.1 m/s, this robot 2 cm off its line
+        d = ctrl.decide(dataclasses.replace(obs, pose=x, velocity=np.zeros(2)))
+        x = kinematics.integrate_arc(x, d.v, d.omega, PERIOD)
+    assert x[1] > 0.15  # off the line, on the side it was already on
+    alone = default_controller()
+    calm = dataclasses.replace(obs, neighbor_velocities=np.zeros((1, 2)))
+    assert np.allclose(alone.aim(calm, 0.4), alone.aim(dataclasses.replace(calm, neighbor_ids=np.array([]),
+                       neighbor_positions=np.empty((0, 2)), neighbor_velocities=np.empty((0, 2)),
+                       neighbor_cooperative=np.array([], dtype=bool), neighbor_headings=np.empty(0),
+                       neighbor_yaw_rates=np.empty(0)), 0.4))  # a neighbour at rest: it stays
+
+
 def test_paper_preset_equals_the_old_formulation():
     """Decisions recorded from the controller before issue 8 (commit e9e8371), horizon 0.3, no tie-break."""
     spec = robot_spec('horizon="0.3" preset="paper" tie_break="none"')

@@ -365,6 +365,7 @@ class MaClfQp(Controller):
         self.retreat_s = 0.0
         self.best_distance = np.inf
         self.route: Route | None = None
+        self.giving_way = False  # stepping aside from its goal for a robot coming at it
 
     @classmethod
     def check_robot(cls, robot: RobotSpec) -> tuple[str, str] | None:
@@ -622,8 +623,10 @@ class MaClfQp(Controller):
             if self.retreat_s <= 0:
                 self.best_distance = np.inf  # progress is measured afresh after backing off
             return self.retreat_point(obs)
-        if self.at_goal(obs):
+        if self.at_goal(obs) or self.giving_way:
             aside = self.give_way(obs)
+            near_goal = np.linalg.norm(obs.goal - obs.pose[:2]) < GIVE_WAY_STEP + max(obs.goal_axes)
+            self.giving_way = aside is not None and bool(near_goal)
             if aside is not None:
                 return aside
         route = self.route_of(obs)
@@ -652,8 +655,9 @@ class MaClfQp(Controller):
 
         With each robot of a pair taking half of the allowed closing speed, a robot standing on
         its goal is never made to move by the rows alone, and one whose way it blocks could only
-        creep up to it; so the robot on its goal moves half a metre off the other's line, and the
-        CLF brings it back once the way is clear.
+        creep up to it; so the robot on its goal aims half a metre off the other's line, and keeps
+        doing so while that robot still comes at it and it is within half a metre of its goal
+        set; then the CLF brings it back.
         """
         coop = (np.ones(len(obs.neighbor_ids), dtype=bool) if obs.neighbor_cooperative is None
                 else np.asarray(obs.neighbor_cooperative, dtype=bool))
