@@ -61,7 +61,10 @@ class Obstacles:
         points = np.atleast_2d(points)
         if len(self) == 0:
             return np.full(len(points), np.inf)
-        distance: np.ndarray = self.closest_many(points)[1].min(axis=1)
+        distance = np.empty(len(points))
+        chunk = max(1, 2**20 // len(self))  # points per batch: about a million point-footprint pairs
+        for start in range(0, len(points), chunk):
+            distance[start:start + chunk] = self.closest_many(points[start:start + chunk])[1].min(axis=1)
         return distance
 
     def closest_many(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -18,15 +18,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import sparse
+from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 
 from mjnav.obstacles import Obstacles
 
 NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # (row, col) steps; the graph is undirected
 WALL_BAND = 0.5  # m beyond the clearance over which a cell's closeness to a wall ramps to 0
-PADDING = 1.0  # m of free space around the map, the start and the goal
-MAX_CELLS = 4_000_000  # a finer grid than this is refused (memory, planning time)
+WALL_COST = 2.0  # a move's cost factor grows by this much at the clearance
+PADDING = 1.0  # m of free space (beyond the clearance) around the map, the start and the goal
+MAX_EVALUATIONS = 50_000_000  # cells x obstacles: a grid costing more to judge is refused
 BLOCKED_COST = 4.0  # extra cost factor around a replanning blocker
 
 
@@ -39,10 +40,14 @@ class Grid:
     shape: tuple[int, int]  # rows (y), cols (x)
     free: np.ndarray  # (rows, cols) bool: the robot's centre may be here
     closeness: np.ndarray  # (rows, cols) 0 far from walls .. 1 at the clearance
+    nearest: np.ndarray  # (rows * cols,) flat index of the nearest free cell (itself when free)
 
-    def cell(self, point: np.ndarray) -> tuple[int, int]:
+    def cell(self, point: np.ndarray) -> tuple[int, int] | None:
+        """(row, col) of the cell holding `point`; None off the grid."""
         col, row = np.round((np.asarray(point) - self.origin) / self.resolution).astype(int)
-        return int(np.clip(row, 0, self.shape[0] - 1)), int(np.clip(col, 0, self.shape[1] - 1))
+        if 0 <= row < self.shape[0] and 0 <= col < self.shape[1]:
+            return int(row), int(col)
+        return None
 
     def centre(self, index: np.ndarray) -> np.ndarray:
         """World points of flat cell indices."""
@@ -54,52 +59,68 @@ class Grid:
         return cell[0] * self.shape[1] + cell[1]
 
     def nearest_free(self, point: np.ndarray) -> int | None:
-        """The free cell closest to `point` (flat index), None when nothing is free."""
-        cell = self.cell(point)
-        if self.free[cell]:
-            return self.flat(cell)
-        candidates = np.flatnonzero(self.free)
-        if len(candidates) == 0:
+        """The free cell closest to `point` (flat index; off the grid: from the nearest edge cell)."""
+        if not self.free.any():
             return None
-        return int(candidates[np.argmin(np.linalg.norm(self.centre(candidates) - point, axis=1))])
+        col, row = np.round((np.asarray(point) - self.origin) / self.resolution).astype(int)
+        row, col = int(np.clip(row, 0, self.shape[0] - 1)), int(np.clip(col, 0, self.shape[1] - 1))
+        return int(self.nearest[self.flat((row, col))])
 
-    def visible(self, start: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """(k,) whether each straight segment start -> ends[k] stays on free cells of the grid."""
+    def visible(self, start: np.ndarray, ends: np.ndarray, free: np.ndarray | None = None) -> np.ndarray:
+        """(k,) whether each straight segment start -> ends[k] stays on free cells (`free`: another mask)."""
+        free = self.free if free is None else free
         length = np.linalg.norm(ends - start, axis=1)
         samples = max(int(np.ceil(length.max(initial=0.0) / (0.5 * self.resolution))), 1) + 1
         t = np.linspace(0.0, 1.0, samples)
         points = start + (ends - start)[:, None, :] * t[None, :, None]  # (k, samples, 2)
         cols, rows = np.round((points - self.origin) / self.resolution).astype(int).transpose(2, 0, 1)
         inside = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
-        result: np.ndarray = np.all(inside & self.free[np.clip(rows, 0, self.shape[0] - 1),
-                                                        np.clip(cols, 0, self.shape[1] - 1)], axis=1)
+        result: np.ndarray = np.all(inside & free[np.clip(rows, 0, self.shape[0] - 1),
+                                                   np.clip(cols, 0, self.shape[1] - 1)], axis=1)
         return result
 
 
-def build_grid(obstacles: Obstacles, points: np.ndarray, clearance: float, resolution: float) -> Grid:
-    """The grid over the map's footprints and `points` (start, goal), padded; cells judged exactly."""
+def grid_bounds(obstacles: Obstacles, points: np.ndarray, clearance: float, resolution: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The grid's corners: the map's footprints and `points` (start, goal), padded, on a 1 m lattice.
+
+    On the lattice, robots whose own start and goal lie within the map get the same bounds.
+    """
     extent = np.empty((0, 2))
     if len(obstacles):
         reach = np.einsum("kij,kj->ki", np.abs(obstacles.axes), obstacles.half) + obstacles.radius[:, None]
         extent = np.vstack([obstacles.center - reach, obstacles.center + reach])
-    every = np.vstack([extent.reshape(-1, 2), points])
-    low, high = every.min(axis=0) - PADDING, every.max(axis=0) + PADDING
+    every = np.vstack([extent, points])
+    pad = PADDING + clearance
+    low = np.floor((every.min(axis=0) - pad) / PADDING) * PADDING
+    high = np.ceil((every.max(axis=0) + pad) / PADDING) * PADDING
+    return low, high
+
+
+def build_grid(obstacles: Obstacles, low: np.ndarray, high: np.ndarray, clearance: float, resolution: float
+               ) -> Grid:
+    """Cells over low .. high, each judged exactly against the footprints."""
     cols, rows = (np.ceil((high - low) / resolution).astype(int) + 1)
-    if rows * cols > MAX_CELLS:
-        raise ValueError(f"a route grid of {rows} x {cols} cells at {resolution:g} m exceeds {MAX_CELLS} cells: "
-                         "use a coarser route_resolution")
+    if rows * cols * max(len(obstacles), 1) > MAX_EVALUATIONS:
+        raise ValueError(f"a route grid of {rows} x {cols} cells at {resolution:g} m over {len(obstacles)} "
+                         f"obstacles exceeds {MAX_EVALUATIONS:.0e} cell-obstacle checks: use a coarser "
+                         "route_resolution, or route=\"none\"")
     xs, ys = low[0] + resolution * np.arange(cols), low[1] + resolution * np.arange(rows)
     centres = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
     distance = obstacles.distance(centres).reshape(rows, cols)
     closeness = np.clip((clearance + WALL_BAND - distance) / WALL_BAND, 0.0, 1.0)
-    return Grid(low, resolution, (int(rows), int(cols)), distance >= clearance, closeness)
+    free = distance >= clearance
+    # every cell's nearest free cell, once (a robot pushed near a wall is in a blocked cell)
+    _, (near_rows, near_cols) = ndimage.distance_transform_edt(~free, return_indices=True)
+    nearest = (near_rows * cols + near_cols).ravel()
+    return Grid(low, resolution, (int(rows), int(cols)), free, closeness, nearest)
 
 
 def edges(grid: Grid, extra: np.ndarray | None = None) -> sparse.csr_matrix:
     """8-connected moves between free cells, weighted by length and closeness to walls (and `extra`)."""
     rows, cols = grid.shape
     index = np.arange(rows * cols).reshape(rows, cols)
-    weight_field = 1.0 + grid.closeness * 2.0 + (0.0 if extra is None else extra)
+    weight_field = 1.0 + grid.closeness * WALL_COST + (0.0 if extra is None else extra)
     heads, tails, weights = [], [], []
     for dr, dc in NEIGHBOURS:
         r0, r1 = max(0, -dr), rows - max(0, dr)
@@ -123,17 +144,16 @@ _GRIDS_KEPT = 8
 
 def shared_grid(obstacles: Obstacles, points: np.ndarray, clearance: float, resolution: float
                 ) -> tuple[Grid, sparse.csr_matrix]:
-    """The grid and its moves; robots with the same map, clearance and bounds share them.
+    """The grid and its moves; robots with the same map, clearance and grid bounds share them.
 
-    Sharing is only a saving: the grid depends on nothing but its arguments.
+    Sharing is only a saving: the grid depends on nothing but the key.
     """
-    low = np.floor(points.min(axis=0) / PADDING) * PADDING  # bounds on a coarse lattice, so they repeat
-    high = np.ceil(points.max(axis=0) / PADDING) * PADDING
+    low, high = grid_bounds(obstacles, points, clearance, resolution)
     key = (_obstacles_key(obstacles), (*low, *high), clearance, resolution)
     if key not in _GRIDS:
         if len(_GRIDS) >= _GRIDS_KEPT:
             _GRIDS.pop(next(iter(_GRIDS)))
-        grid = build_grid(obstacles, np.vstack([low, high]), clearance, resolution)
+        grid = build_grid(obstacles, low, high, clearance, resolution)
         _GRIDS[key] = grid, edges(grid)
     return _GRIDS[key]
 
@@ -146,47 +166,70 @@ class Route:
         self.goal = np.asarray(goal, dtype=float)
         self.lookahead = lookahead
         self.grid, self.graph = shared_grid(obstacles, np.vstack([start, goal]), clearance, resolution)
+        self.open = self.grid.free  # cells the carrot may be seen across (not those made costly)
         self.solve(self.graph)
+        self.base = self.cost, self.next
 
     def solve(self, graph: sparse.csr_matrix) -> None:
         source = self.grid.nearest_free(self.goal)
         if source is None:
+            self.source = -1
             self.cost, self.next = np.full(self.grid.free.size, np.inf), np.full(self.grid.free.size, -9999)
             return
         self.source = source
         self.cost, self.next = csgraph.dijkstra(graph, directed=False, indices=source, return_predecessors=True)
 
     def replan(self, blockers: np.ndarray, radius: float) -> None:
-        """Solve again with cells within `radius` of the blockers made costly (not forbidden)."""
+        """Solve again with cells within `radius` of the blockers made costly (not forbidden).
+
+        The carrot is then not seen across those cells either, so it follows the new route.
+        """
         centres = self.grid.centre(np.arange(self.grid.free.size))
-        extra = np.zeros(self.grid.free.size)
+        costly = np.zeros(self.grid.free.size)
         for point in np.atleast_2d(blockers):
-            extra[np.linalg.norm(centres - point, axis=1) < radius] = BLOCKED_COST
-        self.solve(edges(self.grid, extra.reshape(self.grid.shape)))
+            costly[np.linalg.norm(centres - point, axis=1) < radius] = BLOCKED_COST
+        extra = costly.reshape(self.grid.shape)
+        self.open = self.grid.free & (extra == 0)
+        self.solve(edges(self.grid, extra))
+
+    def restore(self) -> None:
+        """Back to the route on the map alone."""
+        self.open = self.grid.free
+        self.cost, self.next = self.base
 
     def reachable(self, position: np.ndarray) -> bool:
         node = self.grid.nearest_free(position)
         return node is not None and bool(np.isfinite(self.cost[node]))
 
     def cost_to_go(self, position: np.ndarray) -> float:
-        """Route length (weighted) from the position's cell to the goal; inf when unreachable."""
+        """Route cost (length weighted by the walls' closeness) from the position to the goal; inf if unreachable.
+
+        From a blocked cell or off the grid, plus the distance to the nearest free cell, so the cost
+        still falls while the robot comes back.
+        """
         node = self.grid.nearest_free(position)
-        return float(self.cost[node]) if node is not None else np.inf
+        if node is None:
+            return np.inf
+        own = self.grid.cell(position)
+        if own is not None and node == self.grid.flat(own):
+            return float(self.cost[node])
+        return float(self.cost[node] + np.linalg.norm(self.grid.centre(np.array([node]))[0] - position))
 
     def target(self, position: np.ndarray) -> np.ndarray:
-        """Where to aim: the goal when it is in straight sight over free cells, else the carrot."""
+        """Where to aim: the goal when it is in straight sight over open cells, else the carrot."""
         position = np.asarray(position, dtype=float)
         node = self.grid.nearest_free(position)
         if node is None or not np.isfinite(self.cost[node]):
             return self.goal  # no route: head straight for the goal (and stop safely if blocked)
-        # pushed into a cell too near a wall (or off the grid): judge sight from the nearest free cell
-        own_cell = node == self.grid.flat(self.grid.cell(position))
-        seen_from = position if own_cell else self.grid.centre(np.array([node]))[0]
-        if self.grid.visible(seen_from, self.goal[None])[0]:
+        # pushed into a cell too near a wall, or off the grid: judge sight from the nearest free cell
+        own = self.grid.cell(position)
+        seen_from = position if own is not None and node == self.grid.flat(own) else self.grid.centre(
+            np.array([node]))[0]
+        if self.grid.visible(seen_from, self.goal[None], self.open)[0]:
             return self.goal
         path = self.path(node, self.lookahead)
         points = self.grid.centre(np.array(path))
-        seen = np.flatnonzero(self.grid.visible(seen_from, points))
+        seen = np.flatnonzero(self.grid.visible(seen_from, points, self.open))
         if len(seen) == 0:
             step: np.ndarray = points[min(1, len(points) - 1)]
             return step
@@ -195,13 +238,13 @@ class Route:
         target: np.ndarray = points[seen[-1]]
         return target
 
-
     def path(self, node: int, length: float) -> list[int]:
-        """Route nodes from `node` on, up to `length` of path (the goal's node ends it)."""
-        path = [node]
-        steps = int(np.ceil(length / self.grid.resolution))
-        while len(path) <= steps and self.next[path[-1]] >= 0:
-            path.append(int(self.next[path[-1]]))
+        """Route nodes from `node` on, up to `length` metres of path (the goal's node ends it)."""
+        path, travelled = [node], 0.0
+        while travelled < length and self.next[path[-1]] >= 0:
+            step = int(self.next[path[-1]])
+            travelled += self.grid.resolution * (1.0 if abs(step - path[-1]) in (1, self.grid.shape[1]) else np.sqrt(2))
+            path.append(step)
         return path
 
 

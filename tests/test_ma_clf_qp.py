@@ -370,6 +370,20 @@ def test_a_robot_on_its_goal_steps_off_the_line_of_one_creeping_up_to_it():
                        neighbor_yaw_rates=np.empty(0)), 0.4))  # a neighbour at rest: it stays
 
 
+def test_a_robot_on_its_goal_steps_aside_to_the_free_side_of_a_wall():
+    from tests.test_obstacles import footprints
+
+    wall = footprints('<geom type="box" size="2 0.1 0.25" pos="0 -0.45 0.25"/>')  # face at y = -0.35
+    ctrl = default_controller()
+    pose = np.array([0.1, -0.01, 0.0])
+    goal = kinematics.lookahead_point(pose, ctrl.config["lookahead"])
+    obs = Observation(0.0, pose, np.zeros(2), goal, np.array([1]), np.array([[0.5, 0.05]]),
+                      np.array([[-0.3, 0.0]]), neighbor_cooperative=np.array([True]),
+                      neighbor_headings=np.array([np.pi]), neighbor_yaw_rates=np.array([0.0]), static_map=wall)
+    aside = ctrl.give_way(obs)
+    assert aside is not None and aside[1] > pose[1]  # away from the wall, though the line favoured it
+
+
 def test_paper_preset_equals_the_old_formulation():
     """Decisions recorded from the controller before issue 8 (commit e9e8371), horizon 0.3, no tie-break."""
     spec = robot_spec('horizon="0.3" preset="paper" tie_break="none"')

@@ -53,7 +53,8 @@ def test_cost_to_go_falls_along_the_route_even_where_the_distance_to_the_goal_gr
     path = follow(r, (0.3, 0))
     assert np.linalg.norm(path[-1] - (3, 0)) < 0.05
     costs = np.array([r.cost_to_go(p) for p in path[::5]])
-    assert np.all(np.diff(costs) <= 1e-9)
+    assert np.all(np.diff(costs) <= 0.05)  # falls, up to a cell where the straight carrot line cuts a corner
+    assert costs[-1] < costs[0] - 3.0
     assert np.max(np.linalg.norm(path - (3, 0), axis=1)) > 3.5  # it had to back out first
 
 
@@ -70,6 +71,37 @@ def test_replanning_round_blockers_takes_the_other_way():
     side = np.sign(r.target(np.array([-1.0, 0.0]))[1])
     r.replan(np.array([[0.0, 2.4 * side], [0.0, 2.6 * side]]), 0.5)
     assert np.sign(r.target(np.array([-1.0, 0.0]))[1]) == -side
+
+
+def test_robots_on_one_map_share_its_grid_and_other_maps_do_not():
+    a, b = route(WALL, (-1, 0), (1, 0)), route(WALL, (-1, 1), (1, -1.5))
+    assert a.grid is b.grid
+    assert route(U_TRAP, (0.3, 0), (3, 0)).grid is not a.grid
+    assert route(WALL, (-1, 0), (1, 0), clearance=0.3).grid is not a.grid
+
+
+def test_after_a_replan_the_carrot_is_not_seen_across_the_blocked_cells():
+    far = '<geom type="cylinder" size="0.3 0.2" pos="0 5 0.2"/>'
+    r = route(far, (0, 0), (3, 0))
+    assert np.all(r.target(np.array([0.0, 0.0])) == (3, 0))
+    r.replan(np.array([[1.5, 0.0]]), 0.3)
+    detour = r.target(np.array([0.0, 0.0]))
+    assert not np.all(detour == (3, 0))
+    r.restore()
+    assert np.all(r.target(np.array([0.0, 0.0])) == (3, 0))
+
+
+def test_from_off_the_grid_the_cost_still_falls_towards_it():
+    r = route(WALL, (-1, 0), (1, 0))
+    outside = r.grid.origin - 2.0  # beyond the padded bounds
+    assert r.grid.cell(outside) is None
+    costs = [r.cost_to_go(outside + t) for t in (0.0, 0.5, 1.0)]
+    assert np.all(np.isfinite(costs)) and costs[0] > costs[1] > costs[2]
+
+
+def test_a_grid_too_fine_for_the_map_is_refused_with_the_way_out():
+    with pytest.raises(ValueError, match="coarser route_resolution"):
+        routes.Route(footprints(WALL), np.array([-1.0, 0.0]), np.array([1.0, 0.0]), 0.2, 0.0005, 2.0)
 
 
 @pytest.mark.slow

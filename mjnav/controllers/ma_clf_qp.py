@@ -163,6 +163,7 @@ BLOCKING_COS = 0.5  # tie-breaking: a neighbour within 60 degrees of the heading
 MOVING = 0.05  # m/s: slower than this is standing
 GIVE_WAY_RANGE = 0.5  # m beyond r: a robot on its goal steps aside of one coming at it from closer
 GIVE_WAY_STEP = 0.5  # m: how far aside it aims
+REPLAN_HOLD_S = 10.0  # s a route replanned round blocking robots is kept before the map's own route
 ROW_CLF, ROW_WHEEL_R, ROW_WHEEL_L, ROW_SLACK, ROW_TURN, FIRST_AVOID = range(6)
 
 
@@ -366,6 +367,7 @@ class MaClfQp(Controller):
         self.best_distance = np.inf
         self.route: Route | None = None
         self.giving_way = False  # stepping aside from its goal for a robot coming at it
+        self.replanned_s = 0.0  # time left on a route replanned round blocking robots
 
     @classmethod
     def check_robot(cls, robot: RobotSpec) -> tuple[str, str] | None:
@@ -630,6 +632,11 @@ class MaClfQp(Controller):
             if aside is not None:
                 return aside
         route = self.route_of(obs)
+        if route is not None and self.replanned_s > 0:
+            self.replanned_s -= self.period
+            if self.replanned_s <= 0:  # the jam may have cleared: back to the route on the map alone
+                route.restore()
+                self.best_distance = np.inf
         position = obs.pose[:2]
         on_route = route is not None and route.reachable(position)
         # progress is measured along the route: a detour around a wall moves away from the goal
@@ -644,7 +651,9 @@ class MaClfQp(Controller):
                 self.stuck_s, self.retreat_s = 0.0, cfg["retreat_time"]
                 if route is not None and len(obs.neighbor_positions):
                     # blocked for long by robots: prefer another way round them, if there is one
-                    route.replan(obs.neighbor_positions, cfg["safety_radius"])
+                    route.replan(obs.neighbor_positions[np.all(np.isfinite(obs.neighbor_positions), axis=1)],
+                                 cfg["safety_radius"])
+                    self.replanned_s = REPLAN_HOLD_S
                     self.best_distance = np.inf
                 return self.retreat_point(obs)
         target = route.target(position) if route is not None and on_route else obs.goal
@@ -676,8 +685,11 @@ class MaClfQp(Controller):
         side = offset[k] - (offset[k] @ line) * line
         norm = float(np.linalg.norm(side))
         side = side / norm if norm > 1e-6 else np.array([line[1], -line[0]])  # dead ahead: to its right
-        aside: np.ndarray = obs.pose[:2] + GIVE_WAY_STEP * side
-        return aside
+        for candidate in (obs.pose[:2] + GIVE_WAY_STEP * side, obs.pose[:2] - GIVE_WAY_STEP * side):
+            if obs.static_map is None or obs.static_map.distance(candidate)[0] >= self.obstacle_clearance:
+                aside: np.ndarray = candidate
+                return aside
+        return None  # walls on both sides: stay (the rows still keep it safe)
 
     def route_of(self, obs: Observation) -> Route | None:
         """The route to the goal on the robot's static map (planned once per goal); None without one."""
