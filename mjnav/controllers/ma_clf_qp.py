@@ -120,12 +120,15 @@ PARAMS: dict[str, Param] = {
     "actuation_lag": Param("float", None, "actuation lag in the braking margin (s); default one control "
                            "period", non_negative),
     "reciprocity": Param("str", "share", "preset default: each robot of a pair may close at half the allowed "
-                         "speed (share, Wang et al.) or keep its closing speed now plus half the slack (split)",
-                         choices=("share", "split")),
+                         "speed, plus what a neighbour moving away lends (share, after Wang et al.), or keeps its "
+                         "firm closing speed now plus half the slack (split)", choices=("share", "split")),
     "avoid_lookahead": Param("float", None, "preset default: distance of the avoidance point ahead of the "
                              "centre (m); default half the CLF look-ahead", positive),
     "max_neighbor_speed": Param("float", None, "speed assumed for a neighbour whose velocity is unknown "
                                 "(m/s); default the robot's own top speed", non_negative),
+    "max_neighbor_acceleration": Param("float", None, "preset default: bound on a neighbour's wheel acceleration "
+                                       "(m/s^2), for the closing speed a neighbour moving away lends; default the "
+                                       "robot's own max_acceleration", non_negative),
     "lookahead": Param("float", 0.1, "look-ahead distance l of the CLF point (m)", positive),
     "alpha": Param("float", 1.0, "CLF decay rate alpha (1/s)", positive),
     "finite_time_gain": Param("float", 4.0, "kappa of alpha(h) = alpha h + kappa sqrt(h)", non_negative),
@@ -340,6 +343,8 @@ class MaClfQp(Controller):
         self.wheel_step = np.inf if self.paper else body.max_acceleration * period / body.wheel_radius
         self.avoid_lookahead = (config["avoid_lookahead"] if config["avoid_lookahead"] is not None
                                 else config["lookahead"] / 2)
+        self.neighbor_acceleration = (config["max_neighbor_acceleration"] if config["max_neighbor_acceleration"]
+                                      is not None else body.max_acceleration)
         self.unknown_speed = (config["max_neighbor_speed"] if config["max_neighbor_speed"] is not None
                               else body.max_wheel_speed * body.wheel_radius)
         self.capacity = config["max_neighbors"]
@@ -575,12 +580,36 @@ class MaClfQp(Controller):
         own = -(normal @ self.own_point_velocity(obs, jac))
         other = np.sum(normal * point_vel, axis=1) + obs.velocity_error  # its closing speed, worst case
         if self.config["reciprocity"] == "split":
-            shared = 0.5 * (total + own - other)
+            # both robots of the pair compute the same two figures, so the halves add up to S
+            own_firm = self.firm_closing(own, obs.velocity[None], np.array([obs.yaw_rate]), lookahead, 0.0)
+            other_firm = self.firm_closing(other, vel, rate, l_j, age)
+            shared = 0.5 * (total + own_firm - other_firm)
         else:  # "share": half of S, and the neighbour's closing beyond its half
-            shared = 0.5 * total - np.maximum(other - 0.5 * total, 0.0)
+            # plus what a neighbour moving away lends: the part of its retreat it cannot undo in time
+            lent = np.maximum(-self.firm_closing(other, vel, rate, l_j, age), 0.0)
+            shared = 0.5 * total - np.maximum(other - 0.5 * total, 0.0) + lent
         allowed = np.where(coop & ~bad_vel, shared, total - np.maximum(other, 0.0))
         allowed = np.where(bad_vel, total - self.unknown_speed, allowed)
         return unit_rows(normal @ jac, -self.period * allowed), unknown, False
+
+    def firm_closing(self, closing: np.ndarray | float, vel: np.ndarray, rate: np.ndarray,
+                     lookahead: np.ndarray | float, age: np.ndarray | float) -> np.ndarray:
+        """A robot's closing speed as far as it holds whatever it decides: moving away counts only
+        as much as it cannot undo within the reading's age and the next period.
+
+        Its avoidance point's velocity V = v h + l omega h_perp changes at most at
+        A = a (1 + 2 l / L) + |v omega| + l omega^2 (a = max_neighbor_acceleration, L this robot's
+        track width), so a point moving away at w still moves away at max(w - A (age + dt), 0).
+        A robot spinning on the spot thus lends nothing (its point turns with it), one driving
+        away does; an unknown yaw rate lends nothing. Closing speeds count in full.
+        """
+        closing = np.asarray(closing, dtype=float)
+        rate = np.where(np.isfinite(rate), rate, np.inf)
+        change = (self.neighbor_acceleration * (1 + 2 * np.asarray(lookahead) / self.geo.track_width)
+                  + np.linalg.norm(vel, axis=1) * np.abs(rate) + np.asarray(lookahead) * rate**2)
+        away = np.nan_to_num(np.maximum(-closing - change * (np.asarray(age) + self.period), 0.0), nan=0.0)
+        firm: np.ndarray = np.where(closing >= 0, closing, -away)
+        return firm
 
     def own_point_velocity(self, obs: Observation, jac: np.ndarray) -> np.ndarray:
         """Velocity of the own avoidance point: measured (linear velocity and yaw rate) when known.
