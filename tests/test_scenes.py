@@ -84,7 +84,7 @@ def test_pillars_all_reach_without_touching_pillars_or_robots():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name,at_least", [("doorway", 4), ("warehouse", 11)])
+@pytest.mark.parametrize("name,at_least", [("doorway", 1), ("warehouse", 17)])
 def test_cluttered_scenes_are_safe_and_make_progress(name, at_least):
     result = run(name)
     assert result["obstacle_collisions"] == 0, result

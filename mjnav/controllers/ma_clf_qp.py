@@ -18,15 +18,17 @@ preset="default" (safe by default): the avoidance rows change, the rest is the p
     closing speed may be at most S = m / tau. Proportional braking (the largest wheel step a dt / R
     scaling every wheel towards 0) shrinks every component of the point's velocity by at least
     dt / (R w_max / a) a period, so it keeps every such row satisfiable at once.
-  - Responsibility (Wang, Ames, Egerstedt 2017): with s_j = n . V_j the sensed neighbour's
-    closing speed now, a cooperative neighbour leaves this robot half, s_i' <= S / 2 - max(s_j -
-    S / 2, 0) (it also takes up what the neighbour closes beyond its own half, e.g. while its
-    wheels lag); a mover or a neighbour of unknown velocity (NaN: assumed to come at
-    max_neighbor_speed) leaves it all, s_i' <= S - max(s_j, 0). No credit for a neighbour moving
-    away (no ratchet, and no neighbour is obliged to keep moving away); a robot on its goal
-    gives way when something comes at it faster than its half. A NaN position: brake (counted).
-    reciprocity="split" keeps the closing speed now plus half the slack, s_i' <= s_i + (S - s_i -
-    s_j) / 2 (s_i = -n . V_i measured).
+  - Responsibility (after Wang, Ames, Egerstedt 2017): with s_j = n . V_j the sensed
+    neighbour's closing speed now, a cooperative neighbour leaves this robot half,
+    s_i' <= S / 2 - max(s_j - S / 2, 0) + lent_j (it also takes up what the neighbour closes
+    beyond its own half, e.g. while its wheels lag). lent_j is what a neighbour moving away lends:
+    the part of its retreat it cannot undo within the reading's age and the next period, given its
+    bounded acceleration (see `firm_closing`), so the pair still closes at most at S whatever the
+    neighbour decides, and no neighbour is ever obliged to keep moving away; a robot spinning on
+    the spot lends nothing. A mover or a neighbour of unknown velocity (NaN: assumed to come at
+    max_neighbor_speed) leaves it all, s_i' <= S - max(s_j, 0). A NaN position: brake (counted).
+    reciprocity="split" keeps the firm closing speeds now plus half the slack, s_i' <= s_i +
+    (S - s_i - s_j) / 2.
   - Linearised at the current geometry along the pair's shared normal (not at the previous
     solution): the true distance is convex in the relative displacement, so the two halves add
     up to a guarantee for the pair.
@@ -532,10 +534,11 @@ class MaClfQp(Controller):
         m = d - reach the pair's total closing speed may be at most S = m / tau (tau the stopping
         horizon), which braking can always keep up with (see `stopping_horizon`). Closing speeds
         now: own s_i = -n . V_i (previous command), neighbour's s_j = n . V_j (sensed).
-          - cooperative neighbour (Wang, Ames, Egerstedt 2017: each takes half):
-            s_i' <= S / 2 - max(s_j - S / 2, 0). A neighbour moving away gives no room (no
-            ratchet); one coming faster than its half makes this robot give way, even when it
-            stands on its goal (reciprocity="split": s_i' <= s_i + (S - s_i - s_j) / 2);
+          - cooperative neighbour (after Wang, Ames, Egerstedt 2017: each takes half):
+            s_i' <= S / 2 - max(s_j - S / 2, 0) + lent_j, lent_j the retreat of a neighbour moving
+            away that it cannot undo in time (no ratchet); one coming faster than its half makes
+            this robot give way (reciprocity="split": s_i' <= s_i + (S - s_i - s_j) / 2 with firm
+            closing speeds);
           - mover (non-cooperative): s_i' <= S - max(s_j, 0), all of the responsibility;
           - velocity unknown (NaN): s_j = max_neighbor_speed, all of the responsibility.
         Row: d + n . (x~_i(u) - X_i) >= d - dt s_i', the distance linearised at the current
@@ -604,9 +607,10 @@ class MaClfQp(Controller):
         away does; an unknown yaw rate lends nothing. Closing speeds count in full.
         """
         closing = np.asarray(closing, dtype=float)
-        rate = np.where(np.isfinite(rate), rate, np.inf)
-        change = (self.neighbor_acceleration * (1 + 2 * np.asarray(lookahead) / self.geo.track_width)
-                  + np.linalg.norm(vel, axis=1) * np.abs(rate) + np.asarray(lookahead) * rate**2)
+        known = np.isfinite(rate) & np.all(np.isfinite(vel), axis=1)
+        rate, speed = np.where(known, rate, 0.0), np.where(known, np.linalg.norm(np.nan_to_num(vel), axis=1), 0.0)
+        change = np.where(known, self.neighbor_acceleration * (1 + 2 * np.asarray(lookahead) / self.geo.track_width)
+                          + speed * np.abs(rate) + np.asarray(lookahead) * rate**2, np.inf)
         away = np.nan_to_num(np.maximum(-closing - change * (np.asarray(age) + self.period), 0.0), nan=0.0)
         firm: np.ndarray = np.where(closing >= 0, closing, -away)
         return firm
