@@ -115,8 +115,7 @@ class ObstacleClearance(PerStep):
         obstacles = sim.world.obstacles
         if len(obstacles) == 0:
             return {"obstacle_clearance": np.inf}
-        nearest = np.array([obstacles.closest(p)[1].min() for p in state.poses[:, :2]])
-        return {"obstacle_clearance": nearest - self.body}
+        return {"obstacle_clearance": obstacles.distance(state.poses[:, :2]) - self.body}
 
 
 class Separation(Probe):

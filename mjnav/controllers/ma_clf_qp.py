@@ -460,9 +460,11 @@ class MaClfQp(Controller):
 
     def decide(self, obs: Observation) -> Decision:
         cfg, geo = self.config, self.geo
-        p0, jac, r_eff = propagation(obs, cfg, geo, self.period)
+        # the default preset's avoidance point may sit closer to the centre than the CLF's look-ahead point
+        p0, jac, r_eff = propagation(obs, cfg, geo, self.period, None if self.paper else self.avoid_lookahead)
+        # the tie-break judges closeness against the CLF point's radius r + l in both presets
+        aim = self.aim(obs, cfg["safety_radius"] + (cfg["lookahead"] if cfg["avoid_point"] == "lookahead" else 0.0))
         axes = clf_axes(obs.goal_axes, cfg["lookahead"])
-        aim = self.aim(obs, r_eff)
         self.turn_band = self.turn_limit(obs, aim)
         lg_h, clf_rhs, _ = clf_row(obs.pose, aim, axes, cfg, geo)
         q = np.array([0.0, 0.0, self.slack_cost])
@@ -476,8 +478,6 @@ class MaClfQp(Controller):
             bound = reach + (1.0 - self.margin_rate) * margin
             unknown = 0
         else:
-            # the avoidance point may sit closer to the centre than the CLF's look-ahead point
-            p0, jac, r_eff = propagation(obs, cfg, geo, self.period, self.avoid_lookahead)
             fixed, unknown, blind = self.reciprocal_rows(obs, p0, jac, r_eff)
             if blind:  # a neighbour at an unknown place: brake as hard as the wheels allow
                 self.first_step = False
@@ -745,12 +745,7 @@ class MaClfQp(Controller):
 
     def nearest(self, obs: Observation, p0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Neighbour centres now, propagated one period, and their clearances; at most max_neighbors."""
-        now, vel = obs.neighbor_positions, obs.neighbor_velocities
-        clearance = (obs.neighbor_clearance if obs.neighbor_clearance is not None
-                     else np.full(len(now), self.config["safety_radius"]))
-        if len(now) > self.capacity:
-            order = np.argsort(np.linalg.norm(now - p0, axis=1))[: self.capacity]
-            now, vel, clearance = now[order], vel[order], clearance[order]
+        now, vel, clearance = self.nearest_all(obs, p0)[:3]
         return now, now + self.period * vel, clearance
 
     def obstacle_rows(self, obs: Observation, geo: Geometry, p0: np.ndarray, jac: np.ndarray

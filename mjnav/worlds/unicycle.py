@@ -82,7 +82,6 @@ class UnicycleWorld:
 
     def contacts(self) -> Contacts:
         pos = self._pose[:, :2]
-        n = len(pos)
         gap = np.linalg.norm(pos[:, None] - pos[None], axis=-1) - (self._body[:, None] + self._body[None])
         i, j = np.nonzero(np.triu(gap < 0, 1))
         robots = np.column_stack([i, j])
@@ -90,8 +89,9 @@ class UnicycleWorld:
         mover_gap = (np.linalg.norm(pos[:, None] - mover_pos[None], axis=-1)
                      - (self._body[:, None] + self._mover_radius[None]))
         movers_touching = np.argwhere(mover_gap < 0)
-        touching = [(k, int(self.obstacles.geom_ids[g])) for k in range(n)
-                    for g in np.flatnonzero(self.obstacles.closest(pos[k])[1] < self._body[k])]
+        robot, geom = (np.nonzero(self.obstacles.closest_many(pos)[1] < self._body[:, None]) if len(self.obstacles)
+                       else (np.empty(0, dtype=int), np.empty(0, dtype=int)))
+        touching = np.column_stack([robot, self.obstacles.geom_ids[geom]])
         return Contacts(robots.reshape(-1, 2), movers_touching.reshape(-1, 2),
                         np.array(touching, dtype=int).reshape(-1, 2))
 
