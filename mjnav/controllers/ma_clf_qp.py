@@ -658,7 +658,8 @@ class MaClfQp(Controller):
             if self.retreat_s <= 0:
                 self.best_distance = np.inf  # progress is measured afresh after backing off
             return self.retreat_point(obs)
-        if self.at_goal(obs) or self.giving_way:
+        arrived = self.at_goal(obs)
+        if arrived or self.giving_way:
             aside = self.give_way(obs)
             near_goal = np.linalg.norm(obs.goal - obs.pose[:2]) < GIVE_WAY_STEP + max(obs.goal_axes)
             self.giving_way = aside is not None and bool(near_goal)
@@ -676,7 +677,7 @@ class MaClfQp(Controller):
         distance = route.cost_to_go(position) if route is not None and on_route else float(
             np.linalg.norm(obs.goal - position))
         alone = len(obs.neighbor_ids) == 0 and (obs.obstacles is None or len(obs.obstacles) == 0)
-        if distance < self.best_distance - PROGRESS_STEP or alone or self.at_goal(obs):
+        if distance < self.best_distance - PROGRESS_STEP or alone or arrived:
             self.best_distance, self.stuck_s = min(distance, self.best_distance), 0.0
         elif cfg["deadlock_patience"] > 0:
             self.stuck_s += self.period
