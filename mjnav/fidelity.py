@@ -323,8 +323,8 @@ def compare(physics: Recording, ideal: Recording) -> dict[str, Any]:
         "reached_ideal": int(np.sum(~np.isnan(ideal.reach_time))),
         "mean_abs_arrival_diff_s": float(np.mean(diffs)) if diffs else None,
         "max_abs_arrival_diff_s": float(np.max(diffs)) if diffs else None,
-        "min_separation_mujoco": float(physics.pair_min_gap[upper].min()) if len(upper[0]) else None,
-        "min_separation_ideal": float(ideal.pair_min_gap[upper].min()) if len(upper[0]) else None,
+        "min_separation_mujoco": _closest(physics.pair_min_gap[upper]),
+        "min_separation_ideal": _closest(ideal.pair_min_gap[upper]),
         "mean_deviation_m": float(gap.mean()) if steps else None,
         "max_deviation_m": float(gap.max()) if steps else None,
         "robots": robots,
@@ -339,3 +339,8 @@ def _nan_to_none(value: float) -> float | None:
 CLOSED_LOOP_COLUMNS = ("robot", "arrival_mujoco_s", "arrival_ideal_s", "arrival_diff_s", "max_deviation_m")
 
 __all__ = ["Setup", "closed_loop", "compare", "manoeuvres", "report", "sweep", "table"]
+
+
+def _closest(gaps: np.ndarray) -> float | None:
+    """The smallest pair gap; None without pairs or when none came within the tracked range."""
+    return float(gaps.min()) if len(gaps) and np.isfinite(gaps.min()) else None

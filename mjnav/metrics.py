@@ -32,7 +32,8 @@ def compute(rec: Recording) -> dict[str, Any]:
         "success_rate": float(reached.mean()),
         "collisions": len(rec.contact_pairs),
         "safety_violations": int(np.sum(pair_gap < pair_radius - VIOLATION_TOLERANCE)),
-        "min_separation": _float(pair_gap.min()) if len(pair_gap) else None,
+        # None when no pair ever came within the tracked range (`probes.Separation`)
+        "min_separation": _float(pair_gap.min()) if len(pair_gap) and np.isfinite(pair_gap.min()) else None,
         "mean_time_to_goal": _float(times.mean()) if len(times) else None,
         "makespan": _float(times.max()) if reached.all() else None,
         "mean_wait_s": _float(waiting_time(rec).mean()) if n else None,
@@ -71,9 +72,12 @@ def waiting_time(rec: Recording) -> np.ndarray:
 def sensed_fraction(rec: Recording) -> dict[str, dict[str, float]]:
     """Per robot: the fraction of control steps it sensed each other agent (only those ever sensed)."""
     agents = (*rec.names, *rec.mover_names)
-    share = rec.sensed.mean(axis=0) if len(rec.sensed) else np.zeros((rec.n_robots, len(agents)))
-    return {name: {agents[j]: round(float(share[i, j]), 4) for j in np.flatnonzero(share[i] > 0)}
-            for i, name in enumerate(rec.names)}
+    steps = max(len(rec.time), 1)
+    pairs, counts = np.unique(rec.sensed_pairs[:, 1:], axis=0, return_counts=True)
+    result: dict[str, dict[str, float]] = {name: {} for name in rec.names}
+    for (i, j), count in zip(pairs, counts, strict=True):
+        result[rec.names[i]][agents[j]] = round(float(count / steps), 4)
+    return result
 
 
 def _float(value: float) -> float:

@@ -11,6 +11,7 @@ import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from mjnav.worlds.base import Contacts
 
@@ -18,6 +19,7 @@ if TYPE_CHECKING:
     from mjnav.simulation import Simulation, StepState
 
 BLAME_SPEED = 0.05  # m/s towards a mover at first contact: the robot could have avoided it
+TRACKED_GAP = 2.0  # m beyond the largest safety radius: robot pairs closer than this are measured
 
 
 class Probe:
@@ -85,20 +87,29 @@ class Decisions(PerStep):
 
     def values(self, sim: Simulation, state: StepState) -> dict[str, Any]:
         d = state.decisions
-        return {"command": state.commands, "wheel_command": state.wheel_commands,
-                "status": [x.status for x in d], "solve_us": [x.solve_us for x in d],
-                "decide_us": state.decide_us, "clf_slack": [x.clf_slack for x in d],
-                "unknown_readings": [x.unknown_readings for x in d]}
+        return {"command": state.commands, "wheel_command": state.wheel_commands, "status": d.status,
+                "solve_us": d.solve_us, "decide_us": state.decide_us, "clf_slack": d.clf_slack,
+                "unknown_readings": d.unknown_readings}
 
 
-class SensedAgents(PerStep):
-    """sensed (T, n, n + m): robot i sensed agent j (robots, then movers) at that step."""
+class SensedAgents(Probe):
+    """sensed_pairs (k, 3) int32: (control step, robot, agent) for every agent a robot sensed at that step.
 
-    def layout(self, sim: Simulation) -> dict[str, tuple[tuple[int, ...], Any]]:
-        return {"sensed": ((sim.n_robots, sim.n_agents), bool)}
+    Sparse, so long runs of many robots stay small; `Recording.sensed` is the dense (T, n, n + m) view.
+    """
 
-    def values(self, sim: Simulation, state: StepState) -> dict[str, Any]:
-        return {"sensed": state.sensed}
+    def prepare(self, sim: Simulation) -> None:
+        self.parts: list[np.ndarray] = []
+        self.count = 0
+
+    def control(self, sim: Simulation, state: StepState) -> None:
+        sensed = state.sensed
+        robots = np.repeat(np.arange(sensed.shape[0]), np.diff(sensed.indptr))
+        self.parts.append(np.column_stack([np.full(len(robots), self.count), robots, sensed.indices]).astype(np.int32))
+        self.count += 1
+
+    def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
+        return {"sensed_pairs": np.concatenate([np.empty((0, 3), dtype=np.int32), *self.parts])}
 
 
 class ObstacleClearance(PerStep):
@@ -121,7 +132,9 @@ class ObstacleClearance(PerStep):
 class Separation(Probe):
     """min_gap (T,) per control step, pair_min_gap (n, n) ever, contact_pairs (k, 2) / contact_time (k,).
 
-    Distances are checked after every physics step, not only at decisions.
+    Distances are checked after every physics step, not only at decisions, for the pairs a k-d tree
+    finds within TRACKED_GAP of the largest safety radius (O(n log n) a step); a pair never that
+    close keeps an infinite gap, and a step without such pairs an infinite min_gap.
     """
 
     def prepare(self, sim: Simulation) -> None:
@@ -129,7 +142,8 @@ class Separation(Probe):
         self.pair_min = np.full((n, n), np.inf)
         self.min_gap: list[float] = []
         self.contacts: dict[tuple[int, int], float] = {}
-        self.upper = np.triu_indices(n, 1)
+        radii = [r.controller.safety_radius for r in sim.scenario.robots]
+        self.cutoff = max(radii, default=0.0) + TRACKED_GAP
 
     def control(self, sim: Simulation, state: StepState) -> None:
         self.min_gap.append(np.inf)
@@ -137,9 +151,13 @@ class Separation(Probe):
     def physics(self, sim: Simulation, contacts: Contacts) -> None:
         positions = sim.world.positions()
         if len(positions) > 1:
-            gaps = np.linalg.norm(positions[:, None] - positions[None], axis=-1)
-            np.minimum(self.pair_min, gaps, out=self.pair_min)
-            self.min_gap[-1] = min(self.min_gap[-1], float(gaps[self.upper].min()))
+            pairs = cKDTree(positions).query_pairs(self.cutoff, output_type="ndarray")
+            if len(pairs):
+                i, j = pairs[:, 0], pairs[:, 1]
+                gaps = np.linalg.norm(positions[i] - positions[j], axis=1)
+                closer = np.minimum(self.pair_min[i, j], gaps)
+                self.pair_min[i, j] = self.pair_min[j, i] = closer
+                self.min_gap[-1] = min(self.min_gap[-1], float(gaps.min()))
         for i, j in contacts.robots:
             self.contacts.setdefault((int(i), int(j)), sim.world.time)
 

@@ -41,6 +41,14 @@ class Recording:
     def n_robots(self) -> int:
         return len(self.names)
 
+    @property
+    def sensed(self) -> np.ndarray:
+        """(T, n, n + m) bool: robot i sensed agent j at control step t (dense view of `sensed_pairs`)."""
+        dense = np.zeros((len(self.arrays["time"]), self.n_robots, self.n_robots + len(self.mover_names)), dtype=bool)
+        pairs = self.arrays["sensed_pairs"]
+        dense[pairs[:, 0], pairs[:, 1], pairs[:, 2]] = True
+        return dense
+
     def save(self, path: str | Path) -> Path:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)

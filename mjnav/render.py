@@ -19,6 +19,7 @@ import imageio_ffmpeg
 import mediapy
 import mujoco
 import numpy as np
+from scipy import sparse
 
 from mjnav import constants as C
 from mjnav.compose import CompiledScene
@@ -101,7 +102,7 @@ class VideoRecorder(Observer):
         self._writer.__exit__(*exc)
         self._renderer.close()
 
-    def capture(self, world: MujocoWorld, sensed: np.ndarray | None = None) -> None:
+    def capture(self, world: MujocoWorld, sensed: sparse.csr_array | None = None) -> None:
         positions = world.positions()
         for trail, p in zip(self._trails, positions, strict=True):
             trail.append(p.copy())
@@ -109,7 +110,7 @@ class VideoRecorder(Observer):
         self._decorate(self._renderer.scene, positions)
         if self.options.sensed_links and sensed is not None:
             agents = np.vstack([positions, world.mover_states()[0]])
-            for i, j in zip(*np.nonzero(sensed), strict=True):
+            for i, j in zip(*sensed.nonzero(), strict=True):
                 self._segment(self._renderer.scene, positions[i], agents[j], [*self._colors[i], 0.6], 1.0)
         self._writer.add_image(self._renderer.render())
         self.frames += 1

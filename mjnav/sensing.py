@@ -18,8 +18,10 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import sparse
 
-from mjnav.controllers.base import Observation
+from mjnav.controllers.base import Observations
+from mjnav.obstacles import Obstacles
 from mjnav.sensors import SENSORS, Sensor, Snapshot
 from mjnav.spec import Scenario
 from mjnav.worlds.base import World
@@ -29,7 +31,7 @@ from mjnav.worlds.base import World
 class Sensed:
     """Every robot's reading at one control step."""
 
-    agents: np.ndarray  # (n, n + m) bool: robot i sensed agent j (robots, then movers)
+    agents: sparse.csr_array  # (n, n + m) bool: robot i sensed agent j (robots, then movers)
     obstacles: list[np.ndarray]  # per robot: indices into world.obstacles
 
 
@@ -39,75 +41,103 @@ class Sensing:
     def __init__(self, scenario: Scenario, seed: int = 0) -> None:
         robots = scenario.robots
         self.n = len(robots)
-        self.goals = np.array([r.goal.center for r in robots], dtype=float)
-        self.goal_axes = [r.goal.axes for r in robots]
+        self.goals = np.array([r.goal.center for r in robots], dtype=float).reshape(-1, 2)
+        self.goal_axes = np.array([r.goal.axes for r in robots], dtype=float).reshape(-1, 2)
         self.sensors: list[Sensor] = []
         for k, kind in enumerate(sorted({r.sensor.type for r in robots})):
             members = np.array([i for i, r in enumerate(robots) if r.sensor.type == kind], dtype=int)
             specs = [robots[i].sensor for i in members]
             self.sensors.append(SENSORS.get(kind)(members, specs, seed=seed * 1_000_003 + k))
+        self._order = np.argsort(np.concatenate([s.robots for s in self.sensors])) if self.sensors else None
         self.specs = [r.sensor for r in robots]
         self.period = scenario.control_period
         self.rngs = [np.random.default_rng([seed, i]) for i in range(self.n)]
-        self.history: deque[Snapshot] = deque(maxlen=max(s.latency for s in self.specs) + 1)
+        self.history: deque[Snapshot] = deque(maxlen=max((s.latency for s in self.specs), default=0) + 1)
         self.held: list[dict[int, tuple[np.ndarray, float]]] = [{} for _ in range(self.n)]  # j -> (position, time)
-        safety = np.array([r.controller.safety_radius for r in robots])
-        body = np.array([r.body.body_radius for r in robots])
-        margin = np.array([r.controller.obstacle_margin for r in robots])
-        mover_radius = np.array([m.radius for m in scenario.movers])
+        self.noisy = np.array([bool(s.latency or s.position_noise or s.velocity_noise or s.dropout)
+                               for s in self.specs], dtype=bool)
+        self.position_error = np.array([s.position_noise for s in self.specs], dtype=float)
+        self.velocity_error = np.array([s.velocity_noise for s in self.specs], dtype=float)
         # centre distance robot i keeps from agent j: r from robots, body + margin + radius from movers
+        self.safety = np.array([r.controller.safety_radius for r in robots], dtype=float)
+        self.mover_reach = np.array([r.body.body_radius + r.controller.obstacle_margin for r in robots], dtype=float)
+        self.mover_radius = np.array([m.radius for m in scenario.movers], dtype=float)
         # robots share the avoidance only when they run the same rule (type and its avoidance settings)
-        kinds = np.array([repr((r.controller.type, r.controller.params.get("preset"),
-                                r.controller.params.get("reciprocity"))) for r in robots])
-        self.cooperative = np.hstack([kinds[:, None] == kinds[None, :],
-                                      np.zeros((self.n, len(scenario.movers)), dtype=bool)])
-        self.clearance = np.hstack([
-            np.repeat(safety[:, None], self.n, axis=1),
-            body[:, None] + margin[:, None] + mover_radius[None, :],
-        ])
+        kinds = [repr((r.controller.type, r.controller.params.get("preset"), r.controller.params.get("reciprocity")))
+                 for r in robots]
+        self.kind = np.unique(kinds, return_inverse=True)[1] if robots else np.empty(0, dtype=int)
 
     def needs(self) -> set[str]:
         """World methods the sensors call beyond the basic state."""
         return {need for sensor in self.sensors for need in sensor.NEEDS}
 
+    def clearance(self, robots: np.ndarray, agents: np.ndarray) -> np.ndarray:
+        """Centre distance each robot keeps from each agent it sensed (arrays of pairs)."""
+        mover = agents >= self.n
+        radius = self.mover_radius[np.where(mover, agents - self.n, 0)] if len(self.mover_radius) else 0.0
+        result: np.ndarray = np.where(mover, self.mover_reach[robots] + radius, self.safety[robots])
+        return result
+
+    def cooperative(self, robots: np.ndarray, agents: np.ndarray) -> np.ndarray:
+        """Whether each sensed agent runs the same avoidance rule as the robot (movers never do)."""
+        robot = agents < self.n
+        result: np.ndarray = robot & (self.kind[robots] == self.kind[np.where(robot, agents, 0)])
+        return result
+
     def sense(self, world: World, snap: Snapshot) -> Sensed:
-        agents = np.zeros((self.n, len(snap.agents)), dtype=bool)
+        readings = [sensor.sense(world, snap) for sensor in self.sensors]
         obstacles: list[np.ndarray] = [np.empty(0, dtype=int)] * self.n
-        for sensor in self.sensors:
-            reading = sensor.sense(world, snap)
-            agents[sensor.robots] = reading.agents
+        for sensor, reading in zip(self.sensors, readings, strict=True):
             for row, robot in enumerate(sensor.robots):
                 obstacles[robot] = reading.obstacles[row]
+        if len(readings) == 1 and np.array_equal(self.sensors[0].robots, np.arange(self.n)):
+            agents = readings[0].agents
+        else:
+            agents = sparse.csr_array(sparse.vstack([r.agents for r in readings], format="csr")[self._order])
         return Sensed(agents, obstacles)
 
-    def observations(self, world: World, snap: Snapshot, sensed: Sensed) -> list[Observation]:
+    def observations(self, world: World, snap: Snapshot, sensed: Sensed) -> Observations:
         """Each robot's own observation, built from what it sensed (degraded as its sensor declares)."""
         self.history.append(snap)
-        result = []
-        for i in range(self.n):
-            ids, positions, velocities, headings, rates, age = self._readings(i, snap, np.flatnonzero(sensed.agents[i]))
-            spec = self.specs[i]
-            result.append(Observation(
-                time=snap.time,
-                pose=snap.poses[i],
-                velocity=snap.velocities[i],
-                goal=self.goals[i],
-                goal_axes=self.goal_axes[i],
-                neighbor_ids=ids,
-                neighbor_positions=positions,
-                neighbor_velocities=velocities,
-                neighbor_clearance=self.clearance[i, ids],
-                neighbor_cooperative=self.cooperative[i, ids],
-                neighbor_headings=headings,
-                neighbor_yaw_rates=rates,
-                yaw_rate=float(snap.agent_yaw_rates[i]),
-                neighbor_age=age,
-                position_error=spec.position_noise,
-                velocity_error=spec.velocity_noise,
-                obstacles=world.obstacles.subset(sensed.obstacles[i]),
-                static_map=world.obstacles,
-            ))
-        return result
+        csr = sensed.agents
+        counts = np.diff(csr.indptr)
+        rows = np.repeat(np.arange(self.n), counts)
+        slots = np.arange(len(csr.indices)) - csr.indptr[rows]
+        k = int(counts.max(initial=0))
+        ids = np.full((self.n, k), -1, dtype=int)
+        ids[rows, slots] = csr.indices
+        fields = {"positions": snap.agents, "velocities": snap.agent_velocities, "headings": snap.agent_headings,
+                  "yaw_rates": snap.agent_yaw_rates}
+        out = {name: np.zeros((self.n, k, *value.shape[1:])) for name, value in fields.items()}
+        for name, value in fields.items():
+            out[name][rows, slots] = value[csr.indices]
+        age = np.zeros((self.n, k))
+        for i in np.flatnonzero(self.noisy):
+            row = self._readings(int(i), snap, csr.indices[csr.indptr[i]:csr.indptr[i + 1]])
+            count = len(row[0])
+            ids[i] = -1
+            ids[i, :count] = row[0]
+            for name, value in zip(("positions", "velocities", "headings", "yaw_rates"), row[1:5], strict=True):
+                out[name][i, :count] = value
+            age[i, :count] = row[5] if row[5] is not None else 0.0
+        valid = ids >= 0
+        robot_of = np.broadcast_to(np.arange(self.n)[:, None], ids.shape)
+        safe_ids = np.where(valid, ids, 0)
+        static = world.obstacles
+        seen: list[Obstacles | None] = [None] * self.n
+        if len(static):
+            for r in range(self.n):
+                if len(sensed.obstacles[r]):
+                    seen[r] = static.subset(sensed.obstacles[r])
+        return Observations(
+            time=snap.time, pose=snap.poses, velocity=snap.velocities, yaw_rate=snap.agent_yaw_rates[: self.n],
+            goal=self.goals, goal_axes=self.goal_axes, neighbor_ids=ids,
+            neighbor_positions=out["positions"], neighbor_velocities=out["velocities"],
+            neighbor_clearance=np.where(valid, self.clearance(robot_of, safe_ids), np.nan),
+            neighbor_cooperative=valid & self.cooperative(robot_of, safe_ids),
+            neighbor_headings=out["headings"], neighbor_yaw_rates=out["yaw_rates"], neighbor_age=age,
+            position_error=self.position_error, velocity_error=self.velocity_error,
+            obstacles=tuple(seen), static_map=(static,) * self.n)
 
     def _readings(self, i: int, snap: Snapshot, ids: np.ndarray) -> tuple[
             np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:

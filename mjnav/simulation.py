@@ -20,10 +20,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import sparse
 
 from mjnav import kinematics, metrics
 from mjnav.compose import CompiledScene, compile_scene
-from mjnav.controllers import Controller, Decision, make_controller
+from mjnav.controllers import Controller, make_controller
+from mjnav.controllers.base import Decisions, GroupDecider, Observations
 from mjnav.probes import Arrival, Probe, default_probes
 from mjnav.recording import Recording
 from mjnav.sensing import Sensing
@@ -33,6 +35,7 @@ from mjnav.task import NavigationTask
 from mjnav.worlds import World, make_world
 
 CONTROLLER_SEED_STRIDE = 100_003  # controller k of a run with seed s is seeded s * stride + k
+STAGES = ("sense", "decide", "physics", "record")  # `Simulation.stage_s`: the loop's wall time by stage
 
 
 @dataclass(frozen=True)
@@ -42,11 +45,11 @@ class StepState:
     time: float
     poses: np.ndarray  # (n, 3) x y yaw, before the decision
     velocities: np.ndarray  # (n, 2)
-    sensed: np.ndarray  # (n, n + m) bool: robot i sensed agent j
+    sensed: sparse.csr_array  # (n, n + m) bool: robot i sensed agent j
     commands: np.ndarray  # (n, 2) v omega
     wheel_commands: np.ndarray  # (n, 2) right left, as applied after the actuator limits
-    decisions: tuple[Decision, ...]
-    decide_us: np.ndarray  # (n,) wall time of each decision
+    decisions: Decisions
+    decide_us: np.ndarray  # (n,) wall time of each decision (a batched group's time, shared evenly)
     reached: np.ndarray  # (n,) bool: arrived by the end of this step
 
 
@@ -119,6 +122,7 @@ class Simulation:
             make_controller(r.body, r.controller.settings(), period,
                             seed=self.seed * CONTROLLER_SEED_STRIDE + k)
             for k, r in enumerate(self.scenario.robots)]
+        self.groups = self._groups()
         self.task = NavigationTask(self.scenario)
         self.probes: list[Probe] = self.make_probes()
         self.arrival = Arrival()
@@ -127,6 +131,8 @@ class Simulation:
         self.reached = self.task.reached(self.world.poses())
         self.arrival.update(self.world.time, self.reached)
         self.last_state: StepState | None = None
+        # wall seconds spent so far in each stage of the loop (observers excluded)
+        self.stage_s: dict[str, float] = dict.fromkeys(STAGES, 0.0)
         self._started, self._closed = True, False
         for observer in self.observers:
             observer.on_reset(self)
@@ -148,24 +154,36 @@ class Simulation:
             self.reset()
         if self.done:
             raise RuntimeError("the simulation is done: reset() to run it again")
-        world = self.world
+        world, stages, tick = self.world, self.stage_s, clock.perf_counter
+        started = tick()
         snap = self._snapshot()
         sensed = self.sensing.sense(world, snap)
         observations = self.sensing.observations(world, snap, sensed)
+        sensed_at = tick()
         decisions, decide_us = self._decide(observations)
-        commands = np.array([(d.v, d.omega) for d in decisions]).reshape(-1, 2)
+        decided_at = tick()
+        stages["sense"] += sensed_at - started
+        stages["decide"] += decided_at - sensed_at
+        commands = np.column_stack([decisions.v, decisions.omega])
         wheels = np.column_stack(kinematics.unicycle_to_wheels(commands[:, 0], commands[:, 1],
                                                                self._wheel_radius, self._track_width))
         applied = world.set_wheel_speeds(wheels)
         state = StepState(snap.time, snap.poses, snap.velocities, sensed.agents, commands, applied,
-                          tuple(decisions), decide_us, self.reached)
+                          decisions, decide_us, self.reached)
         for probe in self.probes:
             probe.control(self, state)
+        recorded_at = tick()
+        stages["record"] += recorded_at - decided_at
         for _ in range(self.scenario.substeps):
+            before = tick()
             world.step()
             contacts = world.contacts()
+            stepped = tick()
             for probe in self.probes:
                 probe.physics(self, contacts)
+            recorded = tick()
+            stages["physics"] += stepped - before
+            stages["record"] += recorded - stepped
             for observer in self.observers:
                 observer.on_physics_step(self)
         self.reached = self.task.reached(world.poses())
@@ -185,14 +203,24 @@ class Simulation:
                         np.vstack([velocities, mover_vel]), np.concatenate([poses[:, 2], unknown]),
                         np.concatenate([world.yaw_rates(), unknown]))
 
-    def _decide(self, observations: list[Any]) -> tuple[list[Decision], np.ndarray]:
+    def _groups(self) -> list[tuple[np.ndarray, GroupDecider]]:
+        """Robots grouped by controller type, each group decided in one call."""
+        kinds: dict[type[Controller], list[int]] = {}
+        for k, controller in enumerate(self.controllers):
+            kinds.setdefault(type(controller), []).append(k)
+        return [(np.array(rows), kind.group([self.controllers[k] for k in rows])) for kind, rows in kinds.items()]
+
+    def _decide(self, observations: Observations) -> tuple[Decisions, np.ndarray]:
         decide_us = np.zeros(self.n_robots)
-        decisions = []
-        for k, (controller, obs) in enumerate(zip(self.controllers, observations, strict=True)):
+        parts = []
+        whole = len(self.groups) == 1
+        for rows, decider in self.groups:
             t0 = clock.perf_counter()
-            decisions.append(controller.decide(obs))
-            decide_us[k] = (clock.perf_counter() - t0) * 1e6
-        return decisions, decide_us
+            decisions, times = decider.decide(observations if whole else observations.select(rows))
+            elapsed = (clock.perf_counter() - t0) * 1e6
+            decide_us[rows] = times if times is not None else elapsed / len(rows)
+            parts.append((rows, decisions))
+        return Decisions.concatenate(parts, self.n_robots), decide_us
 
     # -- results -----------------------------------------------------------------------------
 

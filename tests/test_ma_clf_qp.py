@@ -309,7 +309,8 @@ def test_nan_neighbour_velocity_keeps_a_worst_case_row_and_is_counted():
     unknown = observation([0, 0, 0], [5, 0], [[0.6, 0.0]], [[np.nan, np.nan]])
     known = observation([0, 0, 0], [5, 0], [[0.6, 0.0]], [[0.0, 0.0]])
     free, blind, seen = default_controller(), default_controller(), default_controller()
-    ramp_up(free, far), ramp_up(blind, far), ramp_up(seen, far)  # all at full speed
+    # all at 0.36 m/s, below top speed: full braking does not bind, so the rows decide the speed
+    ramp_up(free, far, 6), ramp_up(blind, far, 6), ramp_up(seen, far, 6)
     d_free, d_blind, d_seen = free.decide(far), blind.decide(unknown), seen.decide(known)
     assert d_blind.unknown_readings == 1 and d_seen.unknown_readings == 0
     assert d_blind.v < d_seen.v <= d_free.v + 1e-9  # the unknown one is treated as worse than still

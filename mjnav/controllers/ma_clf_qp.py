@@ -103,17 +103,34 @@ u = 0 satisfies that, so the fallback always has a solution; the step is reporte
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mjnav import kinematics
-from mjnav.controllers.base import FAILED, RELAXED, SOLVED, Controller, Decision, Observation, Status, register
+from mjnav.controllers.base import (
+    FAILED,
+    RELAXED,
+    SOLVED,
+    Controller,
+    Decision,
+    EachAlone,
+    GroupDecider,
+    Observation,
+    Observations,
+    Split,
+    Status,
+    register,
+)
 from mjnav.controllers.qp import QPWorkspace
 from mjnav.params import Param, at_least, non_negative, positive
 from mjnav.routes import Route
 from mjnav.spec import RobotBody, RobotSpec
+
+if TYPE_CHECKING:
+    from mjnav.controllers.ma_clf_qp_batch import MaClfQpBatch
 
 PARAMS: dict[str, Param] = {
     "preset": Param("str", "default", "avoidance formulation: stopping-aware reciprocal (default) or the "
@@ -155,6 +172,9 @@ PARAMS: dict[str, Param] = {
     "route_lookahead": Param("float", 2.0, "the carrot is at most this far along the route (m)", positive),
     "route_margin": Param("float", 0.05, "route cells keep body_radius + obstacle_margin + this from "
                           "obstacles (m)", non_negative),
+    "solver": Param("str", "exact", "preset default: every robot's QP solved exactly, the group's decisions "
+                    "vectorised in one call (exact), or each robot alone with OSQP, the reference implementation "
+                    "(osqp); preset paper always runs the reference", choices=("exact", "osqp")),
     "max_neighbors": Param("int", 32, "avoidance rows; the nearest sensed robots are kept", at_least(1)),
     "max_obstacles": Param("int", 12, "nearest sensed obstacles constrained (two rows each)", at_least(1)),
 }
@@ -248,14 +268,14 @@ def avoidance_rows(
 
 
 def unit_rows(coef: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rows coef . u >= rhs scaled to unit norm; a vanishing row keeps only the sign of rhs.
+    """Rows coef . u >= rhs (coef (..., 2)) scaled to unit norm; a vanishing row keeps only the sign of rhs.
 
     0 . u >= IMPOSSIBLE is a finite, certainly infeasible row (OSQP rejects infinite lower bounds).
     """
-    scale = np.linalg.norm(coef, axis=1)
+    scale = np.linalg.norm(coef, axis=-1)
     ok = scale > 1e-9
     safe = np.where(ok, scale, 1.0)
-    coef = np.where(ok[:, None], coef / safe[:, None], 0.0)
+    coef = np.where(ok[..., None], coef / safe[..., None], 0.0)
     # a NaN (an unknown reading) is a row nothing satisfies, never a dropped one
     rhs = np.where(np.isnan(rhs), IMPOSSIBLE, rhs)
     return coef, np.where(ok, rhs / safe, np.where(rhs > 1e-12, IMPOSSIBLE, -np.inf))
@@ -359,8 +379,8 @@ class MaClfQp(Controller):
         pattern[ROW_SLACK, 2] = True
         pattern[ROW_TURN, 1] = True
         pattern[FIRST_AVOID:, :2] = True  # robot rows, then obstacle rows
-        # 1/2 z'Pz: u1^2 + u2^2, and a tiny quadratic on the slack for strict convexity
-        self.qp = QPWorkspace(np.diag([2.0, 2.0, 1e-6]), pattern)
+        self.pattern = pattern
+        self._qp: QPWorkspace | None = None  # set up on first use (the reference path only)
         self.slack_cost = config["slack_weight"]
         self.reset()
 
@@ -375,6 +395,7 @@ class MaClfQp(Controller):
         self.route: Route | None = None
         self.giving_way = False  # stepping aside from its goal for a robot coming at it
         self.replanned_s = 0.0  # time left on a route replanned round blocking robots
+        self._alone: MaClfQpBatch | None = None  # decides for this robot alone (decide() outside a group)
 
     @classmethod
     def check_robot(cls, robot: RobotSpec) -> tuple[str, str] | None:
@@ -458,7 +479,45 @@ class MaClfQp(Controller):
 
     # -- decision -------------------------------------------------------------------------------
 
+    @property
+    def qp(self) -> QPWorkspace:
+        """The reference path's OSQP workspace: 1/2 z'Pz = u1^2 + u2^2, and a tiny quadratic on the slack
+        for strict convexity."""
+        if self._qp is None:
+            self._qp = QPWorkspace(np.diag([2.0, 2.0, 1e-6]), self.pattern)
+        return self._qp
+
+    @property
+    def batched(self) -> bool:
+        """Decided by the vectorised `MaClfQpBatch` (preset default, solver exact)."""
+        return not self.paper and self.config["solver"] == "exact"
+
+    @classmethod
+    def group(cls, controllers: Sequence[Controller]) -> GroupDecider:
+        from mjnav.controllers.ma_clf_qp_batch import MaClfQpBatch
+
+        batched = [isinstance(c, MaClfQp) and c.batched for c in controllers]
+        together = [c for c, b in zip(controllers, batched, strict=True) if b and isinstance(c, MaClfQp)]
+        alone = [c for c, b in zip(controllers, batched, strict=True) if not b]
+        if not alone:
+            return MaClfQpBatch(together)
+        if not together:
+            return EachAlone(alone)
+        rows = np.array(batched)
+        return Split([(np.flatnonzero(rows), MaClfQpBatch(together)), (np.flatnonzero(~rows), EachAlone(alone))])
+
     def decide(self, obs: Observation) -> Decision:
+        """This robot's decision: the vectorised path for a group of one, or the reference."""
+        if not self.batched:
+            return self.reference_decide(obs)
+        if self._alone is None:
+            from mjnav.controllers.ma_clf_qp_batch import MaClfQpBatch
+
+            self._alone = MaClfQpBatch([self])
+        return self._alone.decide(Observations.stack([obs]))[0].robot(0)
+
+    def reference_decide(self, obs: Observation) -> Decision:
+        """The per-robot implementation with OSQP: the reference the vectorised path is tested against."""
         cfg, geo = self.config, self.geo
         # the default preset's avoidance point may sit closer to the centre than the CLF's look-ahead point
         p0, jac, r_eff = propagation(obs, cfg, geo, self.period, None if self.paper else self.avoid_lookahead)

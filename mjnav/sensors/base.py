@@ -12,6 +12,8 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
+from scipy import sparse
+from scipy.spatial import cKDTree
 
 from mjnav.params import Param
 from mjnav.registry import Registry
@@ -36,7 +38,7 @@ class Snapshot:
 class Reading:
     """What the sensor's robots perceive: rows follow `Sensor.robots`."""
 
-    agents: np.ndarray  # (k, n + m) bool: robot sensed agent j
+    agents: sparse.csr_array  # (k, n + m) bool: robot sensed agent j
     obstacles: list[np.ndarray]  # per robot: indices into world.obstacles
 
 
@@ -56,12 +58,26 @@ class Sensor(abc.ABC):
     def sense(self, world: World, snap: Snapshot) -> Reading: ...
 
 
-def in_range(positions: np.ndarray, radii: np.ndarray, agents: np.ndarray, own: np.ndarray) -> np.ndarray:
-    """(k, n + m) bool: robot `own[i]` at positions[i] has agent j within radii[i] (never itself)."""
-    gaps = np.linalg.norm(positions[:, None, :] - agents[None, :, :], axis=-1)
-    sensed: np.ndarray = gaps <= radii[:, None]
-    sensed[np.arange(len(own)), own] = False
-    return sensed
+def in_range(positions: np.ndarray, radii: np.ndarray, agents: np.ndarray, own: np.ndarray) -> sparse.csr_array:
+    """(k, n + m) sparse bool: robot `own[i]` at positions[i] has agent j within radii[i] (never itself).
+
+    A k-d tree over the agents: O((n + m) log(n + m)) per step, not all pairs.
+    """
+    tree = cKDTree(agents)
+    found = tree.query_ball_point(positions, np.asarray(radii, dtype=float), return_sorted=True)
+    counts = np.array([len(f) for f in found], dtype=np.int64)
+    indices = np.fromiter((j for f in found for j in f), dtype=np.int64, count=int(counts.sum()))
+    rows = np.repeat(np.arange(len(found)), counts)
+    keep = indices != np.asarray(own)[rows]
+    return rows_to_csr(rows[keep], indices[keep], (len(found), len(agents)))
+
+
+def rows_to_csr(rows: np.ndarray, columns: np.ndarray, shape: tuple[int, int]) -> sparse.csr_array:
+    """A sparse bool matrix with True at (rows, columns), columns sorted within each row."""
+    matrix = sparse.csr_array((np.ones(len(rows), dtype=bool), (rows, columns)), shape=shape)
+    matrix.sum_duplicates()
+    matrix.sort_indices()
+    return matrix
 
 
 SENSORS: Registry[Sensor] = Registry("sensor", "mjnav.sensors")

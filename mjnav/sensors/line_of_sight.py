@@ -7,7 +7,7 @@ from typing import ClassVar
 import numpy as np
 
 from mjnav.params import Param, at_least
-from mjnav.sensors.base import Reading, Sensor, Snapshot, in_range, register
+from mjnav.sensors.base import Reading, Sensor, Snapshot, in_range, register, rows_to_csr
 from mjnav.worlds.base import World
 
 SIGHT_REACH = 1.0  # m: rays towards a candidate go this far past the radius, to hit its body
@@ -29,14 +29,18 @@ class LineOfSightSensor(Sensor):
     def sense(self, world: World, snap: Snapshot) -> Reading:
         positions = snap.poses[self.robots, :2]
         candidates = in_range(positions, self.radius, snap.agents, self.robots)
-        sensed = np.zeros_like(candidates)
+        rows, columns = [], []
         seen_obstacles = []
         for row, robot in enumerate(self.robots):
-            ids = np.flatnonzero(candidates[row])
+            ids = candidates.indices[candidates.indptr[row]:candidates.indptr[row + 1]]
             if len(ids):
                 hits = world.cast_rays(int(robot), snap.agents[ids], self.radius[row] + SIGHT_REACH)
-                sensed[row, ids] = hits.agent == ids
+                seen = ids[hits.agent == ids]
+                rows.append(np.full(len(seen), row))
+                columns.append(seen)
             seen_obstacles.append(self._scan(world, int(robot), snap.poses[robot], row))
+        sensed = rows_to_csr(np.concatenate([np.empty(0, dtype=int), *rows]),
+                             np.concatenate([np.empty(0, dtype=int), *columns]), candidates.shape)
         return Reading(sensed, seen_obstacles)
 
     def _scan(self, world: World, robot: int, pose: np.ndarray, row: int) -> np.ndarray:

@@ -17,5 +17,5 @@ class RangeSensor(Sensor):
         agents = in_range(positions, self.radius, snap.agents, self.robots)
         if len(world.obstacles) == 0:
             return Reading(agents, [np.empty(0, dtype=int) for _ in self.robots])
-        reach = [world.obstacles.closest(p)[1] for p in positions]
-        return Reading(agents, [np.flatnonzero(d <= r) for d, r in zip(reach, self.radius, strict=True)])
+        within = world.obstacles.closest_many(positions)[1] <= self.radius[:, None]
+        return Reading(agents, [np.flatnonzero(row) for row in within])

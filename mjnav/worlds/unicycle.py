@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from scipy.spatial import cKDTree
 
 from mjnav import kinematics, movers, obstacles
 from mjnav.compose import CompiledScene
@@ -81,27 +82,35 @@ class UnicycleWorld:
         return np.vstack([self._pose[:, :2], self.mover_states()[0]]), np.concatenate([self._body, self._mover_radius])
 
     def contacts(self) -> Contacts:
+        """Overlapping discs and footprints; candidate pairs from a k-d tree, not all pairs."""
         pos = self._pose[:, :2]
-        gap = np.linalg.norm(pos[:, None] - pos[None], axis=-1) - (self._body[:, None] + self._body[None])
-        i, j = np.nonzero(np.triu(gap < 0, 1))
-        robots = np.column_stack([i, j])
+        tree = cKDTree(pos)
+        reach = 2 * float(self._body.max(initial=0.0))
+        pairs = tree.query_pairs(reach, output_type="ndarray").reshape(-1, 2)
+        gap = np.linalg.norm(pos[pairs[:, 0]] - pos[pairs[:, 1]], axis=1) - self._body[pairs].sum(axis=1)
+        robots = np.sort(pairs[gap < 0], axis=1)
+        robots = robots[np.lexsort((robots[:, 1], robots[:, 0]))]
         mover_pos = self.mover_states()[0]
-        mover_gap = (np.linalg.norm(pos[:, None] - mover_pos[None], axis=-1)
-                     - (self._body[:, None] + self._mover_radius[None]))
-        movers_touching = np.argwhere(mover_gap < 0)
+        touching_movers = []
+        for k, (centre, radius) in enumerate(zip(mover_pos, self._mover_radius, strict=True)):
+            near = np.array(tree.query_ball_point(centre, radius + reach / 2), dtype=int)
+            inside = near[np.linalg.norm(pos[near] - centre, axis=1) < self._body[near] + radius]
+            touching_movers += [(int(i), k) for i in sorted(inside)]
         robot, geom = (np.nonzero(self.obstacles.closest_many(pos)[1] < self._body[:, None]) if len(self.obstacles)
                        else (np.empty(0, dtype=int), np.empty(0, dtype=int)))
         touching = np.column_stack([robot, self.obstacles.geom_ids[geom]])
-        return Contacts(robots.reshape(-1, 2), movers_touching.reshape(-1, 2),
+        return Contacts(robots.reshape(-1, 2), np.array(touching_movers, dtype=int).reshape(-1, 2),
                         np.array(touching, dtype=int).reshape(-1, 2))
 
     def cast_rays(self, robot: int, targets: np.ndarray, cutoff: float) -> RayHits:
         origin = self._pose[robot, :2]
         offsets = targets - origin
         directions = offsets / np.maximum(np.linalg.norm(offsets, axis=1, keepdims=True), 1e-12)
-        centres, radii = self._discs()
-        agent_t = obstacles.ray_circles(origin, directions, centres, radii)
-        agent_t[:, robot] = np.inf  # a robot's rays start inside its own body
+        all_centres, all_radii = self._discs()
+        # only agents a ray of length `cutoff` can reach
+        near = np.flatnonzero(np.linalg.norm(all_centres - origin, axis=1) <= cutoff + all_radii)
+        near = near[near != robot]  # a robot's rays start inside its own body
+        agent_t = obstacles.ray_circles(origin, directions, all_centres[near], all_radii[near])
         wall_t = self.obstacles.ray_distances(origin, directions)
         nearest_agent = np.argmin(agent_t, axis=1) if agent_t.shape[1] else np.zeros(len(targets), int)
         agent_d = agent_t[np.arange(len(targets)), nearest_agent] if agent_t.shape[1] else np.full(len(targets), np.inf)
@@ -109,7 +118,8 @@ class UnicycleWorld:
         wall_d = wall_t[np.arange(len(targets)), nearest_wall] if wall_t.shape[1] else np.full(len(targets), np.inf)
         agent_first = (agent_d < wall_d) & (agent_d <= cutoff)
         wall_first = (wall_d <= agent_d) & (wall_d <= cutoff)
-        return RayHits(np.where(agent_first, nearest_agent, -1), np.where(wall_first, nearest_wall, -1))
+        agent = near[nearest_agent] if len(near) else np.full(len(targets), -1)
+        return RayHits(np.where(agent_first, agent, -1), np.where(wall_first, nearest_wall, -1))
 
     def warnings(self) -> dict[str, int]:
         return {}

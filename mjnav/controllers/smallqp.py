@@ -1,0 +1,158 @@
+"""An exact solver for the controller's QP over the 2-D input, batched over robots.
+
+Every robot's problem has two input variables u and one CLF slack delta:
+
+    min  |u|^2 + rho delta   s.t.   G u <= h (input box, turn band, safety rows),
+                                     c . u - delta <= b,  delta >= 0     (soft CLF; hard: delta = 0)
+
+With the slack's linear penalty, delta = max(c . u - b, 0), so the cost is the convex piecewise
+quadratic |u|^2 + rho max(c . u - b, 0) over the polygon G u <= h. Its minimum is the better of
+two projections of a point onto a polygon: of 0 onto {G u <= h, c . u <= b}, and of -rho c / 2
+onto {G u <= h, c . u >= b} (where the cost is |u + rho c / 2|^2 up to a constant).
+
+Each projection is Seidel's incremental method for strictly convex LP-type problems: take the
+rows in order; while the optimum of the rows so far satisfies the next row it stays optimal,
+otherwise the new optimum lies on that row's line and is a clamped 1-D projection over the
+interval the earlier rows leave. Exact in at most M^2 / 2 row evaluations for M rows, without
+iterations to converge or tolerances to tune. With numba it runs as a compiled loop per robot
+(about 1 us for 50 rows); without numba the same method is vectorised over robots with numpy.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+FEASIBILITY = 1e-9  # a row violated by less than this holds (rows have unit-norm coefficients)
+PARALLEL = 1e-12  # |g_j . d| below this: row j is parallel to the line being searched
+
+numba: Any
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is an optional speed-up
+    numba = None
+
+
+def _project_one(p: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray) -> bool:
+    """min |x - p|^2 s.t. G x <= h for one robot, written into x; False if the rows are infeasible."""
+    x[0], x[1] = p[0], p[1]
+    for i in range(G.shape[0]):
+        gx, gy, hi = G[i, 0], G[i, 1], h[i]
+        if gx * x[0] + gy * x[1] <= hi + FEASIBILITY:
+            continue
+        norm_sq = gx * gx + gy * gy
+        if norm_sq < PARALLEL:  # 0 . x <= h < 0
+            return False
+        # the line g . x = h: x0 + t d
+        x0x, x0y = gx * hi / norm_sq, gy * hi / norm_sq
+        inv = 1.0 / np.sqrt(norm_sq)
+        dx, dy = -gy * inv, gx * inv
+        t = dx * (p[0] - x0x) + dy * (p[1] - x0y)
+        lo, up = -np.inf, np.inf
+        for j in range(i):
+            gd = G[j, 0] * dx + G[j, 1] * dy
+            room = h[j] - (G[j, 0] * x0x + G[j, 1] * x0y)
+            if gd > PARALLEL:
+                up = min(up, room / gd)
+            elif gd < -PARALLEL:
+                lo = max(lo, room / gd)
+            elif room < -FEASIBILITY:
+                return False
+        if lo > up + FEASIBILITY:
+            return False
+        t = min(max(t, lo), up)
+        x[0], x[1] = x0x + t * dx, x0y + t * dy
+    return True
+
+
+def _project_loop(P: np.ndarray, G: np.ndarray, H: np.ndarray, X: np.ndarray, ok: np.ndarray) -> None:
+    for k in range(P.shape[0]):
+        ok[k] = _project_one(P[k], G[k], H[k], X[k])
+
+
+if numba is not None:
+    _project_one_nb = numba.njit(cache=True, nogil=True)(_project_one)
+
+    @numba.njit(cache=True, nogil=True)
+    def _project_loop_nb(P: np.ndarray, G: np.ndarray, H: np.ndarray, X: np.ndarray,  # pragma: no cover
+                         ok: np.ndarray) -> None:
+        for k in range(P.shape[0]):
+            ok[k] = _project_one_nb(P[k], G[k], H[k], X[k])
+
+
+def project_numpy(P: np.ndarray, G: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The same method, vectorised over robots: rows in order, every robot that violates row i at once."""
+    n, m = H.shape
+    X = P.astype(float).copy()
+    ok = np.ones(n, dtype=bool)
+    for i in range(m):
+        g, hi = G[:, i], H[:, i]
+        bad = ok & (np.einsum("kj,kj->k", g, X) > hi + FEASIBILITY)
+        if not bad.any():
+            continue
+        rows = np.flatnonzero(bad)
+        g, hi, p = g[rows], hi[rows], P[rows]
+        norm_sq = np.einsum("kj,kj->k", g, g)
+        degenerate = norm_sq < PARALLEL
+        safe = np.where(degenerate, 1.0, norm_sq)
+        x0 = g * (hi / safe)[:, None]
+        d = np.column_stack([-g[:, 1], g[:, 0]]) / np.sqrt(safe)[:, None]
+        t = np.einsum("kj,kj->k", d, p - x0)
+        earlier_g, earlier_h = G[rows, :i], H[rows, :i]
+        gd = np.einsum("kij,kj->ki", earlier_g, d)
+        room = earlier_h - np.einsum("kij,kj->ki", earlier_g, x0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = room / gd
+        up = np.min(np.where(gd > PARALLEL, ratio, np.inf), axis=1, initial=np.inf)
+        lo = np.max(np.where(gd < -PARALLEL, ratio, -np.inf), axis=1, initial=-np.inf)
+        parallel_bad = np.any((np.abs(gd) <= PARALLEL) & (room < -FEASIBILITY), axis=1)
+        feasible = ~degenerate & ~parallel_bad & (lo <= up + FEASIBILITY)
+        t = np.clip(t, lo, np.maximum(lo, up))
+        X[rows] = np.where(feasible[:, None], x0 + t[:, None] * d, X[rows])
+        ok[rows] = feasible
+    return X, ok
+
+
+def project(P: np.ndarray, G: np.ndarray, H: np.ndarray, *, use_numba: bool | None = None
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """Per robot k: argmin |x - P[k]|^2 s.t. G[k] x <= H[k]; and whether the rows are feasible.
+
+    P (n, 2), G (n, m, 2), H (n, m). Rows with H = +inf never bind; numba when installed.
+    """
+    if use_numba is None:
+        use_numba = numba is not None
+    if not use_numba:
+        return project_numpy(P, G, H)
+    X = np.empty((len(P), 2))
+    ok = np.empty(len(P), dtype=np.bool_)
+    _project_loop_nb(np.ascontiguousarray(P, dtype=float), np.ascontiguousarray(G, dtype=float),
+                     np.ascontiguousarray(H, dtype=float), X, ok)
+    return X, ok
+
+
+def solve(G: np.ndarray, H: np.ndarray, c: np.ndarray, b: np.ndarray, rho: float | np.ndarray,
+          hard: bool | np.ndarray = False, **options: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """min |u|^2 + rho max(c . u - b, 0) s.t. G u <= H (hard: also c . u <= b), per robot.
+
+    G (n, m, 2), H (n, m), c (n, 2), b (n,). Returns u (n, 2), delta (n,) and feasible (n,).
+    """
+    n = len(H)
+    rho = np.broadcast_to(np.asarray(rho, dtype=float), (n,))
+    hard = np.broadcast_to(np.asarray(hard, dtype=bool), (n,))
+    below_G = np.concatenate([c[:, None, :], G], axis=1)  # the CLF row first: it shapes the rest
+    below_H = np.concatenate([b[:, None], H], axis=1)
+    u_in, ok_in = project(np.zeros((n, 2)), below_G, below_H, **options)
+    above_G = np.concatenate([-c[:, None, :], G], axis=1)
+    above_H = np.concatenate([-b[:, None], H], axis=1)
+    u_out, ok_out = project(-0.5 * rho[:, None] * c, above_G, above_H, **options)
+    ok_out &= ~hard
+
+    def cost(u: np.ndarray) -> np.ndarray:
+        result: np.ndarray = np.einsum("kj,kj->k", u, u) + rho * np.maximum(np.einsum("kj,kj->k", c, u) - b, 0.0)
+        return result
+
+    take_out = ok_out & (~ok_in | (cost(u_out) < cost(u_in)))
+    u = np.where(take_out[:, None], u_out, u_in)
+    delta = np.where(hard, 0.0, np.maximum(np.einsum("kj,kj->k", c, u) - b, 0.0))
+    return u, delta, ok_in | ok_out
