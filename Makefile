@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test lint bench stress clean
+.PHONY: demo test lint bench scaling stress clean
 
 # Re-installs whenever pyproject.toml changes (dependencies, extras, package layout).
 $(STAMP): pyproject.toml
@@ -30,6 +30,11 @@ stress: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/qp_solve.py
+
+# Cost per robot against N (10, 100, 1000 MuJoCo robots; 10,000 ideal); about 10 min on 2 cores.
+scaling: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[bench]'
+	$(BIN)/python benchmarks/scaling.py
 
 clean:
 	rm -rf $(VENV) build dist videos/*.mp4 videos/*.json

@@ -59,8 +59,8 @@ def measure(n: int, world: str, rate: float, duration: float, reference_steps: i
                            **{f"{stage}_us": round(value, 3) for stage, value in per.items()},
                            "realtime_factor": round((sim.time - begin) / loop_s, 3),
                            "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
-    reached = sim.reached.sum()
-    row["reached"] = int(reached)
+    row["reached"] = int(sim.reached.sum())
+    row["mujoco_warnings"] = sum(sim.world.warnings().values())
     if reference_steps:
         reference = Simulation(loads(scene(n, rate, duration, solver="osqp")), world=world)
         reference.reset()
@@ -149,7 +149,7 @@ def main() -> None:
         with context.Pool(1) as pool:  # a fresh process per size: its own peak memory
             rows.append(pool.apply(_isolated, (job,)))
     columns = ["n", "world", "sense_us", "decide_us", "physics_us", "record_us", "realtime_factor", "peak_rss_mb",
-               "osqp_decide_us", "osqp_over_batched", "orca_us", "batched_over_orca", "reached"]
+               "osqp_decide_us", "osqp_over_batched", "orca_us", "batched_over_orca", "mujoco_warnings"]
     print(tabulate([[r.get(c) for c in columns] for r in rows], headers=columns, tablefmt="github"))
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(rows, indent=2) + "\n")

@@ -87,6 +87,19 @@ def compile_scene(scenario: Scenario) -> CompiledScene:
     return CompiledScene(scenario, spec, model, _index(model, scenario), _mover_index(model, scenario))
 
 
+def compile_world(scenario: Scenario) -> mujoco.MjModel:
+    """The static world alone (floor, light, obstacles; no robots, no movers), for the ideal world.
+
+    MuJoCo 4.0's model building grows quadratically with the number of bodies (about 25 s for
+    2000 robots on this machine), so a run without physics never builds the robots.
+    """
+    try:
+        model: mujoco.MjModel = world_spec(scenario).compile()
+    except ValueError as err:
+        raise ScenarioError(f"MuJoCo cannot compile the world: {err}", path=scenario.path) from None
+    return model
+
+
 def world_spec(scenario: Scenario) -> mujoco.MjSpec:
     """The world of the scenario, with physics options, a floor and a light if it has none."""
     spec = _parse_world(scenario)

@@ -316,15 +316,14 @@ def compare(physics: Recording, ideal: Recording) -> dict[str, Any]:
             "max_deviation_m": float(gap[:, k].max()) if steps else None,
         })
     diffs = [abs(r["arrival_diff_s"]) for r in robots if r["arrival_diff_s"] is not None]
-    upper = np.triu_indices(physics.n_robots, 1)
     return {
         "scenario": physics.scenario,
         "reached_mujoco": int(np.sum(~np.isnan(physics.reach_time))),
         "reached_ideal": int(np.sum(~np.isnan(ideal.reach_time))),
         "mean_abs_arrival_diff_s": float(np.mean(diffs)) if diffs else None,
         "max_abs_arrival_diff_s": float(np.max(diffs)) if diffs else None,
-        "min_separation_mujoco": _closest(physics.pair_min_gap[upper]),
-        "min_separation_ideal": _closest(ideal.pair_min_gap[upper]),
+        "min_separation_mujoco": _closest(physics.close_pair_gap),
+        "min_separation_ideal": _closest(ideal.close_pair_gap),
         "mean_deviation_m": float(gap.mean()) if steps else None,
         "max_deviation_m": float(gap.max()) if steps else None,
         "robots": robots,
@@ -342,5 +341,5 @@ __all__ = ["Setup", "closed_loop", "compare", "manoeuvres", "report", "sweep", "
 
 
 def _closest(gaps: np.ndarray) -> float | None:
-    """The smallest pair gap; None without pairs or when none came within the tracked range."""
-    return float(gaps.min()) if len(gaps) and np.isfinite(gaps.min()) else None
+    """The smallest pair gap; None when no pair came within the tracked range."""
+    return float(gaps.min()) if len(gaps) else None

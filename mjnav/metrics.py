@@ -21,10 +21,8 @@ def compute(rec: Recording) -> dict[str, Any]:
     times = rec.reach_time[reached]
     solve = rec.solve_us.ravel()
     decide = rec.decide_us.ravel()
-    upper = np.triu_indices(n, 1)
-    # a pair's radius: the smaller of the two robots' own safety radii
-    pair_radius = np.minimum(rec.safety_radius[:, None], rec.safety_radius[None, :])[upper]
-    pair_gap = rec.pair_min_gap[upper]
+    # a pair's radius: the smaller of the two robots' own safety radii; far pairs are not tracked
+    pair_radius, pair_gap = rec.pair_radius(), rec.close_pair_gap
     return {
         "scenario": rec.scenario,
         "n_robots": n,
@@ -33,7 +31,7 @@ def compute(rec: Recording) -> dict[str, Any]:
         "collisions": len(rec.contact_pairs),
         "safety_violations": int(np.sum(pair_gap < pair_radius - VIOLATION_TOLERANCE)),
         # None when no pair ever came within the tracked range (`probes.Separation`)
-        "min_separation": _float(pair_gap.min()) if len(pair_gap) and np.isfinite(pair_gap.min()) else None,
+        "min_separation": _float(pair_gap.min()) if len(pair_gap) else None,
         "mean_time_to_goal": _float(times.mean()) if len(times) else None,
         "makespan": _float(times.max()) if reached.all() else None,
         "mean_wait_s": _float(waiting_time(rec).mean()) if n else None,

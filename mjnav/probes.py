@@ -130,40 +130,65 @@ class ObstacleClearance(PerStep):
 
 
 class Separation(Probe):
-    """min_gap (T,) per control step, pair_min_gap (n, n) ever, contact_pairs (k, 2) / contact_time (k,).
+    """min_gap (T,) per control step; close_pairs (k, 2) with close_pair_gap (k,), the smallest centre
+    distance ever of each pair that came within TRACKED_GAP of the largest safety radius; contact_pairs
+    (k, 2) / contact_time (k,).
 
-    Distances are checked after every physics step, not only at decisions, for the pairs a k-d tree
-    finds within TRACKED_GAP of the largest safety radius (O(n log n) a step); a pair never that
-    close keeps an infinite gap, and a step without such pairs an infinite min_gap.
+    Distances are checked after every physics step, not only at decisions: at each control step a
+    k-d tree lists the pairs that could come that close within the period (robots move at most
+    their top speed, doubled for margin), and each physics step measures only those (O(n log n) a
+    period, not all pairs). A step without such pairs has an infinite min_gap.
     """
 
     def prepare(self, sim: Simulation) -> None:
-        n = sim.n_robots
-        self.pair_min = np.full((n, n), np.inf)
+        self.n = sim.n_robots
         self.min_gap: list[float] = []
         self.contacts: dict[tuple[int, int], float] = {}
-        radii = [r.controller.safety_radius for r in sim.scenario.robots]
-        self.cutoff = max(radii, default=0.0) + TRACKED_GAP
+        robots = sim.scenario.robots
+        self.cutoff = max((r.controller.safety_radius for r in robots), default=0.0) + TRACKED_GAP
+        top_speed = max((r.body.max_wheel_speed * r.body.wheel_radius for r in robots), default=0.0)
+        self.reach = self.cutoff + 2 * 2 * top_speed * sim.scenario.control_period
+        self.keys, self.gaps = np.empty(0, dtype=np.int64), np.empty(0)  # i * n + j (i < j), sorted
+        self.pairs, self.period_gap = np.empty((0, 2), dtype=np.int64), np.empty(0)
 
     def control(self, sim: Simulation, state: StepState) -> None:
+        self._merge()
         self.min_gap.append(np.inf)
+        positions = sim.world.positions()
+        self.pairs = (cKDTree(positions).query_pairs(self.reach, output_type="ndarray").reshape(-1, 2)
+                      if len(positions) > 1 else np.empty((0, 2), dtype=np.int64))
+        self.period_gap = np.full(len(self.pairs), np.inf)
 
     def physics(self, sim: Simulation, contacts: Contacts) -> None:
-        positions = sim.world.positions()
-        if len(positions) > 1:
-            pairs = cKDTree(positions).query_pairs(self.cutoff, output_type="ndarray")
-            if len(pairs):
-                i, j = pairs[:, 0], pairs[:, 1]
-                gaps = np.linalg.norm(positions[i] - positions[j], axis=1)
-                closer = np.minimum(self.pair_min[i, j], gaps)
-                self.pair_min[i, j] = self.pair_min[j, i] = closer
-                self.min_gap[-1] = min(self.min_gap[-1], float(gaps.min()))
+        if len(self.pairs):
+            positions = sim.world.positions()
+            gaps = np.linalg.norm(positions[self.pairs[:, 0]] - positions[self.pairs[:, 1]], axis=1)
+            gaps = np.where(gaps <= self.cutoff, gaps, np.inf)
+            np.minimum(self.period_gap, gaps, out=self.period_gap)
+            self.min_gap[-1] = min(self.min_gap[-1], float(gaps.min()))
         for i, j in contacts.robots:
             self.contacts.setdefault((int(i), int(j)), sim.world.time)
 
+    def _merge(self) -> None:
+        """Fold the period's pair gaps into the run's (smallest gap per pair)."""
+        seen = np.isfinite(self.period_gap)
+        if not seen.any():
+            return
+        pairs = np.sort(self.pairs[seen], axis=1)
+        keys = np.concatenate([self.keys, pairs[:, 0] * self.n + pairs[:, 1]])
+        gaps = np.concatenate([self.gaps, self.period_gap[seen]])
+        order = np.argsort(keys, kind="stable")
+        keys, gaps = keys[order], gaps[order]
+        first = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+        self.keys, self.gaps = keys[first], np.minimum.reduceat(gaps, first)
+
     def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
+        self._merge()
+        self.period_gap = np.empty(0)
         pairs = sorted(self.contacts)
-        return {"min_gap": np.array(self.min_gap), "pair_min_gap": self.pair_min.copy(),
+        return {"min_gap": np.array(self.min_gap),
+                "close_pairs": np.column_stack([self.keys // self.n, self.keys % self.n]).astype(int).reshape(-1, 2),
+                "close_pair_gap": self.gaps.copy(),
                 "contact_pairs": np.array(pairs, dtype=int).reshape(-1, 2),
                 "contact_time": np.array([self.contacts[p] for p in pairs])}
 

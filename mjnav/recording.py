@@ -42,6 +42,21 @@ class Recording:
         return len(self.names)
 
     @property
+    def pair_min_gap(self) -> np.ndarray:
+        """(n, n) smallest centre distance ever of each pair, inf if never within the tracked range
+        (dense view of `close_pairs` / `close_pair_gap`)."""
+        dense = np.full((self.n_robots, self.n_robots), np.inf)
+        i, j = self.arrays["close_pairs"].T
+        dense[i, j] = dense[j, i] = self.arrays["close_pair_gap"]
+        return dense
+
+    def pair_radius(self) -> np.ndarray:
+        """(k,) the radius each close pair is judged against: the smaller of the two robots' safety radii."""
+        i, j = self.arrays["close_pairs"].T
+        radius: np.ndarray = np.minimum(self.safety_radius[i], self.safety_radius[j])
+        return radius
+
+    @property
     def sensed(self) -> np.ndarray:
         """(T, n, n + m) bool: robot i sensed agent j at control step t (dense view of `sensed_pairs`)."""
         dense = np.zeros((len(self.arrays["time"]), self.n_robots, self.n_robots + len(self.mover_names)), dtype=bool)

@@ -32,7 +32,7 @@ from mjnav.sensing import Sensing
 from mjnav.sensors import Snapshot
 from mjnav.spec import Scenario
 from mjnav.task import NavigationTask
-from mjnav.worlds import World, make_world
+from mjnav.worlds import NEEDS_ROBOT_MODELS, World, make_world
 
 CONTROLLER_SEED_STRIDE = 100_003  # controller k of a run with seed s is seeded s * stride + k
 STAGES = ("sense", "decide", "physics", "record")  # `Simulation.stage_s`: the loop's wall time by stage
@@ -91,7 +91,7 @@ class Simulation:
                  observers: Sequence[Observer] = (), scene: CompiledScene | None = None,
                  probes: Callable[[], list[Probe]] = default_probes) -> None:
         self.scenario = scenario
-        self.scene = scene if scene is not None else compile_scene(scenario)
+        self._scene = scene
         self.world_kind = world
         self.duration = scenario.duration if duration is None else duration
         self.observers = list(observers)
@@ -103,6 +103,13 @@ class Simulation:
         self._started = False
         self._closed = False
 
+    @property
+    def scene(self) -> CompiledScene:
+        """The scenario compiled to one MuJoCo model (robots included), built on first use."""
+        if self._scene is None:
+            self._scene = compile_scene(self.scenario)
+        return self._scene
+
     # -- the loop ----------------------------------------------------------------------------
 
     def reset(self, seed: int | None = None) -> None:
@@ -112,7 +119,8 @@ class Simulation:
         the layout itself is fixed by the scenario file.
         """
         self.seed = self.scenario.seed if seed is None else seed
-        self.world: World = make_world(self.world_kind, self.scene)
+        needs_models = self.world_kind in NEEDS_ROBOT_MODELS or self._scene is not None
+        self.world: World = make_world(self.world_kind, self.scene if needs_models else self.scenario)
         self.sensing = Sensing(self.scenario, self.seed)
         missing = [need for need in self.sensing.needs() if not hasattr(self.world, need)]
         if missing:

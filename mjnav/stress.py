@@ -130,12 +130,10 @@ def execute(run: Run) -> dict[str, Any]:
     scn = scenario_of(run)
     result = Simulation(scn, world=run.world).run(seed=run.seed)
     m, rec = result.metrics, result.recording
-    upper = np.triu_indices(rec.n_robots, 1)
-    # each pair against its own r (the smaller of the two robots' safety radii), as the metrics judge it
-    pair_r = np.minimum(rec.safety_radius[:, None], rec.safety_radius[None, :])[upper]
-    deepest: float | None = float(np.min(rec.pair_min_gap[upper] - pair_r)) if len(pair_r) else None
-    if deepest is not None and not np.isfinite(deepest):  # no pair ever came within the tracked range
-        deepest = None
+    # each pair against its own r (the smaller of the two robots' safety radii), as the metrics judge it;
+    # None when no pair ever came within the tracked range
+    margins = rec.close_pair_gap - rec.pair_radius()
+    deepest = float(margins.min()) if len(margins) else None
     return {**asdict(run), **{k: m[k] for k in (
         "n_robots", "n_reached", "collisions", "obstacle_collisions", "mover_collisions_blamed",
         "safety_violations", "min_separation", "makespan", "mean_wait_s", "infeasible_steps", "wall_s")},

@@ -47,6 +47,12 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return result
 
 
+def _nan_to_zero(values: np.ndarray) -> np.ndarray:
+    """NaN (an unknown reading) as 0; np.nan_to_num does the same several times slower."""
+    result: np.ndarray = np.where(np.isnan(values), 0.0, values)
+    return result
+
+
 def _rotate(vectors: np.ndarray, angle: np.ndarray) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     return np.stack([c * vectors[..., 0] - s * vectors[..., 1], s * vectors[..., 0] + c * vectors[..., 1]], axis=-1)
@@ -153,7 +159,7 @@ class MaClfQpBatch(GroupDecider):
     def own_rim_speed(self, obs: Observations) -> np.ndarray:
         half = self.track / 2
         heading = np.column_stack([np.cos(obs.pose[:, 2]), np.sin(obs.pose[:, 2])])
-        measured = np.abs(_dot(np.nan_to_num(obs.velocity), heading)) + np.abs(np.nan_to_num(obs.yaw_rate)) * half
+        measured = np.abs(_dot(_nan_to_zero(obs.velocity), heading)) + np.abs(_nan_to_zero(obs.yaw_rate)) * half
         v_cmd = self.radius_r * self.u_prev[:, 0] / 2
         omega = self.radius_r * self.u_prev[:, 1] / self.track
         rim: np.ndarray = np.where(self.known_motion(obs), measured, np.abs(v_cmd) + np.abs(omega) * half)
@@ -161,8 +167,8 @@ class MaClfQpBatch(GroupDecider):
 
     def own_point_velocity(self, obs: Observations, jac: np.ndarray) -> np.ndarray:
         yaw = obs.pose[:, 2]
-        spin = (self.l_a * np.nan_to_num(obs.yaw_rate))[:, None] * np.column_stack([-np.sin(yaw), np.cos(yaw)])
-        measured = np.nan_to_num(obs.velocity) + spin
+        spin = (self.l_a * _nan_to_zero(obs.yaw_rate))[:, None] * np.column_stack([-np.sin(yaw), np.cos(yaw)])
+        measured = _nan_to_zero(obs.velocity) + spin
         commanded = np.einsum("nij,nj->ni", jac, self.u_prev) / self.period
         velocity: np.ndarray = np.where(self.known_motion(obs)[:, None], measured, commanded)
         return velocity
@@ -173,11 +179,11 @@ class MaClfQpBatch(GroupDecider):
         shape = (-1, *([1] * (closing.ndim - 1)))
         known = np.isfinite(rate) & np.all(np.isfinite(vel), axis=-1)
         rate = np.where(known, rate, 0.0)
-        speed = np.where(known, np.linalg.norm(np.nan_to_num(vel), axis=-1), 0.0)
+        speed = np.where(known, np.linalg.norm(_nan_to_zero(vel), axis=-1), 0.0)
         change = np.where(known, self.neighbor_accel.reshape(shape) * (1 + 2 * lookahead / self.track.reshape(shape))
                           + speed * np.abs(rate) + lookahead * rate**2, np.inf)
         with np.errstate(invalid="ignore"):
-            away = np.nan_to_num(np.maximum(-closing - change * (age + self.period), 0.0), nan=0.0)
+            away = _nan_to_zero(np.maximum(-closing - change * (age + self.period), 0.0))
         firm: np.ndarray = np.where(closing >= 0, closing, -away)
         return firm
 
@@ -320,12 +326,12 @@ class MaClfQpBatch(GroupDecider):
         l_j = np.where(has_heading, l_a, 0.0)
         finite_rate = np.where(np.isfinite(rate), rate, 0.0)
         points = now + l_j[..., None] * ahead
-        point_vel = np.where(bad_vel[..., None], 0.0, np.nan_to_num(vel) + (l_j * finite_rate)[..., None] * across)
+        point_vel = np.where(bad_vel[..., None], 0.0, _nan_to_zero(vel) + (l_j * finite_rate)[..., None] * across)
         reach = nb["clearance"] + l_a + l_j + slop
         offset = p0[:, None] - points
         d = np.linalg.norm(offset, axis=2)
-        normal = offset / np.maximum(np.nan_to_num(d), 1e-9)[..., None]
-        their_rim = (np.linalg.norm(np.where(bad_vel[..., None], 0.0, np.nan_to_num(vel)), axis=2)
+        normal = offset / np.maximum(_nan_to_zero(d), 1e-9)[..., None]
+        their_rim = (np.linalg.norm(np.where(bad_vel[..., None], 0.0, _nan_to_zero(vel)), axis=2)
                      + np.abs(finite_rate) * self.track[:, None] / 2)
         their_rim = np.where(bad_vel, self.unknown_speed[:, None], their_rim)
         tau = self.speed_horizon(np.maximum(self.own_rim_speed(obs)[:, None], their_rim))
@@ -538,9 +544,9 @@ class MaClfQpBatch(GroupDecider):
             return np.array(position, dtype=float), np.zeros(self.n, dtype=bool)
         usable = (obs.valid & obs.neighbor_cooperative & np.all(np.isfinite(pos), axis=2)
                   & np.all(np.isfinite(vel), axis=2))
-        offset = position[:, None] - np.nan_to_num(pos)
+        offset = position[:, None] - _nan_to_zero(pos)
         gap = np.maximum(np.linalg.norm(offset, axis=2), 1e-9)
-        velocity = np.nan_to_num(vel)
+        velocity = _nan_to_zero(vel)
         coming = usable & (_dot(velocity, offset) / gap > MOVING) & (gap < self.safety[:, None] + GIVE_WAY_RANGE)
         found: np.ndarray = rows & coming.any(axis=1)
         k = np.argmin(np.where(coming, gap, np.inf), axis=1)

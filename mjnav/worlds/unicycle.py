@@ -13,13 +13,16 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from mjnav import kinematics, movers, obstacles
-from mjnav.compose import CompiledScene
+from mjnav.compose import CompiledScene, compile_world
+from mjnav.spec import Scenario
 from mjnav.worlds.base import Contacts, RayHits
 
 
 class UnicycleWorld:
-    def __init__(self, scene: CompiledScene) -> None:
-        scenario = scene.scenario
+    def __init__(self, scene: CompiledScene | Scenario) -> None:
+        """From a compiled scene, or a scenario (then only its static world is compiled)."""
+        scenario = scene if isinstance(scene, Scenario) else scene.scenario
+        model = compile_world(scene) if isinstance(scene, Scenario) else scene.model
         robots = scenario.robots
         self._pose = np.array([[*r.start, r.yaw] for r in robots], dtype=float)
         self._radius = np.array([r.body.wheel_radius for r in robots])
@@ -31,9 +34,9 @@ class UnicycleWorld:
         self._dt = scenario.timestep
         self._steps = 0
         self.tracks = [movers.MoverTrack(m) for m in scenario.movers]
-        data = mujoco.MjData(scene.model)
-        mujoco.mj_kinematics(scene.model, data)
-        self.obstacles = obstacles.from_model(scene.model, data)
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        self.obstacles = obstacles.from_model(model, data)
 
     @property
     def time(self) -> float:
