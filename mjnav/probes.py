@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from mjnav.simulation import Simulation, StepState
 
 BLAME_SPEED = 0.05  # m/s towards a mover at first contact: the robot could have avoided it
-TRACKED_GAP = 2.0  # m beyond the largest safety radius: robot pairs closer than this are measured
+TRACKED_GAP = 0.5  # m beyond the largest safety radius: robot pairs closer than this are measured
 
 
 class Probe:

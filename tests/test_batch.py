@@ -90,7 +90,7 @@ def test_the_exact_solver_matches_osqp_on_random_polygons():
     assert np.array_equal(ok, ok_np) and np.allclose(u[ok], u_np[ok], atol=1e-12)
     pattern = np.ones((m + 2, 3), dtype=bool)
     pattern[:m, 2] = pattern[m + 1, :2] = False
-    qp = QPWorkspace(np.diag([2.0, 2.0, 0.0]), pattern)
+    qp = QPWorkspace(np.diag([2.0, 2.0, 0.0]), pattern, eps_abs=1e-7, eps_rel=1e-7)
     assert 0.2 < ok.mean() < 0.9  # both kinds are exercised
     for k in range(n):
         A = np.zeros((m + 2, 3))

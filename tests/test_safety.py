@@ -53,8 +53,9 @@ def crowds(draw: st.DrawFn) -> str:
 @given(crowds())
 def test_no_two_ideal_robots_ever_closer_than_r(text):
     result = run(scenario.loads(text), world="unicycle")
-    assert result.metrics["min_separation"] >= SAFETY_RADIUS - 1e-6, result.metrics
-    assert result.metrics["collisions"] == 0
+    closest = result.metrics["min_separation"]  # None: no pair ever came within the tracked range
+    assert closest is None or closest >= SAFETY_RADIUS - 1e-6, result.metrics
+    assert result.metrics["collisions"] == 0 and result.metrics["safety_violations"] == 0
 
 
 @pytest.mark.slow
@@ -70,3 +71,14 @@ def test_quick_stress_families_are_safe_in_mujoco(family, noise):
     if noise:  # declared noise widens the reach: no pair below r - 1 cm in any noisy run measured
         assert row["safety_violations"] == 0, row
     assert row["n_reached"] == row["n_robots"], row
+
+
+def test_a_pair_starting_inside_the_points_reach_keeps_its_centres_apart():
+    """Found by the property test above: centres 0.364 m apart (r = 0.3), avoidance points closer than
+    their reach; the points' rule alone let the centres close to 0.2895 m (ideal world)."""
+    text = ('<scenario duration="12"><robots>'
+            '<robot name="r0" pos="0.1875 0" goal="0 0"/><robot name="r1" pos="0 1" goal="0 1"/>'
+            '<robot name="r2" pos="0 0.3125" goal="1 0"/></robots></scenario>')
+    result = run(scenario.loads(text), world="unicycle")
+    assert result.metrics["min_separation"] >= SAFETY_RADIUS - 1e-6
+    assert result.metrics["n_reached"] == 3

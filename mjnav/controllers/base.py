@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+import functools
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -91,6 +92,21 @@ class Observations:
     def valid(self) -> np.ndarray:
         valid: np.ndarray = self.neighbor_ids >= 0
         return valid
+
+    @functools.cached_property
+    def obstacle_counts(self) -> np.ndarray:
+        """(n,) how many obstacles each robot sensed."""
+        return np.fromiter((0 if o is None else len(o) for o in self.obstacles), dtype=int, count=len(self.obstacles))
+
+    @functools.cached_property
+    def map_counts(self) -> np.ndarray:
+        """(n,) how many obstacle footprints each robot's static map holds."""
+        sizes: dict[int, int] = {}  # robots usually share one map object
+        for m in self.static_map:
+            if m is not None and id(m) not in sizes:
+                sizes[id(m)] = len(m)
+        return np.fromiter((0 if m is None else sizes[id(m)] for m in self.static_map), dtype=int,
+                           count=len(self.static_map))
 
     def __len__(self) -> int:
         return len(self.pose)

@@ -281,6 +281,28 @@ def unit_rows(coef: np.ndarray, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return coef, np.where(ok, rhs / safe, np.where(rhs > 1e-12, IMPOSSIBLE, -np.inf))
 
 
+def centre_guard(offset: np.ndarray, vel: np.ndarray, reach: np.ndarray, tau: np.ndarray, coop: np.ndarray,
+                 bad_vel: np.ndarray, unknown_speed: float | np.ndarray, velocity_error: float | np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The avoidance row on the centres, for a pair whose avoidance points are already inside their reach.
+
+    The points' rule keeps |c_i - c_j| >= |X_i - X_j| - l_i - l_j >= r only while the points are
+    at least their reach apart; a pair that starts (or is pushed) closer needs its centres guarded
+    directly: the centre distance D may close at most at max(D - reach, 0) / tau, shared as the
+    points' rows share (half each, the neighbour's closing beyond its half taken up; a mover or
+    an unknown velocity leaves all of it). offset = own centre - neighbour centre (..., 2); returns
+    the unit normal (..., 2) and this robot's allowed closing speed (...).
+    """
+    distance = np.linalg.norm(offset, axis=-1)
+    normal = offset / np.maximum(distance, 1e-9)[..., None]
+    total = np.maximum(distance - reach, 0.0) / tau
+    other = np.sum(normal * np.where(np.isnan(vel), 0.0, vel), axis=-1) + velocity_error
+    shared = 0.5 * total - np.maximum(other - 0.5 * total, 0.0)
+    allowed = np.where(coop & ~bad_vel, shared, total - np.maximum(other, 0.0))
+    allowed = np.where(bad_vel, total - unknown_speed, allowed)
+    return normal, allowed
+
+
 def stopping_horizon(body: RobotBody, period: float, lag: float) -> float:
     """tau = R w_max / a_max + lag: time to brake from top wheel speed, plus the actuation lag.
 
@@ -652,6 +674,16 @@ class MaClfQp(Controller):
             shared = 0.5 * total - np.maximum(other - 0.5 * total, 0.0) + lent
         allowed = np.where(coop & ~bad_vel, shared, total - np.maximum(other, 0.0))
         allowed = np.where(bad_vel, total - self.unknown_speed, allowed)
+        # started (or pushed) inside the points' reach: the points no longer keep the centres apart
+        inside = d < reach
+        if inside.any():
+            g = kinematics.input_matrix(obs.pose[2], self.geo.wheel_radius, self.geo.track_width)
+            centre_jac = self.period * kinematics.point_jacobian(obs.pose[2], 0.0) @ g
+            centre_normal, centre_allowed = centre_guard(obs.pose[:2] - now, vel, clearance + slop, tau, coop, bad_vel,
+                                                         self.unknown_speed, obs.velocity_error)
+            allowed = np.where(inside, centre_allowed, allowed)
+            return unit_rows(np.where(inside[:, None], centre_normal @ centre_jac, normal @ jac),
+                             -self.period * allowed), unknown, False
         return unit_rows(normal @ jac, -self.period * allowed), unknown, False
 
     def firm_closing(self, closing: np.ndarray | float, vel: np.ndarray, rate: np.ndarray,

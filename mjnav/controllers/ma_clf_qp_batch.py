@@ -31,6 +31,7 @@ from mjnav.controllers.ma_clf_qp import (
     MOVING,
     PROGRESS_STEP,
     REPLAN_HOLD_S,
+    centre_guard,
     unit_rows,
 )
 from mjnav.routes import Route
@@ -42,8 +43,14 @@ FALLBACK_GRID = 9  # wheel-box grid per wheel searched for the least-violating i
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise dot product over the last axis."""
-    result: np.ndarray = np.einsum("...j,...j->...", a, b)
+    """Dot product over the last axis (of length 2), broadcasting the others."""
+    result: np.ndarray = a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
+    return result
+
+
+def _norm(vectors: np.ndarray) -> np.ndarray:
+    """Length over the last axis (of length 2)."""
+    result: np.ndarray = np.sqrt(_dot(vectors, vectors))
     return result
 
 
@@ -179,7 +186,7 @@ class MaClfQpBatch(GroupDecider):
         shape = (-1, *([1] * (closing.ndim - 1)))
         known = np.isfinite(rate) & np.all(np.isfinite(vel), axis=-1)
         rate = np.where(known, rate, 0.0)
-        speed = np.where(known, np.linalg.norm(_nan_to_zero(vel), axis=-1), 0.0)
+        speed = np.where(known, _norm(_nan_to_zero(vel)), 0.0)
         change = np.where(known, self.neighbor_accel.reshape(shape) * (1 + 2 * lookahead / self.track.reshape(shape))
                           + speed * np.abs(rate) + lookahead * rate**2, np.inf)
         with np.errstate(invalid="ignore"):
@@ -192,7 +199,13 @@ class MaClfQpBatch(GroupDecider):
     def nearest(self, obs: Observations, p0: np.ndarray) -> dict[str, np.ndarray]:
         """The sensed neighbours, nearest first (unknown positions first), at most max_neighbors each."""
         valid = obs.valid
-        dist = np.linalg.norm(obs.neighbor_positions - p0[:, None], axis=2)
+        fields = {"now": obs.neighbor_positions, "vel": obs.neighbor_velocities, "clearance": obs.neighbor_clearance,
+                  "coop": obs.neighbor_cooperative, "heading": obs.neighbor_headings, "rate": obs.neighbor_yaw_rates,
+                  "age": obs.neighbor_age}
+        if valid.shape[1] <= self.capacity.min():  # every robot keeps all it senses, in the order sensed
+            clearance = np.where(np.isnan(obs.neighbor_clearance), self.safety[:, None], obs.neighbor_clearance)
+            return {"valid": valid, **fields, "clearance": clearance}
+        dist = _norm(obs.neighbor_positions - p0[:, None])
         key = np.where(valid, np.where(np.isfinite(dist), dist, -1.0), np.inf)
         k = min(int(self.capacity.max()), key.shape[1])
         order = np.argsort(key, axis=1, kind="stable")[:, :k]
@@ -203,22 +216,20 @@ class MaClfQpBatch(GroupDecider):
             picked: np.ndarray = np.take_along_axis(array, index, axis=1)
             return picked
 
-        clearance = take(obs.neighbor_clearance)
-        return {"valid": take(valid) & rank_ok, "now": take(obs.neighbor_positions),
-                "vel": take(obs.neighbor_velocities),
-                "clearance": np.where(np.isnan(clearance), self.safety[:, None], clearance),
-                "coop": take(obs.neighbor_cooperative), "heading": take(obs.neighbor_headings),
-                "rate": take(obs.neighbor_yaw_rates), "age": take(obs.neighbor_age)}
+        kept = {name: take(array) for name, array in fields.items()}
+        kept["clearance"] = np.where(np.isnan(kept["clearance"]), self.safety[:, None], kept["clearance"])
+        return {"valid": take(valid) & rank_ok, **kept}
 
     def obstacle_points(self, obs: Observations) -> tuple[np.ndarray, np.ndarray]:
         """Nearest points of each robot's sensed obstacles to its centre, padded: (n, w, 2) and valid (n, w)."""
-        counts = [0 if o is None else len(o) for o in obs.obstacles]
-        width = max(counts, default=0)
+        counts = obs.obstacle_counts
+        width = int(counts.max(initial=0))
         points, valid = np.zeros((self.n, width, 2)), np.zeros((self.n, width), dtype=bool)
-        for i, (count, obstacles) in enumerate(zip(counts, obs.obstacles, strict=True)):
-            if count and obstacles is not None:
-                points[i, :count] = obstacles.closest(obs.pose[i, :2])[0]
-                valid[i, :count] = True
+        for i in np.flatnonzero(counts):
+            obstacles = obs.obstacles[i]
+            assert obstacles is not None
+            points[i, :counts[i]] = obstacles.closest(obs.pose[i, :2])[0]
+            valid[i, :counts[i]] = True
         return points, valid
 
     # -- the decision ---------------------------------------------------------------------------
@@ -242,7 +253,7 @@ class MaClfQpBatch(GroupDecider):
 
         lo, hi = self.wheel_box()
         G, H = self.polygon(lo, hi, band_lo, band_hi, coef, rhs, wall_coef, wall_rhs)
-        scale = np.maximum(np.linalg.norm(lg_h, axis=1), 1e-12)
+        scale = np.maximum(_norm(lg_h), 1e-12)
         c, b = lg_h / scale[:, None], clf_rhs / scale
         started = time.perf_counter()
         u, slack, ok = smallqp.solve(G, H, c, b, self.rho, self.hard)
@@ -329,9 +340,9 @@ class MaClfQpBatch(GroupDecider):
         point_vel = np.where(bad_vel[..., None], 0.0, _nan_to_zero(vel) + (l_j * finite_rate)[..., None] * across)
         reach = nb["clearance"] + l_a + l_j + slop
         offset = p0[:, None] - points
-        d = np.linalg.norm(offset, axis=2)
+        d = _norm(offset)
         normal = offset / np.maximum(_nan_to_zero(d), 1e-9)[..., None]
-        their_rim = (np.linalg.norm(np.where(bad_vel[..., None], 0.0, _nan_to_zero(vel)), axis=2)
+        their_rim = (_norm(np.where(bad_vel[..., None], 0.0, _nan_to_zero(vel)))
                      + np.abs(finite_rate) * self.track[:, None] / 2)
         their_rim = np.where(bad_vel, self.unknown_speed[:, None], their_rim)
         tau = self.speed_horizon(np.maximum(self.own_rim_speed(obs)[:, None], their_rim))
@@ -339,24 +350,31 @@ class MaClfQpBatch(GroupDecider):
         own = -_dot(normal, self.own_point_velocity(obs, jac)[:, None, :])
         other = _dot(normal, point_vel) + obs.velocity_error[:, None]
         other_firm = self.firm_closing(other, vel, rate, l_j, age)
-        own_firm = self.firm_closing(own, np.broadcast_to(obs.velocity[:, None], vel.shape),
-                                     np.broadcast_to(obs.yaw_rate[:, None], rate.shape), l_a, np.zeros_like(age))
-        split = 0.5 * (total + own_firm - other_firm)
-        share = 0.5 * total - np.maximum(other - 0.5 * total, 0.0) + np.maximum(-other_firm, 0.0)
-        shared = np.where(self.split[:, None], split, share)
+        shared = 0.5 * total - np.maximum(other - 0.5 * total, 0.0) + np.maximum(-other_firm, 0.0)
+        if self.split.any():
+            own_firm = self.firm_closing(own, np.broadcast_to(obs.velocity[:, None], vel.shape),
+                                         np.broadcast_to(obs.yaw_rate[:, None], rate.shape), l_a, np.zeros_like(age))
+            shared = np.where(self.split[:, None], 0.5 * (total + own_firm - other_firm), shared)
         allowed = np.where(nb["coop"] & ~bad_vel, shared, total - np.maximum(other, 0.0))
         allowed = np.where(bad_vel, total - self.unknown_speed[:, None], allowed)
-        coef, rhs = unit_rows(np.einsum("nkj,nju->nku", normal, jac), -self.period * allowed)
+        direction = np.einsum("nkj,nju->nku", normal, jac)
+        inside = valid & (d < reach)  # the points no longer keep the centres apart: guard the centres
+        if inside.any():
+            centre_jac = self.period * self.jacobian(obs.pose[:, 2], np.zeros(self.n))
+            centre_normal, centre_allowed = centre_guard(
+                obs.pose[:, None, :2] - now, vel, nb["clearance"] + slop, tau, nb["coop"], bad_vel,
+                self.unknown_speed[:, None], obs.velocity_error[:, None])
+            direction = np.where(inside[..., None], np.einsum("nkj,nju->nku", centre_normal, centre_jac), direction)
+            allowed = np.where(inside, centre_allowed, allowed)
+        coef, rhs = unit_rows(direction, -self.period * allowed)
         coef = np.where(valid[..., None], coef, 0.0)
         rhs = np.where(valid, rhs, -np.inf)
         return coef, rhs, valid, unknown, blind
 
     def obstacle_rows(self, obs: Observations, p0: np.ndarray, jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Supporting half-planes of the nearest sensed obstacles (see `MaClfQp.obstacle_rows`), padded."""
-        counts = [0 if o is None else len(o) for o in obs.obstacles]
-        width = int(max((min(c, k) * (2 if u else 1) for c, k, u in zip(counts, self.obstacle_keep,
-                                                                        self.uses_lookahead, strict=True)),
-                        default=0))
+        counts = obs.obstacle_counts
+        width = int(np.max(np.minimum(counts, self.obstacle_keep) * np.where(self.uses_lookahead, 2, 1), initial=0))
         coef, rhs = np.zeros((self.n, width, 2)), np.full((self.n, width), -np.inf)
         if width == 0:
             return coef, rhs
@@ -434,23 +452,23 @@ class MaClfQpBatch(GroupDecider):
         """The CLF's target per robot; see `MaClfQp.aim` (retreat, step aside, route, tie-break)."""
         dt = self.period
         position = obs.pose[:, :2]
-        retreat = self.retreat_point(position, obs.goal, blockers, blocker_valid)
         aim = np.array(obs.goal, dtype=float)
         retreating = self.retreat_s > 0
         self.retreat_s = np.where(retreating, self.retreat_s - dt, self.retreat_s)
         self.best_distance[retreating & (self.retreat_s <= 0)] = np.inf
-        aim[retreating] = retreat[retreating]
+        if retreating.any():
+            aim[retreating] = self.retreat_point(obs.goal, position, blockers, blocker_valid, retreating)
         rest = ~retreating
         arrived = self.at_goal(obs)
         check = rest & (arrived | self.giving_way)
         if check.any():
             aside, has_aside = self.give_way(obs, check)
-            near_goal = np.linalg.norm(obs.goal - position, axis=1) < GIVE_WAY_STEP + obs.goal_axes.max(axis=1)
+            near_goal = _norm(obs.goal - position) < GIVE_WAY_STEP + obs.goal_axes.max(axis=1)
             self.giving_way = np.where(check, has_aside & near_goal, self.giving_way)
             use = check & has_aside
             aim[use] = aside[use]
             rest &= ~use
-        target, distance = np.array(obs.goal, dtype=float), np.linalg.norm(obs.goal - position, axis=1)
+        target, distance = np.array(obs.goal, dtype=float), _norm(obs.goal - position)
         routes = self.follow_routes(obs, rest, target, distance)
         alone = ~blocker_valid.any(axis=1)
         progress = (distance < self.best_distance - PROGRESS_STEP) | alone | arrived
@@ -467,7 +485,8 @@ class MaClfQpBatch(GroupDecider):
                 route.replan(positions[np.all(np.isfinite(positions), axis=1)], float(self.safety[i]))
                 self.replanned_s[i] = REPLAN_HOLD_S
                 self.best_distance[i] = np.inf
-        aim[start] = retreat[start]
+        if start.any():
+            aim[start] = self.retreat_point(obs.goal, position, blockers, blocker_valid, start)
         rest &= ~start
         held = np.minimum(self.held_s / HELD_RAMP_S, 1.0)
         swung = self.detour_goal(obs, target, blockers, blocker_valid, r_eff, held)
@@ -478,10 +497,9 @@ class MaClfQpBatch(GroupDecider):
                       ) -> list[Route | None]:
         """Routes on the static map: fills in each routed robot's carrot and cost to go (in place)."""
         routes: list[Route | None] = [None] * self.n
-        for i in np.flatnonzero(rest & self.routed):
+        for i in np.flatnonzero(rest & self.routed & (obs.map_counts > 0)):
             static = obs.static_map[i]
-            if static is None or len(static) == 0:
-                continue
+            assert static is not None
             route = self.routes[i]
             if route is None or not np.array_equal(route.goal, obs.goal[i]):
                 cfg = self.controllers[i].config
@@ -506,10 +524,10 @@ class MaClfQpBatch(GroupDecider):
         """The target swung right about X_p while something blocks ahead (`ma_clf_qp.detour_goal`)."""
         position = obs.pose[:, :2]
         to_goal = target - position
-        goal_distance = np.linalg.norm(to_goal, axis=1)
+        goal_distance = _norm(to_goal)
         heading = to_goal / np.maximum(goal_distance, 1e-9)[:, None]
         offset = blockers - position[:, None]
-        dist = np.maximum(np.linalg.norm(offset, axis=2), 1e-9)
+        dist = np.maximum(_norm(offset), 1e-9)
         reach = self.tie_range[:, None]
         with np.errstate(invalid="ignore"):
             near = np.clip((reach - dist) / np.maximum(reach - r_eff[:, None], 1e-9), 0.0, 1.0)
@@ -523,16 +541,17 @@ class MaClfQpBatch(GroupDecider):
         result: np.ndarray = np.where(active[:, None], swung, target)
         return result
 
-    def retreat_point(self, position: np.ndarray, goal: np.ndarray, blockers: np.ndarray, valid: np.ndarray
-                      ) -> np.ndarray:
-        """A metre away from the nearest sensed robot or obstacle point (the goal if nothing is sensed)."""
-        gaps = np.where(valid, np.linalg.norm(blockers - position[:, None], axis=2), np.inf)
-        gaps = np.where(np.isnan(gaps), np.inf, gaps)
+    def retreat_point(self, goal: np.ndarray, position: np.ndarray, blockers: np.ndarray, valid: np.ndarray,
+                      rows: np.ndarray) -> np.ndarray:
+        """For robots `rows`: a metre away from the nearest sensed robot or obstacle point (the goal if none)."""
+        goal, position, blockers, valid = goal[rows], position[rows], blockers[rows], valid[rows]
         if blockers.shape[1] == 0:
             return np.array(goal, dtype=float)
-        nearest = blockers[np.arange(self.n), np.argmin(gaps, axis=1)]
+        gaps = np.where(valid, _norm(blockers - position[:, None]), np.inf)
+        gaps = np.where(np.isnan(gaps), np.inf, gaps)
+        nearest = blockers[np.arange(len(position)), np.argmin(gaps, axis=1)]
         away = position - nearest
-        point = position + away / np.maximum(np.linalg.norm(away, axis=1), 1e-9)[:, None]
+        point = position + away / np.maximum(_norm(away), 1e-9)[:, None]
         result: np.ndarray = np.where(np.any(valid, axis=1)[:, None], point, goal)
         return result
 
@@ -545,16 +564,16 @@ class MaClfQpBatch(GroupDecider):
         usable = (obs.valid & obs.neighbor_cooperative & np.all(np.isfinite(pos), axis=2)
                   & np.all(np.isfinite(vel), axis=2))
         offset = position[:, None] - _nan_to_zero(pos)
-        gap = np.maximum(np.linalg.norm(offset, axis=2), 1e-9)
+        gap = np.maximum(_norm(offset), 1e-9)
         velocity = _nan_to_zero(vel)
         coming = usable & (_dot(velocity, offset) / gap > MOVING) & (gap < self.safety[:, None] + GIVE_WAY_RANGE)
         found: np.ndarray = rows & coming.any(axis=1)
         k = np.argmin(np.where(coming, gap, np.inf), axis=1)
         index = np.arange(self.n)
         v_k, off_k = velocity[index, k], offset[index, k]
-        line = v_k / np.maximum(np.linalg.norm(v_k, axis=1), 1e-12)[:, None]
+        line = v_k / np.maximum(_norm(v_k), 1e-12)[:, None]
         side = off_k - _dot(off_k, line)[:, None] * line
-        norm = np.linalg.norm(side, axis=1)
+        norm = _norm(side)
         side = np.where((norm > 1e-6)[:, None], side / np.maximum(norm, 1e-12)[:, None],
                         np.column_stack([line[:, 1], -line[:, 0]]))
         aside = position + GIVE_WAY_STEP * side

@@ -16,8 +16,8 @@ import scipy.sparse as sp
 
 SETTINGS: dict[str, Any] = {
     "verbose": False,
-    "eps_abs": 1e-7,
-    "eps_rel": 1e-7,
+    "eps_abs": 1e-9,
+    "eps_rel": 1e-9,
     "eps_prim_inf": 1e-6,
     "eps_dual_inf": 1e-6,
     "polishing": True,

@@ -61,15 +61,16 @@ class Sensor(abc.ABC):
 def in_range(positions: np.ndarray, radii: np.ndarray, agents: np.ndarray, own: np.ndarray) -> sparse.csr_array:
     """(k, n + m) sparse bool: robot `own[i]` at positions[i] has agent j within radii[i] (never itself).
 
-    A k-d tree over the agents: O((n + m) log(n + m)) per step, not all pairs.
+    Two k-d trees, one over the sensing robots and one over the agents: O((n + m) log(n + m)) a step.
     """
-    tree = cKDTree(agents)
-    found = tree.query_ball_point(positions, np.asarray(radii, dtype=float), return_sorted=True)
-    counts = np.array([len(f) for f in found], dtype=np.int64)
-    indices = np.fromiter((j for f in found for j in f), dtype=np.int64, count=int(counts.sum()))
-    rows = np.repeat(np.arange(len(found)), counts)
-    keep = indices != np.asarray(own)[rows]
-    return rows_to_csr(rows[keep], indices[keep], (len(found), len(agents)))
+    radii = np.asarray(radii, dtype=float)
+    shape = (len(positions), len(agents))
+    if len(positions) == 0 or len(agents) == 0:
+        return rows_to_csr(np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64), shape)
+    near = cKDTree(positions).sparse_distance_matrix(cKDTree(agents), float(radii.max()), output_type="ndarray")
+    rows, columns = near["i"].astype(np.int64), near["j"].astype(np.int64)
+    keep = (near["v"] <= radii[rows]) & (columns != np.asarray(own)[rows])
+    return rows_to_csr(rows[keep], columns[keep], shape)
 
 
 def rows_to_csr(rows: np.ndarray, columns: np.ndarray, shape: tuple[int, int]) -> sparse.csr_array:

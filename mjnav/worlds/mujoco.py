@@ -38,6 +38,7 @@ class MujocoWorld:
         self.obstacles = obstacles.from_model(self.model, self.data)
         self._static = np.zeros(self.model.ngeom, dtype=bool)
         self._static[self.obstacles.geom_ids] = True
+        self._tracked = (self._static | (self.index.geom_robot >= 0)) | (self.mover_index.geom_mover >= 0)
         self._obstacle_of_geom = np.full(self.model.ngeom, -1)
         self._obstacle_of_geom[self.obstacles.geom_ids] = np.arange(len(self.obstacles))
         chassis = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, f"{name}/chassis")
@@ -99,6 +100,10 @@ class MujocoWorld:
         if ncon == 0:
             return Contacts.none()
         geoms = self.data.contact.geom[:ncon]
+        # most contacts are wheels and casters on the floor: keep those between two agents or an obstacle
+        geoms = geoms[self._tracked[geoms].all(axis=1)]
+        if len(geoms) == 0:
+            return Contacts.none()
         robot = self.index.geom_robot[geoms]
         mover = self.mover_index.geom_mover[geoms]
         static = self._static[geoms]
