@@ -28,6 +28,8 @@ from mjnav.worlds import MujocoWorld
 
 TRAIL_SECONDS = 6.0
 RING_SEGMENTS = 32
+SLICES, STACKS, SAMPLES = 12, 6, 0  # mesh resolution of round geoms and multisampling of the frames
+TRAIL_BUDGET = 2400  # line segments per frame for all trails together: each one is a geom to draw
 
 
 @dataclass(frozen=True)
@@ -60,6 +62,10 @@ class VideoRecorder(Observer):
         self.model = copy.deepcopy(scene.model)
         self.model.vis.global_.offwidth = max(options.width, self.model.vis.global_.offwidth)
         self.model.vis.global_.offheight = max(options.height, self.model.vis.global_.offheight)
+        # software rendering (EGL on llvmpipe) pays for every triangle and sample: robots a few
+        # pixels wide need neither 28-slice spheres nor 4x multisampling (100 robots: 67 -> 23 ms a frame)
+        quality = self.model.vis.quality
+        quality.numslices, quality.numstacks, quality.offsamples = SLICES, STACKS, SAMPLES
         self.next_time = 0.0
         self.frames = 0
         self.render_s = 0.0
@@ -175,7 +181,11 @@ class VideoRecorder(Observer):
         scn.ngeom += 1
 
     def _trail(self, scn: mujoco.MjvScene, trail: deque[np.ndarray], color: Sequence[float]) -> None:
-        points = list(trail)[::2] + ([trail[-1]] if trail else [])
+        # every second frame's position, fewer when many robots share the budget
+        stride = max(2, -(-len(self._trails) * (trail.maxlen or 1) // TRAIL_BUDGET))
+        # sampled on absolute frame numbers, so the vertices stay put from frame to frame
+        first = (-(self.frames - len(trail))) % stride
+        points = list(trail)[first::stride] + ([trail[-1]] if trail else [])
         for start, end in itertools.pairwise(points):
             self._segment(scn, start, end, [*color, 0.8], 2.0)
 
