@@ -1,6 +1,8 @@
 """Benchmark: video frames rendered per wall second (640x480, EGL). Prints figures; asserts nothing.
 
-    python benchmarks/render_speed.py [N ...]      (default 15 and 100 robots, 4 simulated seconds each)
+    python benchmarks/render_speed.py [N ...]      (default 15 and 100 robots, 10 simulated seconds each)
+
+10 s, so the trails (6 s long) are full for most of the run: their segments are most of the cost.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from mjnav.scenario.parser import loads
 from mjnav.simulation import Simulation
 
 
-def frames_per_second(n: int, duration: float = 4.0) -> float:
+def frames_per_second(n: int, duration: float = 10.0) -> float:
     radius = max(3.0, n * 0.65 / (2 * math.pi))
     sim = Simulation(loads(f'<scenario name="render_{n}" duration="{duration:g}"><controller rate="20"/>'
                            f'<robots><circle count="{n}" radius="{radius:.2f}"/></robots></scenario>'))

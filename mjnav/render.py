@@ -29,7 +29,7 @@ from mjnav.worlds import MujocoWorld
 TRAIL_SECONDS = 6.0
 RING_SEGMENTS = 32
 SLICES, STACKS, SAMPLES = 12, 6, 0  # mesh resolution of round geoms and multisampling of the frames
-TRAIL_BUDGET = 2400  # line segments per frame for all trails together: each one is a geom to draw
+TRAIL_BUDGET = 1000  # line segments per frame for all trails together: each one is a geom to draw
 
 
 @dataclass(frozen=True)
