@@ -118,3 +118,21 @@ def test_batched_and_reference_paths_agree_on_whole_scenes(scene, world):
     keys = ("n_reached", "collisions", "safety_violations", "obstacle_collisions")
     assert {k: results["exact"][k] for k in keys} == {k: results["osqp"][k] for k in keys}
     assert results["exact"]["n_reached"] == results["exact"]["n_robots"]
+
+
+def test_a_group_mixing_batched_and_reference_robots_decides_each_its_own_way():
+    """Robots of one controller type split into the vectorised group and the per-robot reference."""
+    from mjnav.controllers.base import EachAlone, Split
+    from mjnav.simulation import Simulation
+
+    text = scenario_xml('<robot name="a" pos="-1 0" goal="1 0"/>'
+                        '<robot name="b" pos="1 0.05" goal="-1 0" solver="osqp"/>'
+                        '<robot name="c" pos="0 -1" goal="0 1" preset="paper"/>', head='duration="12"')
+    sim = Simulation(scenario.loads(text), world="unicycle")
+    result = sim.run()
+    ((_, decider),) = sim.groups
+    assert isinstance(decider, Split)
+    kinds = {type(part).__name__: list(part_rows) for part_rows, part in decider.parts}
+    assert kinds == {"MaClfQpBatch": [0], "EachAlone": [1, 2]} and isinstance(decider.parts[1][1], EachAlone)
+    assert result.metrics["n_reached"] == 3 and result.metrics["collisions"] == 0
+    assert np.all(result.recording.decide_us > 0)
