@@ -147,7 +147,6 @@ class Observations:
                     out[i, : len(o.neighbor_ids)] = value
             return out
 
-        safety = np.nan  # a missing clearance stays NaN: the controller fills in its safety_radius
         return cls(
             time=observations[0].time if n else 0.0,
             pose=np.array([o.pose for o in observations], dtype=float).reshape(n, 3),
@@ -158,7 +157,8 @@ class Observations:
             neighbor_ids=padded(lambda o: o.neighbor_ids, -1, dtype=int),
             neighbor_positions=padded(lambda o: o.neighbor_positions, 0.0, (2,)),
             neighbor_velocities=padded(lambda o: o.neighbor_velocities, 0.0, (2,)),
-            neighbor_clearance=padded(lambda o: o.neighbor_clearance, safety),
+            # a missing clearance stays NaN: the controller fills in its safety_radius
+            neighbor_clearance=padded(lambda o: o.neighbor_clearance, np.nan),
             neighbor_cooperative=padded(lambda o: (o.neighbor_cooperative if o.neighbor_cooperative is not None
                                                    else np.ones(len(o.neighbor_ids), dtype=bool)), False, dtype=bool),
             neighbor_headings=padded(lambda o: o.neighbor_headings, np.nan),

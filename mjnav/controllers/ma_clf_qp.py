@@ -518,15 +518,14 @@ class MaClfQp(Controller):
     def group(cls, controllers: Sequence[Controller]) -> GroupDecider:
         from mjnav.controllers.ma_clf_qp_batch import MaClfQpBatch
 
-        batched = [isinstance(c, MaClfQp) and c.batched for c in controllers]
-        together = [c for c, b in zip(controllers, batched, strict=True) if b and isinstance(c, MaClfQp)]
-        alone = [c for c, b in zip(controllers, batched, strict=True) if not b]
-        if not alone:
+        rows = np.array([isinstance(c, MaClfQp) and c.batched for c in controllers], dtype=bool)
+        together = [c for c in controllers if isinstance(c, MaClfQp) and c.batched]
+        if rows.all():
             return MaClfQpBatch(together)
-        if not together:
-            return EachAlone(alone)
-        rows = np.array(batched)
-        return Split([(np.flatnonzero(rows), MaClfQpBatch(together)), (np.flatnonzero(~rows), EachAlone(alone))])
+        alone = EachAlone([c for c, batched in zip(controllers, rows, strict=True) if not batched])
+        if not rows.any():
+            return alone
+        return Split([(np.flatnonzero(rows), MaClfQpBatch(together)), (np.flatnonzero(~rows), alone)])
 
     def decide(self, obs: Observation) -> Decision:
         """This robot's decision: the vectorised path for a group of one, or the reference."""

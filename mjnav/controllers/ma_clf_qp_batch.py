@@ -13,7 +13,7 @@ check of a robot stepping aside near walls.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -72,8 +72,7 @@ class MaClfQpBatch(GroupDecider):
         self.controllers = list(controllers)
         cs = self.controllers
 
-        def each(get: object) -> np.ndarray:
-            assert callable(get)
+        def each(get: Callable[[MaClfQp], float]) -> np.ndarray:
             return np.array([get(c) for c in cs], dtype=float)
 
         self.n = len(cs)
@@ -220,17 +219,20 @@ class MaClfQpBatch(GroupDecider):
         kept["clearance"] = np.where(np.isnan(kept["clearance"]), self.safety[:, None], kept["clearance"])
         return {"valid": take(valid) & rank_ok, **kept}
 
-    def obstacle_points(self, obs: Observations) -> tuple[np.ndarray, np.ndarray]:
-        """Nearest points of each robot's sensed obstacles to its centre, padded: (n, w, 2) and valid (n, w)."""
+    def obstacle_points(self, obs: Observations) -> tuple[np.ndarray, np.ndarray, dict[int, tuple[np.ndarray, ...]]]:
+        """Nearest points of each robot's sensed obstacles to its centre, padded: (n, w, 2) and valid (n, w);
+        and per robot with obstacles, `Obstacles.closest` of its centre (reused by the wall rows)."""
         counts = obs.obstacle_counts
         width = int(counts.max(initial=0))
         points, valid = np.zeros((self.n, width, 2)), np.zeros((self.n, width), dtype=bool)
+        closest: dict[int, tuple[np.ndarray, ...]] = {}
         for i in np.flatnonzero(counts):
             obstacles = obs.obstacles[i]
             assert obstacles is not None
-            points[i, :counts[i]] = obstacles.closest(obs.pose[i, :2])[0]
+            closest[int(i)] = obstacles.closest(obs.pose[i, :2])
+            points[i, :counts[i]] = closest[int(i)][0]
             valid[i, :counts[i]] = True
-        return points, valid
+        return points, valid, closest
 
     # -- the decision ---------------------------------------------------------------------------
 
@@ -241,7 +243,7 @@ class MaClfQpBatch(GroupDecider):
         p0 = position + self.l_a[:, None] * heading
         jac = dt * self.jacobian(pose[:, 2], self.l_a)
         r_eff = self.safety + self.l_a
-        walls_near, walls_valid = self.obstacle_points(obs)
+        walls_near, walls_valid, centre_closest = self.obstacle_points(obs)
         blockers = np.concatenate([obs.neighbor_positions, walls_near], axis=1)
         blocker_valid = np.concatenate([obs.valid, walls_valid], axis=1)
         aim = self.aim(obs, blockers, blocker_valid, self.safety + self.l_aim)
@@ -249,7 +251,7 @@ class MaClfQpBatch(GroupDecider):
         axes = obs.goal_axes * (1.0 - self.lookahead / obs.goal_axes.min(axis=1))[:, None]
         lg_h, clf_rhs = self.clf_row(pose, aim, axes)
         coef, rhs, row_valid, unknown, blind = self.reciprocal_rows(obs, p0, jac, r_eff)
-        wall_coef, wall_rhs = self.obstacle_rows(obs, p0, jac)
+        wall_coef, wall_rhs = self.obstacle_rows(obs, p0, jac, centre_closest)
 
         lo, hi = self.wheel_box()
         G, H = self.polygon(lo, hi, band_lo, band_hi, coef, rhs, wall_coef, wall_rhs)
@@ -371,8 +373,12 @@ class MaClfQpBatch(GroupDecider):
         rhs = np.where(valid, rhs, -np.inf)
         return coef, rhs, valid, unknown, blind
 
-    def obstacle_rows(self, obs: Observations, p0: np.ndarray, jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Supporting half-planes of the nearest sensed obstacles (see `MaClfQp.obstacle_rows`), padded."""
+    def obstacle_rows(self, obs: Observations, p0: np.ndarray, jac: np.ndarray,
+                      centre_closest: dict[int, tuple[np.ndarray, ...]]) -> tuple[np.ndarray, np.ndarray]:
+        """Supporting half-planes of the nearest sensed obstacles (see `MaClfQp.obstacle_rows`), padded.
+
+        `centre_closest`: `Obstacles.closest` of each robot's centre, from `obstacle_points`.
+        """
         counts = obs.obstacle_counts
         width = int(np.max(np.minimum(counts, self.obstacle_keep) * np.where(self.uses_lookahead, 2, 1), initial=0))
         coef, rhs = np.zeros((self.n, width, 2)), np.full((self.n, width), -np.inf)
@@ -383,12 +389,11 @@ class MaClfQpBatch(GroupDecider):
         for i in np.flatnonzero(counts):
             obstacles = obs.obstacles[i]
             assert obstacles is not None
-            points = [(obs.pose[i, :2], centre_jac[i])]
+            points = [(obs.pose[i, :2], centre_jac[i], centre_closest[int(i)])]
             if self.uses_lookahead[i]:
-                points.append((p0[i], jac[i]))
+                points.append((p0[i], jac[i], obstacles.closest(p0[i])))
             start = 0
-            for point, point_jac in points:
-                surface, dist = obstacles.closest(point)
+            for point, point_jac, (surface, dist) in points:
                 order = np.argsort(dist)[: self.obstacle_keep[i]]
                 surface, dist = surface[order], dist[order]
                 normal = (point - surface) * np.sign(dist)[:, None]
