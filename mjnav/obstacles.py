@@ -58,14 +58,21 @@ class Obstacles:
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """(p,) signed distance from each point to the nearest footprint (inf without obstacles)."""
+        return self.nearest(points)[1]
+
+    def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(p, 2) nearest footprint point to each point and (p,) its signed distance (inf without obstacles)."""
         points = np.atleast_2d(points)
+        nearest, distance = np.full((len(points), 2), np.nan), np.full(len(points), np.inf)
         if len(self) == 0:
-            return np.full(len(points), np.inf)
-        distance = np.empty(len(points))
+            return nearest, distance
         chunk = max(1, 2**20 // len(self))  # points per batch: about a million point-footprint pairs
         for start in range(0, len(points), chunk):
-            distance[start:start + chunk] = self.closest_many(points[start:start + chunk])[1].min(axis=1)
-        return distance
+            surface, gaps = self.closest_many(points[start:start + chunk])
+            which = np.argmin(gaps, axis=1)
+            rows = np.arange(len(which))
+            nearest[start:start + chunk], distance[start:start + chunk] = surface[rows, which], gaps[rows, which]
+        return nearest, distance
 
     def closest_many(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`closest` for many points at once: (p, k, 2) footprint points and (p, k) signed distances."""

@@ -2,15 +2,18 @@
 
 A robot is given the static map of its world in advance (the obstacle footprints, not what it
 senses). On it, a cell whose centre is closer than the robot's clearance to a footprint is
-blocked; a move between free cells costs its length times (1 + `wall_cost` x closeness to the
-nearest wall), so routes keep to the middle of passages. Dijkstra from the goal
-(`scipy.sparse.csgraph`) gives every free cell its cost-to-go and its next cell towards the
-goal, so the route from wherever the robot is pushed is known without planning again.
+blocked; a move between free cells costs its length times (1 + `WALL_COST` x closeness to the
+nearest wall + `LANE_COST` x closeness of the walls on its left), so routes keep to the middle
+of open passages and, in narrow ones, to their right-hand half: opposite streams do not meet
+head on. Dijkstra from the goal over the reversed moves (`scipy.sparse.csgraph`) gives every
+free cell its cost-to-go and its next cell towards the goal, so the route from wherever the
+robot is pushed is known without planning again.
 
-The robot follows the route by aiming at the farthest cell along it, within `lookahead` of
-path length, that it can reach in a straight line over free cells: a carrot that cuts corners
-only where that is free. `replan` adds a cost around given points (robots that have blocked
-the way for long) and solves again, so a jammed passage is avoided when another exists.
+The robot follows the route by aiming at the farthest point along it, within `lookahead` of
+path length (or the goal itself), that a straight drive reaches for no more than the route
+costs: a carrot that cuts corners only where that is free and never across the oncoming lane.
+`replan` adds a cost around given points (robots that have blocked the way for long) and
+solves again, so a jammed passage is avoided when another way exists.
 """
 
 from __future__ import annotations
@@ -23,12 +26,17 @@ from scipy.sparse import csgraph
 
 from mjnav.obstacles import Obstacles
 
-NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # (row, col) steps; the graph is undirected
+NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # (row, col) steps, each taken both ways
+MOVES = tuple((sign * dr, sign * dc) for dr, dc in NEIGHBOURS for sign in (1, -1))
+MOVE_HEADINGS = np.array([(dc, dr) for dr, dc in MOVES]) / np.hypot(*np.array(MOVES).T)[:, None]  # (moves, 2) x, y
 WALL_BAND = 0.5  # m beyond the clearance over which a cell's closeness to a wall ramps to 0
 WALL_COST = 2.0  # a move's cost factor grows by this much at the clearance
+LANE_COST = 4.0  # ... and by this much more at the clearance of a wall on its left: keep right
+MIN_CARROT = 0.4  # m: a nearer carrot could put the CLF's point inside its goal set, and stop the robot
+SHORTCUT_SLACK = (0.05, 0.25)  # a straight shortcut is taken if it costs at most this fraction + metres more
 PADDING = 1.0  # m of free space (beyond the clearance) around the map, the start and the goal
 MAX_EVALUATIONS = 50_000_000  # cells x obstacles: a grid costing more to judge is refused
-BLOCKED_COST = 4.0  # extra cost factor around a replanning blocker
+BLOCKED_COST = 20.0  # extra cost factor around a replanning blocker
 
 
 @dataclass(frozen=True)
@@ -39,7 +47,10 @@ class Grid:
     resolution: float
     shape: tuple[int, int]  # rows (y), cols (x)
     free: np.ndarray  # (rows, cols) bool: the robot's centre may be here
+    distance: np.ndarray  # (rows, cols) m from the cell's centre to the nearest footprint
+    toward: np.ndarray  # (rows, cols, 2) unit vector from the cell's centre to its nearest footprint point
     closeness: np.ndarray  # (rows, cols) 0 far from walls .. 1 at the clearance
+    left_wall: np.ndarray  # (moves, rows, cols) closeness of the walls on the left of each of MOVES
     nearest: np.ndarray  # (rows * cols,) flat index of the nearest free cell (itself when free)
 
     def cell(self, point: np.ndarray) -> tuple[int, int] | None:
@@ -66,18 +77,30 @@ class Grid:
         row, col = int(np.clip(row, 0, self.shape[0] - 1)), int(np.clip(col, 0, self.shape[1] - 1))
         return int(self.nearest[self.flat((row, col))])
 
-    def visible(self, start: np.ndarray, ends: np.ndarray, free: np.ndarray | None = None) -> np.ndarray:
-        """(k,) whether each straight segment start -> ends[k] stays on free cells (`free`: another mask)."""
-        free = self.free if free is None else free
-        length = np.linalg.norm(ends - start, axis=1)
-        samples = max(int(np.ceil(length.max(initial=0.0) / (0.5 * self.resolution))), 1) + 1
+    def factor(self, move: np.ndarray, rows: np.ndarray, cols: np.ndarray, extra: np.ndarray | None = None
+               ) -> np.ndarray:
+        """A move's cost per metre at cells (rows, cols) along `move` (indices into MOVES); inf where blocked."""
+        factor = 1.0 + WALL_COST * self.closeness[rows, cols] + LANE_COST * self.left_wall[move, rows, cols]
+        if extra is not None:
+            factor = factor + extra[rows, cols]
+        result: np.ndarray = np.where(self.free[rows, cols], factor, np.inf)
+        return result
+
+    def segment_costs(self, start: np.ndarray, ends: np.ndarray, extra: np.ndarray | None = None) -> np.ndarray:
+        """(k,) what driving straight from `start` to each of `ends` costs on the grid; inf across blocked cells."""
+        offset = ends - start
+        length = np.linalg.norm(offset, axis=1)
+        samples = max(int(np.ceil(length.max(initial=0.0) / self.resolution)), 1) + 1
         t = np.linspace(0.0, 1.0, samples)
-        points = start + (ends - start)[:, None, :] * t[None, :, None]  # (k, samples, 2)
+        points = start + offset[:, None, :] * t[None, :, None]  # (k, samples, 2)
         cols, rows = np.round((points - self.origin) / self.resolution).astype(int).transpose(2, 0, 1)
         inside = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
-        result: np.ndarray = np.all(inside & free[np.clip(rows, 0, self.shape[0] - 1),
-                                                   np.clip(cols, 0, self.shape[1] - 1)], axis=1)
-        return result
+        rows, cols = np.clip(rows, 0, self.shape[0] - 1), np.clip(cols, 0, self.shape[1] - 1)
+        move = np.argmax(offset @ MOVE_HEADINGS.T, axis=1)[:, None]  # the move nearest each segment's heading
+        factor = np.where(inside, self.factor(move, rows, cols, extra), np.inf)
+        # the trapezoid rule over the samples, each segment's own length
+        cost: np.ndarray = length * 0.5 * (factor[:, 1:] + factor[:, :-1]).mean(axis=1)
+        return cost
 
 
 def grid_bounds(obstacles: Obstacles, points: np.ndarray, clearance: float, resolution: float
@@ -107,22 +130,29 @@ def build_grid(obstacles: Obstacles, low: np.ndarray, high: np.ndarray, clearanc
                          "route_resolution, or route=\"none\"")
     xs, ys = low[0] + resolution * np.arange(cols), low[1] + resolution * np.arange(rows)
     centres = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
-    distance = obstacles.distance(centres).reshape(rows, cols)
+    wall, distance = obstacles.nearest(centres)
+    offset = np.nan_to_num(wall - centres)
+    toward = (offset / np.maximum(np.linalg.norm(offset, axis=1), 1e-12)[:, None]).reshape(rows, cols, 2)
+    distance = distance.reshape(rows, cols)
+    left_wall = _left_walls(obstacles, centres, clearance).reshape(len(MOVES), rows, cols)
     closeness = np.clip((clearance + WALL_BAND - distance) / WALL_BAND, 0.0, 1.0)
     free = distance >= clearance
     # every cell's nearest free cell, once (a robot pushed near a wall is in a blocked cell)
     _, (near_rows, near_cols) = ndimage.distance_transform_edt(~free, return_indices=True)
     nearest = (near_rows * cols + near_cols).ravel()
-    return Grid(low, resolution, (int(rows), int(cols)), free, closeness, nearest)
+    return Grid(low, resolution, (int(rows), int(cols)), free, distance, toward, closeness, left_wall, nearest)
 
 
 def edges(grid: Grid, extra: np.ndarray | None = None) -> sparse.csr_matrix:
-    """8-connected moves between free cells, weighted by length and closeness to walls (and `extra`)."""
+    """8-connected moves between free cells, weighted by length, closeness to walls and lane (and `extra`).
+
+    Moves are directed: one with a wall close on its left costs more (`LANE_COST`).
+    """
     rows, cols = grid.shape
     index = np.arange(rows * cols).reshape(rows, cols)
     weight_field = 1.0 + grid.closeness * WALL_COST + (0.0 if extra is None else extra)
     heads, tails, weights = [], [], []
-    for dr, dc in NEIGHBOURS:
+    for move, (dr, dc) in enumerate(MOVES):
         r0, r1 = max(0, -dr), rows - max(0, dr)
         c0, c1 = max(0, -dc), cols - max(0, dc)
         a = (slice(r0, r1), slice(c0, c1))
@@ -130,12 +160,30 @@ def edges(grid: Grid, extra: np.ndarray | None = None) -> sparse.csr_matrix:
         ok = grid.free[a] & grid.free[b]
         if dr and dc:  # a diagonal never cuts a blocked corner
             ok &= grid.free[r0 + dr:r1 + dr, c0:c1] & grid.free[r0:r1, c0 + dc:c1 + dc]
-        length = grid.resolution * np.hypot(dr, dc)
+        factor = weight_field + LANE_COST * grid.left_wall[move]
         heads.append(index[a][ok])
         tails.append(index[b][ok])
-        weights.append(length * 0.5 * (weight_field[a][ok] + weight_field[b][ok]))
+        weights.append(grid.resolution * np.hypot(dr, dc) * 0.5 * (factor[a][ok] + factor[b][ok]))
     n = rows * cols
     return sparse.csr_matrix((np.concatenate(weights), (np.concatenate(heads), np.concatenate(tails))), shape=(n, n))
+
+
+def _left_walls(obstacles: Obstacles, centres: np.ndarray, clearance: float) -> np.ndarray:
+    """(moves, cells) for each of MOVES: max over footprints of closeness x how far left of the move it lies."""
+    headings = MOVE_HEADINGS
+    result = np.zeros((len(MOVES), len(centres)))
+    if len(obstacles) == 0:
+        return result
+    chunk = max(1, 2**18 // len(obstacles))
+    for start in range(0, len(centres), chunk):
+        cells = centres[start:start + chunk]
+        surface, distance = obstacles.closest_many(cells)
+        offset = surface - cells[:, None, :]
+        offset /= np.maximum(np.linalg.norm(offset, axis=2), 1e-12)[..., None]
+        closeness = np.clip((clearance + WALL_BAND - distance) / WALL_BAND, 0.0, 1.0)  # (p, k)
+        side = headings[:, None, None, 0] * offset[None, ..., 1] - headings[:, None, None, 1] * offset[None, ..., 0]
+        result[:, start:start + chunk] = (closeness[None] * np.clip(side, 0.0, 1.0)).max(axis=2)
+    return result
 
 
 _GRIDS: dict[tuple[bytes, tuple[float, ...], float, float], tuple[Grid, sparse.csr_matrix]] = {}
@@ -166,7 +214,7 @@ class Route:
         self.goal = np.asarray(goal, dtype=float)
         self.lookahead = lookahead
         self.grid, self.graph = shared_grid(obstacles, np.vstack([start, goal]), clearance, resolution)
-        self.open = self.grid.free  # cells the carrot may be seen across (not those made costly)
+        self.extra: np.ndarray | None = None  # the cost added round blockers by `replan`
         self.solve(self.graph)
         self.base = self.cost, self.next
 
@@ -177,24 +225,25 @@ class Route:
             self.cost, self.next = np.full(self.grid.free.size, np.inf), np.full(self.grid.free.size, -9999)
             return
         self.source = source
-        self.cost, self.next = csgraph.dijkstra(graph, directed=False, indices=source, return_predecessors=True)
+        # cost-to-go: distances from the goal over the moves reversed; a cell's predecessor is its next cell
+        self.cost, self.next = csgraph.dijkstra(graph.T.tocsr(), directed=True, indices=source,
+                                                return_predecessors=True)
 
     def replan(self, blockers: np.ndarray, radius: float) -> None:
         """Solve again with cells within `radius` of the blockers made costly (not forbidden).
 
-        The carrot is then not seen across those cells either, so it follows the new route.
+        The carrot's shortcuts pay that cost too, so it follows the new route.
         """
         centres = self.grid.centre(np.arange(self.grid.free.size))
         costly = np.zeros(self.grid.free.size)
         for point in np.atleast_2d(blockers):
             costly[np.linalg.norm(centres - point, axis=1) < radius] = BLOCKED_COST
-        extra = costly.reshape(self.grid.shape)
-        self.open = self.grid.free & (extra == 0)
-        self.solve(edges(self.grid, extra))
+        self.extra = costly.reshape(self.grid.shape)
+        self.solve(edges(self.grid, self.extra))
 
     def restore(self) -> None:
         """Back to the route on the map alone."""
-        self.open = self.grid.free
+        self.extra = None
         self.cost, self.next = self.base
 
     def reachable(self, position: np.ndarray) -> bool:
@@ -216,26 +265,30 @@ class Route:
         return float(self.cost[node] + np.linalg.norm(self.grid.centre(np.array([node]))[0] - position))
 
     def target(self, position: np.ndarray) -> np.ndarray:
-        """Where to aim: the goal when it is in straight sight over open cells, else the carrot."""
+        """Where to aim: the goal, or else the farthest point along the route, when driving straight
+        there costs no more than the route does (so a shortcut never cuts across the oncoming lane)."""
         position = np.asarray(position, dtype=float)
         node = self.grid.nearest_free(position)
         if node is None or not np.isfinite(self.cost[node]):
             return self.goal  # no route: head straight for the goal (and stop safely if blocked)
-        # pushed into a cell too near a wall, or off the grid: judge sight from the nearest free cell
+        # pushed into a cell too near a wall, or off the grid: judge shortcuts from the nearest free cell
         own = self.grid.cell(position)
         seen_from = position if own is not None and node == self.grid.flat(own) else self.grid.centre(
             np.array([node]))[0]
-        if self.grid.visible(seen_from, self.goal[None], self.open)[0]:
-            return self.goal
         path = self.path(node, self.lookahead)
-        points = self.grid.centre(np.array(path))
-        seen = np.flatnonzero(self.grid.visible(seen_from, points, self.open))
-        if len(seen) == 0:
-            step: np.ndarray = points[min(1, len(points) - 1)]
-            return step
-        if path[seen[-1]] == self.source:  # the goal's own cell is too near a wall: aim at the goal itself
+        points = np.vstack([self.grid.centre(np.array(path)), self.goal])
+        route_cost = self.cost[node] - np.append(self.cost[path], 0.0)
+        budget = route_cost * (1.0 + SHORTCUT_SLACK[0]) + SHORTCUT_SLACK[1]
+        taken = np.flatnonzero(self.grid.segment_costs(seen_from, points, self.extra) <= budget)
+        best = int(taken[-1]) if taken.size else min(1, len(path) - 1)
+        if best == len(path) or path[best] == self.source:  # the goal, or its own cell (too near a wall)
             return self.goal
-        target: np.ndarray = points[seen[-1]]
+        carrot = points[best]
+        offset = carrot - position
+        gap = float(np.linalg.norm(offset))
+        if 1e-9 < gap < MIN_CARROT:  # as near as that, the way is the direction, not the point
+            carrot = position + MIN_CARROT * offset / gap
+        target: np.ndarray = carrot
         return target
 
     def path(self, node: int, length: float) -> list[int]:

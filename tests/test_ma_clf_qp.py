@@ -364,11 +364,23 @@ def test_a_robot_on_its_goal_steps_off_the_line_of_one_creeping_up_to_it():
         x = kinematics.integrate_arc(x, d.v, d.omega, PERIOD)
     assert x[1] > 0.15  # off the line, on the side it was already on
     alone = default_controller()
-    calm = dataclasses.replace(obs, neighbor_velocities=np.zeros((1, 2)))
-    assert np.allclose(alone.aim(calm, 0.4), alone.aim(dataclasses.replace(calm, neighbor_ids=np.array([]),
-                       neighbor_positions=np.empty((0, 2)), neighbor_velocities=np.empty((0, 2)),
-                       neighbor_cooperative=np.array([], dtype=bool), neighbor_headings=np.empty(0),
-                       neighbor_yaw_rates=np.empty(0)), 0.4))  # a neighbour at rest: it stays
+    calm = dataclasses.replace(obs, neighbor_velocities=np.zeros((1, 2)), neighbor_headings=np.array([0.0]))
+    nobody = dataclasses.replace(calm, neighbor_ids=np.array([]), neighbor_positions=np.empty((0, 2)),
+                                 neighbor_velocities=np.empty((0, 2)), neighbor_cooperative=np.array([], dtype=bool),
+                                 neighbor_headings=np.empty(0), neighbor_yaw_rates=np.empty(0))
+    assert np.allclose(alone.aim(calm, 0.4), alone.aim(nobody, 0.4))  # at rest and facing away: it stays
+
+
+def test_a_robot_on_its_goal_steps_aside_of_one_standing_close_and_facing_it():
+    """A robot pinned facing it (a wall behind that one, say) gets its way: the one on its goal steps off its line."""
+    ctrl = default_controller()
+    pose = np.array([0.0, 0.02, 0.0])
+    goal = kinematics.lookahead_point(pose, ctrl.config["lookahead"])
+    obs = Observation(0.0, pose, np.zeros(2), goal, np.array([1]), np.array([[0.6, 0.0]]), np.zeros((1, 2)),
+                      neighbor_cooperative=np.array([True]), neighbor_headings=np.array([np.pi]),
+                      neighbor_yaw_rates=np.array([0.0]))
+    aim = ctrl.aim(obs, 0.4)
+    assert aim[1] > 0.4  # half a metre off the standing robot's heading line, on the side it already was
 
 
 def test_a_robot_on_its_goal_steps_aside_to_the_free_side_of_a_wall():

@@ -109,7 +109,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mjnav import kinematics
+from mjnav import kinematics, passages
 from mjnav.controllers.base import (
     FAILED,
     RELAXED,
@@ -172,6 +172,9 @@ PARAMS: dict[str, Param] = {
     "route_lookahead": Param("float", 2.0, "the carrot is at most this far along the route (m)", positive),
     "route_margin": Param("float", 0.05, "route cells keep body_radius + obstacle_margin + this from "
                           "obstacles (m)", non_negative),
+    "passage": Param("str", "yield", "at a stretch of the route too narrow for two robots, yield to a robot "
+                     "from the other side that is in it or nearer its middle, waiting beside the mouth (yield), "
+                     "or not (none)", choices=("yield", "none")),
     "solver": Param("str", "exact", "preset default: every robot's QP solved exactly, the group's decisions "
                     "vectorised in one call (exact), or each robot alone with OSQP, the reference implementation "
                     "(osqp); preset paper always runs the reference", choices=("exact", "osqp")),
@@ -188,7 +191,8 @@ BLOCKING_COS = 0.5  # tie-breaking: a neighbour within 60 degrees of the heading
 MOVING = 0.05  # m/s: slower than this is standing
 GIVE_WAY_RANGE = 0.5  # m beyond r: a robot on its goal steps aside of one coming at it from closer
 GIVE_WAY_STEP = 0.5  # m: how far aside it aims
-REPLAN_HOLD_S = 10.0  # s a route replanned round blocking robots is kept before the map's own route
+REPLAN_HOLD_S = 30.0  # s a route replanned round blocking robots is kept before the map's own route
+YIELD_PATIENCE_RATE = 0.25  # a robot yielding at a passage runs out of patience this much slower
 ROW_CLF, ROW_WHEEL_R, ROW_WHEEL_L, ROW_SLACK, ROW_TURN, FIRST_AVOID = range(6)
 
 
@@ -301,6 +305,33 @@ def centre_guard(offset: np.ndarray, vel: np.ndarray, reach: np.ndarray, tau: np
     allowed = np.where(coop & ~bad_vel, shared, total - np.maximum(other, 0.0))
     allowed = np.where(bad_vel, total - unknown_speed, allowed)
     return normal, allowed
+
+
+def least_violating(candidates: np.ndarray, coef: np.ndarray, rhs: np.ndarray, wall_coef: np.ndarray,
+                    wall_rhs: np.ndarray) -> np.ndarray:
+    """(n,) index of the candidate input (n, c, 2) that keeps the walls best, then every row best.
+
+    A static obstacle never moves towards the robot, so an input that keeps every wall row exists
+    whenever the walls alone allow one; among those (or those that break the walls least) the one
+    that maximises the smallest slack of all rows (robots and walls) wins. Rows (n, r, 2), (n, r).
+    """
+    with np.errstate(invalid="ignore"):
+        robots = np.einsum("nck,nrk->ncr", candidates, coef) - rhs[:, None, :]
+        walls = np.einsum("nck,nrk->ncr", candidates, wall_coef) - wall_rhs[:, None, :]
+    wall_worst = np.minimum(np.min(walls, axis=2, initial=np.inf), 0.0)
+    worst = np.minimum(np.min(robots, axis=2, initial=np.inf), np.min(walls, axis=2, initial=np.inf))
+    keeps_walls = wall_worst >= np.max(wall_worst, axis=1, keepdims=True) - 1e-12
+    index: np.ndarray = np.argmax(np.where(keeps_walls, worst, -np.inf), axis=1)
+    return index
+
+
+def give_way_lines(vel: np.ndarray, headings: np.ndarray) -> np.ndarray:
+    """(..., 2) unit line along which each neighbour comes: its velocity, or its heading while it
+    stands (NaN when that is unknown)."""
+    speed = np.linalg.norm(vel, axis=-1, keepdims=True)
+    facing = np.stack([np.cos(headings), np.sin(headings)], axis=-1)
+    line: np.ndarray = np.where(speed > MOVING, vel / np.maximum(speed, 1e-12), facing)
+    return line
 
 
 def stopping_horizon(body: RobotBody, period: float, lag: float) -> float:
@@ -417,6 +448,8 @@ class MaClfQp(Controller):
         self.route: Route | None = None
         self.giving_way = False  # stepping aside from its goal for a robot coming at it
         self.replanned_s = 0.0  # time left on a route replanned round blocking robots
+        rho = self.passage_rho
+        self.passage_rule = None if rho is None else passages.PassageRule(rho, self.config["lookahead"], self.period)
         self._alone: MaClfQpBatch | None = None  # decides for this robot alone (decide() outside a group)
 
     @classmethod
@@ -766,11 +799,14 @@ class MaClfQp(Controller):
         # progress is measured along the route: a detour around a wall moves away from the goal
         distance = route.cost_to_go(position) if route is not None and on_route else float(
             np.linalg.norm(obs.goal - position))
+        target = route.target(position) if route is not None and on_route else obs.goal
+        at_passage, wait = self.passage_wait(obs, route) if route is not None and on_route else (False, None)
+        target = target if wait is None else wait
         alone = len(obs.neighbor_ids) == 0 and (obs.obstacles is None or len(obs.obstacles) == 0)
         if distance < self.best_distance - PROGRESS_STEP or alone or arrived:
             self.best_distance, self.stuck_s = min(distance, self.best_distance), 0.0
         elif cfg["deadlock_patience"] > 0:
-            self.stuck_s += self.period
+            self.stuck_s += self.period * (YIELD_PATIENCE_RATE if wait is not None else 1.0)
             if self.stuck_s >= self.patience:
                 self.stuck_s, self.retreat_s = 0.0, cfg["retreat_time"]
                 if route is not None and len(obs.neighbor_positions):
@@ -780,8 +816,8 @@ class MaClfQp(Controller):
                     self.replanned_s = REPLAN_HOLD_S
                     self.best_distance = np.inf
                 return self.retreat_point(obs)
-        target = route.target(position) if route is not None and on_route else obs.goal
-        return detour_goal(obs, cfg, r_eff, min(self.held_s / HELD_RAMP_S, 1.0), target)
+        # at a passage the passage rule breaks the symmetry; a swing would only aim at its walls
+        return detour_goal(obs, cfg, r_eff, 0.0 if at_passage else min(self.held_s / HELD_RAMP_S, 1.0), target)
 
     def give_way(self, obs: Observation) -> np.ndarray | None:
         """A robot on its goal steps aside, off the line of a robot coming at it; None: stay.
@@ -790,7 +826,8 @@ class MaClfQp(Controller):
         its goal is never made to move by the rows alone, and one whose way it blocks could only
         creep up to it; so the robot on its goal aims half a metre off the other's line, and keeps
         doing so while that robot still comes at it and it is within half a metre of its goal
-        set; then the CLF brings it back.
+        set; then the CLF brings it back. A robot standing close and facing it counts as coming
+        along its heading: it may be pinned there, by a wall behind it, with its way through here.
         """
         coop = (np.ones(len(obs.neighbor_ids), dtype=bool) if obs.neighbor_cooperative is None
                 else np.asarray(obs.neighbor_cooperative, dtype=bool))
@@ -801,11 +838,18 @@ class MaClfQp(Controller):
             return None
         offset = obs.pose[:2] - pos
         gap = np.maximum(np.linalg.norm(offset, axis=1), 1e-9)
-        coming = (np.sum(vel * offset, axis=1) / gap > MOVING) & (gap < self.config["safety_radius"] + GIVE_WAY_RANGE)
+        headings = (np.full(len(obs.neighbor_ids), np.nan) if obs.neighbor_headings is None
+                    else np.asarray(obs.neighbor_headings, dtype=float))[coop][known]
+        line_of = give_way_lines(vel, headings)
+        closing = np.sum(vel * offset, axis=1) / gap
+        # coming at it, or standing close and facing it (it may be what keeps that robot stuck)
+        facing = (np.linalg.norm(vel, axis=1) <= MOVING) & (np.nan_to_num(np.sum(line_of * offset, axis=1) / gap,
+                                                                          nan=-1.0) > BLOCKING_COS)
+        coming = ((closing > MOVING) | facing) & (gap < self.config["safety_radius"] + GIVE_WAY_RANGE)
         if not coming.any():
             return None
         k = int(np.argmin(np.where(coming, gap, np.inf)))
-        line = vel[k] / float(np.linalg.norm(vel[k]))
+        line = line_of[k]
         side = offset[k] - (offset[k] @ line) * line
         norm = float(np.linalg.norm(side))
         side = side / norm if norm > 1e-6 else np.array([line[1], -line[0]])  # dead ahead: to its right
@@ -814,6 +858,24 @@ class MaClfQp(Controller):
                 aside: np.ndarray = candidate
                 return aside
         return None  # walls on both sides: stay (the rows still keep it safe)
+
+    def passage_wait(self, obs: Observation, route: Route) -> tuple[bool, np.ndarray | None]:
+        """Whether a narrow stretch lies ahead, and what to aim at while a robot from the other side
+        has it first (None: go); see `mjnav.passages`."""
+        if self.passage_rule is None:
+            return False, None
+        coop = (np.ones(len(obs.neighbor_ids), dtype=bool) if obs.neighbor_cooperative is None
+                else np.asarray(obs.neighbor_cooperative, dtype=bool))
+        return self.passage_rule.aim(route, obs.pose, obs.neighbor_positions[coop], obs.neighbor_velocities[coop])
+
+    @property
+    def passage_rho(self) -> float | None:
+        """Radius of the disc two robots need to pass abreast on the route grid; None: no passage rule."""
+        cfg = self.config
+        if cfg["passage"] == "none" or cfg["route"] == "none" or self.paper:
+            return None
+        l_a = self.avoid_lookahead if cfg["avoid_point"] == "lookahead" else 0.0
+        return passages.passing_rho(self.obstacle_clearance + cfg["route_margin"], cfg["safety_radius"], l_a)
 
     def route_of(self, obs: Observation) -> Route | None:
         """The route to the goal on the robot's static map (planned once per goal); None without one."""
@@ -929,7 +991,8 @@ class MaClfQp(Controller):
         """Default preset: relax each row only to what the least-violating reachable input achieves.
 
         The candidate inputs are a grid over the one-period wheel box plus the braking input u_b;
-        the one that maximises the smallest row slack (robot and wall rows) is u*, and each row's
+        the one that keeps the walls best, then maximises the smallest row slack (robot and wall
+        rows; `least_violating`) is u*, and each row's
         bound is lowered to min(bound, row(u*)), so u* is feasible and the fallback always has a
         solution; within that the QP still minimises effort and the CLF slack. A robot that is
         being closed on faster than it can avoid thus evades as well as its wheels allow (rather
@@ -941,10 +1004,9 @@ class MaClfQp(Controller):
         grid = np.linspace(0.0, 1.0, 9)
         w_r, w_l = np.meshgrid(lo[0] + grid * (hi[0] - lo[0]), lo[1] + grid * (hi[1] - lo[1]))
         candidates = np.vstack([np.column_stack([(w_r + w_l).ravel(), (w_r - w_l).ravel()]), self.brake_input()])
-        all_coef, all_rhs = np.vstack([coef, wall_coef]), np.concatenate([rhs, wall_rhs])
-        if len(all_rhs):
-            worst = np.min(candidates @ all_coef.T - all_rhs, axis=1)
-            best = candidates[int(np.argmax(worst))]
+        if len(rhs) + len(wall_rhs):
+            best = candidates[int(least_violating(candidates[None], coef[None], rhs[None], wall_coef[None],
+                                                  wall_rhs[None])[0])]
         else:
             best = self.brake_input()
         relaxed = (coef, np.minimum(rhs, coef @ best))

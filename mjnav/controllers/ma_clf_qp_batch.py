@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mjnav import kinematics
+from mjnav import kinematics, passages
 from mjnav.controllers import smallqp
 from mjnav.controllers.base import FAILED, RELAXED, SOLVED, Decisions, GroupDecider, Observations
 from mjnav.controllers.ma_clf_qp import (
@@ -31,7 +31,10 @@ from mjnav.controllers.ma_clf_qp import (
     MOVING,
     PROGRESS_STEP,
     REPLAN_HOLD_S,
+    YIELD_PATIENCE_RATE,
     centre_guard,
+    give_way_lines,
+    least_violating,
     unit_rows,
 )
 from mjnav.routes import Route
@@ -112,6 +115,7 @@ class MaClfQpBatch(GroupDecider):
         self.neighbor_accel = each(lambda c: c.neighbor_acceleration)
         self.unknown_speed = each(lambda c: c.unknown_speed)
         self.obstacle_clearance = each(lambda c: c.obstacle_clearance)
+        self.passage_rho = [c.passage_rho for c in cs]
         self.reset()
 
     def reset(self) -> None:
@@ -123,6 +127,10 @@ class MaClfQpBatch(GroupDecider):
         self.best_distance = np.full(n, np.inf)
         self.giving_way = np.zeros(n, dtype=bool)
         self.replanned_s = np.zeros(n)
+        self.yielding = np.zeros(n, dtype=bool)
+        self.at_passage = np.zeros(n, dtype=bool)  # a narrow stretch lies ahead on the route
+        self.passage_rules = [None if rho is None else passages.PassageRule(rho, float(lookahead), self.period)
+                         for rho, lookahead in zip(self.passage_rho, self.lookahead, strict=True)]
         self.routes: list[Route | None] = [None] * n
 
     # -- geometry -------------------------------------------------------------------------------
@@ -433,12 +441,9 @@ class MaClfQpBatch(GroupDecider):
         w_r, w_l = np.broadcast_arrays(w_r, w_l)
         candidates = np.concatenate([np.stack([(w_r + w_l).reshape(len(rows), -1), (w_r - w_l).reshape(len(rows), -1)],
                                               axis=-1), self.brake_input()[rows, None, :]], axis=1)
-        all_coef, all_rhs = np.concatenate([coef, wall_coef], axis=1), np.concatenate([rhs, wall_rhs], axis=1)
-        with np.errstate(invalid="ignore"):
-            worst = np.min(np.einsum("nck,nrk->ncr", candidates, all_coef) - all_rhs[:, None, :], axis=2,
-                           initial=np.inf)
-        best = candidates[np.arange(len(rows)), np.argmax(worst, axis=1)]
-        best = np.where(np.isfinite(all_rhs).any(axis=1)[:, None], best, self.brake_input()[rows])
+        best = candidates[np.arange(len(rows)), least_violating(candidates, coef, rhs, wall_coef, wall_rhs)]
+        any_row = np.isfinite(rhs).any(axis=1) | np.isfinite(wall_rhs).any(axis=1)
+        best = np.where(any_row[:, None], best, self.brake_input()[rows])
         relaxed = np.minimum(rhs, _dot(coef, best[:, None, :]))
         relaxed_walls = np.minimum(wall_rhs, _dot(wall_coef, best[:, None, :]))
         G, H = self.polygon(lo, hi, None, None, coef, relaxed, wall_coef, relaxed_walls)
@@ -480,7 +485,8 @@ class MaClfQpBatch(GroupDecider):
         self.best_distance = np.where(rest & progress, np.minimum(distance, self.best_distance), self.best_distance)
         self.stuck_s = np.where(rest & progress, 0.0, self.stuck_s)
         waiting = rest & ~progress & self.use_patience
-        self.stuck_s = np.where(waiting, self.stuck_s + dt, self.stuck_s)
+        self.stuck_s = np.where(waiting, self.stuck_s + dt * np.where(self.yielding, YIELD_PATIENCE_RATE, 1.0),
+                                self.stuck_s)
         start = waiting & (self.stuck_s >= self.patience)
         for i in np.flatnonzero(start):
             self.stuck_s[i], self.retreat_s[i] = 0.0, self.retreat_time[i]
@@ -493,7 +499,8 @@ class MaClfQpBatch(GroupDecider):
         if start.any():
             aim[start] = self.retreat_point(obs.goal, position, blockers, blocker_valid, start)
         rest &= ~start
-        held = np.minimum(self.held_s / HELD_RAMP_S, 1.0)
+        # at a passage the passage rule breaks the symmetry; a swing would only aim at its walls
+        held = np.where(self.at_passage, 0.0, np.minimum(self.held_s / HELD_RAMP_S, 1.0))
         swung = self.detour_goal(obs, target, blockers, blocker_valid, r_eff, held)
         aim[rest] = swung[rest]
         return aim
@@ -502,7 +509,8 @@ class MaClfQpBatch(GroupDecider):
                       ) -> list[Route | None]:
         """Routes on the static map: fills in each routed robot's carrot and cost to go (in place)."""
         routes: list[Route | None] = [None] * self.n
-        for i in np.flatnonzero(rest & self.routed & (obs.map_counts > 0)):
+        self.yielding[:] = self.at_passage[:] = False
+        for i in map(int, np.flatnonzero(rest & self.routed & (obs.map_counts > 0))):
             static = obs.static_map[i]
             assert static is not None
             route = self.routes[i]
@@ -522,7 +530,19 @@ class MaClfQpBatch(GroupDecider):
             if route.reachable(position):
                 distance[i] = route.cost_to_go(position)
                 target[i] = route.target(position)
+                self.at_passage[i], wait = self.passage_wait(obs, i, route)
+                self.yielding[i] = wait is not None
+                if wait is not None:
+                    target[i] = wait
         return routes
+
+    def passage_wait(self, obs: Observations, i: int, route: Route) -> tuple[bool, np.ndarray | None]:
+        """`MaClfQp.passage_wait` for robot i."""
+        rule = self.passage_rules[i]
+        if rule is None:
+            return False, None
+        here = obs.valid[i] & obs.neighbor_cooperative[i]
+        return rule.aim(route, obs.pose[i], obs.neighbor_positions[i, here], obs.neighbor_velocities[i, here])
 
     def detour_goal(self, obs: Observations, target: np.ndarray, blockers: np.ndarray, valid: np.ndarray,
                     r_eff: np.ndarray, held: np.ndarray) -> np.ndarray:
@@ -571,12 +591,15 @@ class MaClfQpBatch(GroupDecider):
         offset = position[:, None] - _nan_to_zero(pos)
         gap = np.maximum(_norm(offset), 1e-9)
         velocity = _nan_to_zero(vel)
-        coming = usable & (_dot(velocity, offset) / gap > MOVING) & (gap < self.safety[:, None] + GIVE_WAY_RANGE)
+        line_of = give_way_lines(velocity, obs.neighbor_headings)
+        # coming at it, or standing close and facing it (see `MaClfQp.give_way`)
+        facing = (_norm(velocity) <= MOVING) & (np.nan_to_num(_dot(line_of, offset) / gap, nan=-1.0) > BLOCKING_COS)
+        coming = usable & ((_dot(velocity, offset) / gap > MOVING) | facing) & (
+            gap < self.safety[:, None] + GIVE_WAY_RANGE)
         found: np.ndarray = rows & coming.any(axis=1)
         k = np.argmin(np.where(coming, gap, np.inf), axis=1)
         index = np.arange(self.n)
-        v_k, off_k = velocity[index, k], offset[index, k]
-        line = v_k / np.maximum(_norm(v_k), 1e-12)[:, None]
+        line, off_k = np.nan_to_num(line_of[index, k]), offset[index, k]
         side = off_k - _dot(off_k, line)[:, None] * line
         norm = _norm(side)
         side = np.where((norm > 1e-6)[:, None], side / np.maximum(norm, 1e-12)[:, None],
