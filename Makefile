@@ -4,7 +4,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: demo test lint bench scaling stress clean
+.PHONY: demo test lint bench scaling stress fuzz clean
 
 # Re-installs whenever pyproject.toml changes (dependencies, extras, package layout).
 $(STAMP): pyproject.toml
@@ -38,3 +38,8 @@ scaling: $(STAMP)
 
 clean:
 	rm -rf $(VENV) build dist videos/*.mp4 videos/*.json
+
+# The long fuzz run: mutated shipped scenes through validate and a short run; prints the counts
+# (clean error / accepted / traceback / hang / memory / escape). `make test` runs a short one.
+fuzz: $(STAMP)
+	$(BIN)/python -m mjnav.fuzz --cases 3000 --seed 1 --verbose
