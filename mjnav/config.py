@@ -8,18 +8,22 @@ of them into plain data.
 from __future__ import annotations
 
 from mjnav import constants
-from mjnav.params import Param, at_least, in_range, non_negative, positive
+from mjnav.params import Param, at_least, identifier, in_range, non_negative, positive
 
 INTEGRATORS = ("euler", "implicitfast", "implicit", "rk4")
+MAX_LATENCY = 1000  # control periods of sensor latency
 
 SCENARIO_PARAMS: dict[str, Param] = {
-    "name": Param("str", None, "scenario name (defaults to the file name)"),
+    "name": Param("str", None, "scenario name (defaults to the file name); outputs are named after it",
+                  identifier),
     "duration": Param("float", 60.0, "simulated time limit", positive, unit="s"),
     "seed": Param("int", 0, "seed for anything random in the scenario", at_least(0)),
 }
 
 PHYSICS_PARAMS: dict[str, Param] = {
-    "timestep": Param("float", 0.002, "physics time step", positive, unit="s"),
+    "timestep": Param("float", 0.002, "physics time step",
+                      in_range(1e-5, 1.0, "10 us to 1 s: finer steps take forever, coarser ones are not physics"),
+                      unit="s"),
     "integrator": Param("str", "implicitfast", "MuJoCo integrator", choices=INTEGRATORS),
 }
 
@@ -43,7 +47,8 @@ GOAL_PARAMS: dict[str, Param] = {
 # Settings every controller has; controller-specific ones are declared by the controller.
 CONTROLLER_PARAMS: dict[str, Param] = {
     "type": Param("str", "ma-clf-qp", "controller name in the registry"),
-    "rate": Param("float", 50.0, "control rate, shared by all robots", positive, unit="Hz"),
+    "rate": Param("float", 50.0, "control rate, shared by all robots",
+                  in_range(0.1, 10_000.0, "a control period of 0.1 ms to 10 s"), unit="Hz"),
     "safety_radius": Param("float", 0.3, "minimum centre-to-centre distance r to other robots", positive,
                            unit="m"),
     "obstacle_margin": Param("float", 0.05, "clearance kept from obstacles and movers beyond the body",
@@ -58,7 +63,8 @@ SENSOR_PARAMS: dict[str, Param] = {
                             non_negative, unit="m"),
     "velocity_noise": Param("float", 0.0, "bound of the error of a sensed velocity (uniform in a disc)",
                             non_negative, unit="m/s"),
-    "latency": Param("int", 0, "readings describe the world this many control periods ago", at_least(0)),
+    "latency": Param("int", 0, "readings describe the world this many control periods ago",
+                     in_range(0, MAX_LATENCY, "past snapshots are kept in memory")),
     "dropout": Param("float", 0.0, "probability that a reading of a tracked agent is lost in a step "
                      "(the last one is held, its velocity unknown)", in_range(0.0, 0.9)),
 }

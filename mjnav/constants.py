@@ -41,3 +41,10 @@ ROBOT_COLORS = (
 
 # Geom group of everything mjnav adds for looks only (markers, headings): never collides.
 VISUAL_GROUP = 2
+
+# Limits on what a scenario may ask for, each with the reason it needs one.
+MAX_ROBOTS = 10_000  # robots in a scenario: the largest the scaling benchmark runs (ideal world)
+MAX_MOVERS = 1_000  # movers in a scenario: each is a MuJoCo body and a sensed agent
+MAX_PILLARS = 10_000  # pillars of one <pillars> field: each is a static geom the routes plan around
+MAX_WORLD_COPIES = 10_000  # copies nested <replicate> elements in <world> make of one element
+MAX_RECORDING_BYTES = 4 << 30  # the recording is preallocated for the whole run before it starts

@@ -7,11 +7,20 @@ this way, so the scenario parser validates every one of them with the same code.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 Check = Callable[[Any], str | None]  # returns an error message, or None when the value is fine
+
+# Every number an attribute holds is 0 or within these magnitudes: beyond them squares and
+# products in the geometry overflow or vanish (1e300 ** 2, 1 / 5e-324) and MuJoCo loses precision.
+MAX_MAGNITUDE = 1e9
+MIN_MAGNITUDE = 1e-9
+# Plain ASCII decimal notation only: Python's float() and int() also take "1_0", Unicode digits, "inf".
+_FLOAT = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
+_INT = re.compile(r"[+-]?[0-9]+")
 
 
 def positive(value: Any) -> str | None:
@@ -31,11 +40,25 @@ def at_least(bound: float) -> Check:
     return check
 
 
-def in_range(low: float, high: float) -> Check:
+def in_range(low: float, high: float, why: str = "") -> Check:
+    """`why` says where a limit comes from, for the error message."""
+    reason = f" ({why})" if why else ""
+
     def check(value: Any) -> str | None:
-        return None if low <= value <= high else f"must be in [{low:g}, {high:g}], got {_fmt(value)}"
+        return None if low <= value <= high else f"must be in [{low:g}, {high:g}]{reason}, got {_fmt(value)}"
 
     return check
+
+
+_IDENTIFIER = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
+
+
+def identifier(value: Any) -> str | None:
+    """A name that is safe as a file name: outputs are named after it, in the directory the user gave."""
+    if _IDENTIFIER.fullmatch(value) and ".." not in value:
+        return None
+    return ("must be a plain name (letters, digits, '_', '.', '-'; at most 100, starting with a letter or digit), "
+            f"got {_shown(value)}")
 
 
 def _fmt(value: Any) -> str:
@@ -58,7 +81,7 @@ class Param:
     def parse(self, text: str) -> Any:
         value = self._convert(text.strip())
         if self.choices and value not in self.choices:
-            raise ValueError(f"must be one of {', '.join(self.choices)}; got {text!r}")
+            raise ValueError(f"must be one of {', '.join(self.choices)}; got {_shown(text)}")
         if self.check is not None and (problem := self.check(value)):
             raise ValueError(problem)
         return value
@@ -71,12 +94,11 @@ class Param:
                 return True
             if text.lower() in ("false", "0", "no"):
                 return False
-            raise ValueError(f"must be true or false, got {text!r}")
+            raise ValueError(f"must be true or false, got {_shown(text)}")
         if self.kind == "int":
-            try:
-                return int(text)
-            except ValueError:
-                raise ValueError(f"must be an integer, got {text!r}") from None
+            if not _INT.fullmatch(text):
+                raise ValueError(f"must be an integer, got {_shown(text)}")
+            return _bounded(int(text), text)
         if self.kind == "float":
             return _floats(text, 1)[0]
         if self.kind.startswith("vec"):
@@ -86,15 +108,23 @@ class Param:
 
 def _floats(text: str, count: int) -> tuple[float, ...]:
     parts = text.replace(",", " ").split()
-    try:
-        values = tuple(float(p) for p in parts)
-    except ValueError:
-        raise ValueError(f"must be {_count_words(count)}, got {text!r}") from None
-    if len(values) != count:
-        raise ValueError(f"must be {_count_words(count)}, got {len(values)} in {text!r}")
-    if not all(v == v and abs(v) != float("inf") for v in values):
-        raise ValueError(f"must be finite, got {text!r}")
-    return values
+    if not all(_FLOAT.fullmatch(p) for p in parts):
+        raise ValueError(f"must be {_count_words(count)} in decimal notation, got {_shown(text)}")
+    if len(parts) != count:
+        raise ValueError(f"must be {_count_words(count)}, got {len(parts)} in {_shown(text)}")
+    return tuple(_bounded(float(p), text) for p in parts)
+
+
+def _bounded(value: Any, text: str) -> Any:
+    if value != 0 and not MIN_MAGNITUDE <= abs(value) <= MAX_MAGNITUDE:
+        raise ValueError(f"must be 0 or between {MIN_MAGNITUDE:g} and {MAX_MAGNITUDE:g} in magnitude "
+                         f"(larger or smaller numbers overflow or vanish in the geometry), got {_shown(text)}")
+    return value
+
+
+def _shown(text: str, limit: int = 40) -> str:
+    """`text` quoted for a message, cut short when long."""
+    return repr(text if len(text) <= limit else text[:limit] + "...")
 
 
 def _count_words(count: int) -> str:

@@ -125,12 +125,17 @@ from mjnav.controllers.base import (
     register,
 )
 from mjnav.controllers.qp import QPWorkspace
-from mjnav.params import Param, at_least, non_negative, positive
+from mjnav.params import Param, in_range, non_negative, positive
 from mjnav.routes import Route
 from mjnav.spec import RobotBody, RobotSpec
 
 if TYPE_CHECKING:
     from mjnav.controllers.ma_clf_qp_batch import MaClfQpBatch
+
+# Each robot's QP is preallocated with a row per kept neighbour and obstacle.
+MAX_ROWS = 1000
+ROWS_LIMIT = "rows of one robot's QP, preallocated"
+MAX_SCP_ITERATIONS = 100
 
 PARAMS: dict[str, Param] = {
     "preset": Param("str", "default", "avoidance formulation: stopping-aware reciprocal (default) or the "
@@ -151,7 +156,7 @@ PARAMS: dict[str, Param] = {
     "lookahead": Param("float", 0.1, "look-ahead distance l of the CLF point (m)", positive),
     "alpha": Param("float", 1.0, "CLF decay rate alpha (1/s)", positive),
     "finite_time_gain": Param("float", 4.0, "kappa of alpha(h) = alpha h + kappa sqrt(h)", non_negative),
-    "scp_iterations": Param("int", 1, "SCP re-linearisations per step", at_least(1)),
+    "scp_iterations": Param("int", 1, "SCP re-linearisations per step", in_range(1, MAX_SCP_ITERATIONS)),
     "scp_tolerance": Param("float", 1e-3, "SCP stops when the input moves less (rad/s)", positive),
     "horizon": Param(
         "float", None, "look-ahead time of the avoidance constraint (s); preset paper: default the "
@@ -175,8 +180,10 @@ PARAMS: dict[str, Param] = {
     "solver": Param("str", "exact", "preset default: every robot's QP solved exactly, the group's decisions "
                     "vectorised in one call (exact), or each robot alone with OSQP, the reference implementation "
                     "(osqp); preset paper always runs the reference", choices=("exact", "osqp")),
-    "max_neighbors": Param("int", 32, "avoidance rows; the nearest sensed robots are kept", at_least(1)),
-    "max_obstacles": Param("int", 12, "nearest sensed obstacles constrained (two rows each)", at_least(1)),
+    "max_neighbors": Param("int", 32, "avoidance rows; the nearest sensed robots are kept",
+                           in_range(1, MAX_ROWS, ROWS_LIMIT)),
+    "max_obstacles": Param("int", 12, "nearest sensed obstacles constrained (two rows each)",
+                           in_range(1, MAX_ROWS, ROWS_LIMIT)),
 }
 
 IMPOSSIBLE = 1e10  # right-hand side of a row nothing can satisfy

@@ -15,7 +15,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from mjnav.params import Param, at_least, non_negative, positive
+from mjnav.constants import MAX_PILLARS, MAX_ROBOTS
+from mjnav.params import Param, at_least, in_range, non_negative, positive
 from mjnav.registry import Registry
 from mjnav.spec import Point, heading
 
@@ -61,6 +62,11 @@ register = GENERATORS.register
 
 PREFIX = Param("str", None, "robot names are prefix + index (default: element letter + position + _)")
 SEED = Param("int", None, "seed of this layout (default: from the scenario seed)", at_least(0))
+ROBOT_LIMIT = "mjnav.constants.MAX_ROBOTS"
+
+
+def robot_count(least: int) -> Param:
+    return Param("int", None, "number of robots", in_range(least, MAX_ROBOTS, ROBOT_LIMIT))
 
 
 @register("circle")
@@ -68,7 +74,7 @@ class Circle(Generator):
     """Robots evenly spaced on a circle, each going to its antipode."""
 
     PARAMS: ClassVar[dict[str, Param]] = {
-        "count": Param("int", None, "number of robots", at_least(1)),
+        "count": robot_count(1),
         "radius": Param("float", None, "circle radius", positive, unit="m"),
         "center": Param("vec2", (0.0, 0.0), "circle centre x y", unit="m"),
         "phase": Param("float", 0.0, "angle of the first robot", unit="rad"),
@@ -93,7 +99,7 @@ class Line(Generator):
     """A column of robots from `from` to `to`; each goal is its start plus `shift`."""
 
     PARAMS: ClassVar[dict[str, Param]] = {
-        "count": Param("int", None, "number of robots", at_least(1)),
+        "count": robot_count(1),
         "from": Param("vec2", None, "first start x y", unit="m"),
         "to": Param("vec2", None, "last start x y", unit="m"),
         "shift": Param("vec2", None, "goal = start + shift", unit="m"),
@@ -140,7 +146,7 @@ class RandomField(Generator):
     """Random starts and goals in a rectangle, `min_spacing` apart, clear of generated pillars."""
 
     PARAMS: ClassVar[dict[str, Param]] = {
-        "count": Param("int", None, "number of robots", at_least(1)),
+        "count": robot_count(1),
         "area": Param("vec4", None, "rectangle x_min y_min x_max y_max", unit="m"),
         "min_spacing": Param("float", 0.8, "least distance between two starts and between two goals",
                              positive, unit="m"),
@@ -166,8 +172,8 @@ class Pillars(Generator):
     """A seeded field of cylindrical pillars in a square, with robots going between random points."""
 
     PARAMS: ClassVar[dict[str, Param]] = {
-        "count": Param("int", None, "number of robots", at_least(0)),
-        "pillars": Param("int", None, "number of pillars", at_least(0)),
+        "count": robot_count(0),
+        "pillars": Param("int", None, "number of pillars", in_range(0, MAX_PILLARS, "mjnav.constants.MAX_PILLARS")),
         "half_size": Param("float", 5.0, "the field is the square [-s, s]^2 around the centre", positive,
                            unit="m"),
         "center": Param("vec2", (0.0, 0.0), "field centre x y", unit="m"),

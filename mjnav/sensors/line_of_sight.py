@@ -6,10 +6,12 @@ from typing import ClassVar
 
 import numpy as np
 
-from mjnav.params import Param, at_least
+from mjnav import params
+from mjnav.params import Param
 from mjnav.sensors.base import Reading, Sensor, Snapshot, in_range, register, rows_to_csr
 from mjnav.worlds.base import World
 
+MAX_RAYS = 3600
 SIGHT_REACH = 1.0  # m: rays towards a candidate go this far past the radius, to hit its body
 
 
@@ -22,7 +24,8 @@ class LineOfSightSensor(Sensor):
     """
 
     PARAMS: ClassVar[dict[str, Param]] = {
-        "rays": Param("int", 36, "scan rays for obstacles, evenly spaced", at_least(4)),
+        "rays": Param("int", 36, "scan rays for obstacles, evenly spaced",
+                      params.in_range(4, MAX_RAYS, "one ray cast per ray and robot every control step")),
     }
     NEEDS = ("cast_rays",)
 
