@@ -18,6 +18,7 @@ from pathlib import Path
 __all__ = [
     "data_dir",
     "default_robot_model",
+    "is_file",
     "models_dir",
     "resolve_scene",
     "scene_names",
@@ -71,14 +72,14 @@ def resolve_scene(name_or_path: str | Path) -> Path:
     raises FileNotFoundError naming the shipped scenes.
     """
     path = Path(name_or_path).expanduser()
-    if path.is_file():
+    if is_file(path):
         return path
     text = str(name_or_path)
     name = text[: -len(SCENE_SUFFIX)] if text.endswith(SCENE_SUFFIX) else text
     # Only a bare name can be a shipped scene: "sub/x" or "../x" are paths that do not exist.
     if name and Path(name).name == name and name not in (".", ".."):
         candidate = scenes_dir() / f"{name}{SCENE_SUFFIX}"
-        if candidate.is_file():
+        if is_file(candidate):
             return candidate
     names = scene_names()
     listed = ", ".join(names) if names else f"none (no scenario files in {scenes_dir()})"
@@ -86,3 +87,11 @@ def resolve_scene(name_or_path: str | Path) -> Path:
         f"scenario not found: {text!r} is neither an existing file nor a shipped scene; "
         f"shipped scenes: {listed}"
     )
+
+
+def is_file(path: Path) -> bool:
+    """Whether `path` is an existing file; False for paths the system cannot look up (too long, ...)."""
+    try:
+        return path.is_file()
+    except OSError:
+        return False

@@ -6,7 +6,7 @@ A leaf module: it imports nothing from mjnav, so every other module can depend o
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -40,6 +40,31 @@ class ScenarioError(Exception):
         if self.attribute:
             what += f" attribute '{self.attribute}'"
         return f"{where}: {what + ': ' if what else ''}{self.message}"
+
+
+MAX_REPORTED_ERRORS = 50  # problems listed for one file; the rest are counted
+
+
+class ScenarioErrors(ScenarioError):
+    """Several problems with one scenario, reported together; the first one's location is the error's."""
+
+    def __init__(self, errors: Sequence[ScenarioError]) -> None:
+        first = errors[0]
+        super().__init__(first.message, path=first.path, line=first.line, element=first.element,
+                         attribute=first.attribute)
+        self.errors = tuple(errors)
+
+    @staticmethod
+    def of(errors: Sequence[ScenarioError]) -> ScenarioError:
+        """One error for all of `errors`: the error itself when there is only one."""
+        flat = [e for err in errors for e in (err.errors if isinstance(err, ScenarioErrors) else (err,))]
+        return flat[0] if len(flat) == 1 else ScenarioErrors(flat)
+
+    def __str__(self) -> str:
+        lines = [str(e) for e in self.errors[:MAX_REPORTED_ERRORS]]
+        if len(self.errors) > MAX_REPORTED_ERRORS:
+            lines.append(f"... and {len(self.errors) - MAX_REPORTED_ERRORS} more problems")
+        return "\n".join(lines)
 
 
 class ScenarioWarning(FutureWarning):
@@ -148,6 +173,7 @@ class Scenario:
     robots: tuple[RobotSpec, ...]
     movers: tuple[MoverSpec, ...] = ()
     source: str = ""  # the scenario text after overrides (what produced this spec)
+    line: int | None = None  # of the <scenario> element (its duration, for errors found later)
 
     @property
     def control_period(self) -> float:

@@ -10,15 +10,17 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
+import numpy as np
 from lxml import etree
+from scipy.spatial import cKDTree
 
-from mjnav import config
-from mjnav.constants import WHEEL_HALF_WIDTH
+from mjnav import config, resources
+from mjnav.constants import MAX_MOVERS, MAX_ROBOTS, MAX_WORLD_COPIES, WHEEL_HALF_WIDTH
 from mjnav.controllers import CONTROLLERS
 from mjnav.params import Param, positive
 from mjnav.scenario.generators import GENERATORS, Keepout, Layout, Placement, seeded_rng
@@ -31,6 +33,7 @@ from mjnav.spec import (
     RobotSpec,
     Scenario,
     ScenarioError,
+    ScenarioErrors,
     ScenarioWarning,
     SensorSpec,
     heading,
@@ -52,32 +55,38 @@ MOVER_OWN = {
     "path": Param("str", None, "waypoints 'x y; x y; ...'", unit="m"),
     "loop": Param("bool", True, "return to the first waypoint and go on"),
 }
-XML_PARSER = {"remove_comments": True, "resolve_entities": False, "no_network": True}
+# lxml's defaults already refuse external entities, entity expansion bombs and XInclude (which is
+# never processed); these keep it so and drop what a scenario has no use for.
+XML_PARSER = {"remove_comments": True, "remove_pis": True, "resolve_entities": False, "no_network": True,
+              "huge_tree": False}
+Overridden = dict[str, tuple[str, str]]  # attribute -> (element it was set on, "KEY=VALUE" as given)
 
 
 def load(path: str | Path, overrides: dict[str, str] | None = None) -> Scenario:
     """Parse and validate a scenario file; `overrides` set scenario-wide attributes first."""
     path = Path(path)
-    if not path.is_file():
-        raise ScenarioError("no such scenario file", path=path)
     try:
-        tree = etree.parse(str(path), etree.XMLParser(**XML_PARSER))
-    except etree.XMLSyntaxError as err:
-        raise ScenarioError(f"malformed XML: {err.msg}", path=path, line=err.lineno) from None
-    root = tree.getroot()
-    apply_overrides(root, overrides or {}, path)
-    return _Parser(path, path.parent).scenario(root)
+        data = path.read_bytes()
+    except OSError as err:
+        raise ScenarioError(f"cannot read the scenario file: {err.strerror or err}", path=path) from None
+    root = _parse_xml(data, path)
+    overridden = apply_overrides(root, overrides or {}, path)
+    return _Parser(path, path.parent, overridden).scenario(root)
 
 
 def loads(text: str, base_dir: str | Path = ".", name: str = "<string>",
           overrides: dict[str, str] | None = None) -> Scenario:
     """Parse and validate scenario XML text (paths in it are relative to `base_dir`)."""
+    root = _parse_xml(text.encode(errors="replace"), name)
+    overridden = apply_overrides(root, overrides or {}, name)
+    return _Parser(name, Path(base_dir), overridden).scenario(root)
+
+
+def _parse_xml(data: bytes, path: Path | str) -> Any:
     try:
-        root = etree.fromstring(text.encode(), etree.XMLParser(**XML_PARSER))
+        return etree.fromstring(data, etree.XMLParser(**XML_PARSER))
     except etree.XMLSyntaxError as err:
-        raise ScenarioError(f"malformed XML: {err.msg}", path=name, line=err.lineno) from None
-    apply_overrides(root, overrides or {}, name)
-    return _Parser(name, Path(base_dir)).scenario(root)
+        raise ScenarioError(f"malformed XML: {err.msg}", path=path, line=err.lineno) from None
 
 
 def override_owners() -> dict[str, dict[str, Param]]:
@@ -91,13 +100,15 @@ def override_owners() -> dict[str, dict[str, Param]]:
     }
 
 
-def apply_overrides(root: Any, overrides: dict[str, str], path: Path | str) -> None:
+def apply_overrides(root: Any, overrides: dict[str, str], path: Path | str) -> Overridden:
     """Set attributes where they belong: <scenario>, <physics>, <robot_defaults>, <controller>, <sensor>.
 
     A key is a plain attribute name (looked up in that order) or `element.attribute`, e.g.
-    `sensor.radius`. Per-robot attributes in the file still win over these.
+    `sensor.radius`. Per-robot attributes in the file still win over these. Returns what was set
+    where, so that errors in these values name the option rather than a line of the file.
     """
     owners = override_owners()
+    overridden: Overridden = {}
     for key, value in overrides.items():
         tag, _, attribute = key.rpartition(".")
         if tag:
@@ -116,6 +127,8 @@ def apply_overrides(root: Any, overrides: dict[str, str], path: Path | str) -> N
         if el is None:
             el = etree.SubElement(root, tag)
         el.set(attribute, value)
+        overridden[attribute] = (tag, f"{key}={value}")
+    return overridden
 
 
 def all_controller_params() -> dict[str, Param]:
@@ -142,13 +155,26 @@ class _Defaults:
     sensor: dict[str, Any]
 
 
+_T = TypeVar("_T")
+
+
 class _Parser:
-    def __init__(self, path: Path | str, base_dir: Path) -> None:
+    """Parses one document; a problem in one element is recorded and parsing goes on with the next,
+    so that one `ScenarioErrors` lists them all."""
+
+    def __init__(self, path: Path | str, base_dir: Path, overridden: Overridden | None = None) -> None:
         self.path = path
         self.base_dir = base_dir
+        self.overridden = overridden or {}
         self.seed = 0
+        self.errors: list[ScenarioError] = []
 
     def error(self, message: str, el: Any = None, attribute: str | None = None) -> ScenarioError:
+        option = self.overridden.get(attribute) if attribute else None
+        own = getattr(el, "attrib", {})
+        if option is not None and (getattr(el, "tag", None) == option[0] or attribute not in own):
+            return ScenarioError(message, path=f"{self.path} (--set {option[1]})",
+                                 element=_describe(el) if el is not None else None, attribute=attribute)
         return ScenarioError(
             message,
             path=self.path,
@@ -156,6 +182,14 @@ class _Parser:
             element=_describe(el) if el is not None else None,
             attribute=attribute,
         )
+
+    def attempt(self, fallback: _T, parse: Callable[..., _T], *args: Any) -> _T:
+        """`parse(*args)`, or `fallback` after recording the error it raised."""
+        try:
+            return parse(*args)
+        except ScenarioError as err:
+            self.errors.append(err)
+            return fallback
 
     def warn_moved(self, el: Any, attribute: str, new: tuple[str, str], note: str = "") -> None:
         message = (f"{self.path}:{el.sourceline}: <{el.tag}> attribute '{attribute}' is deprecated: "
@@ -166,19 +200,29 @@ class _Parser:
 
     def scenario(self, root: Any) -> Scenario:
         if root.tag != "scenario":
-            raise self.error(f"the root element must be <scenario>, got <{root.tag}>", root)
-        head = self.attributes(root, config.SCENARIO_PARAMS)
+            raise self.error(f"the root element must be <scenario>, got <{_tag(root)}>", root)
+        self.stray_text(root)
+        head = self.attempt({k: p.default for k, p in config.SCENARIO_PARAMS.items()},
+                            self.attributes, root, config.SCENARIO_PARAMS)
         self.seed = head["seed"]
         sections = self.sections(root)
-        physics = self.attributes(sections.get("physics"), config.PHYSICS_PARAMS)
-        defaults = self.scenario_defaults(sections)
-        self.check_rate(defaults.controller["rate"], physics["timestep"], sections.get("controller"))
+        physics = self.attempt(None, self.attributes, sections.get("physics"), config.PHYSICS_PARAMS)
+        defaults = self.attempt(None, self.scenario_defaults, sections)
+        if physics is not None and defaults is not None:
+            self.attempt(None, self.check_rate, defaults.controller["rate"], physics["timestep"],
+                         sections.get("controller"))
+        robots: tuple[RobotSpec, ...] = ()
+        extra_geoms: list[str] = []
         if "robots" not in sections:
-            raise self.error("a scenario needs a <robots> section", root)
-        robots, extra_geoms = self.robots(sections["robots"], defaults)
-        self.check_robots(robots, sections["robots"])
+            self.errors.append(self.error("a scenario needs a <robots> section", root))
+        elif defaults is not None:  # robots are judged against the scenario's settings, so those come first
+            robots, extra_geoms = self.robots_checked(sections["robots"], defaults)
         movers = tuple(self.movers(sections.get("movers"), robots))
         world_el = sections.get("world")
+        world_xml = self.attempt("", self.world_xml, world_el)
+        if self.errors:
+            raise ScenarioErrors.of(self.errors)
+        assert physics is not None and defaults is not None
         name = head["name"] or Path(str(self.path)).stem
         return Scenario(
             name=name,
@@ -188,24 +232,40 @@ class _Parser:
             timestep=physics["timestep"],
             integrator=physics["integrator"],
             control_rate=defaults.controller["rate"],
-            world_xml=self.world_xml(world_el) + "".join(extra_geoms),
+            world_xml=world_xml + "".join(extra_geoms),
             world_line=getattr(world_el, "sourceline", None),
             robots=robots,
             movers=movers,
             source=etree.tostring(root, encoding="unicode"),
+            line=root.sourceline,
         )
+
+    def stray_text(self, root: Any) -> None:
+        """Text between the elements of a scenario (outside <world>, which is MJCF) would be ignored: refuse it."""
+        for el in root.iter():
+            if el.tag == "world" or any(a.tag == "world" for a in el.iterancestors()):
+                continue
+            if (el.text or "").strip():
+                self.errors.append(self.error(f"text is not allowed here ({_shown(el.text)}); "
+                                              "settings are attributes", el))
+            for child in el:
+                if child.tag != "world" and (child.tail or "").strip():
+                    self.errors.append(self.error(f"text is not allowed here ({_shown(child.tail)}); "
+                                                  "settings are attributes", el))
 
     def sections(self, root: Any) -> dict[str, Any]:
         found: dict[str, Any] = {}
         for child in root:
             if child.tag not in TOP_LEVEL:
-                raise self.error(f"unknown element; a scenario holds {', '.join(TOP_LEVEL)}", child)
-            if child.tag in found:
-                raise self.error("may appear only once", child)
-            found[child.tag] = child
+                self.errors.append(self.error(f"unknown element; a scenario holds {', '.join(TOP_LEVEL)}", child))
+            elif child.tag in found:
+                self.errors.append(self.error("may appear only once", child))
+            else:
+                found[child.tag] = child
         for tag in ATTRIBUTES_ONLY:
             if tag in found and len(found[tag]):
-                raise self.error("takes attributes only, no child elements", found[tag][0])
+                self.errors.append(self.error("takes attributes only, no child elements", found[tag][0]))
+                del found[tag]
         return found
 
     def scenario_defaults(self, sections: dict[str, Any]) -> _Defaults:
@@ -319,27 +379,64 @@ class _Parser:
             return ""
         if len(el.attrib):
             raise self.error("takes no attributes (its children are MJCF)", el, next(iter(el.attrib)))
+        el = etree.fromstring(etree.tostring(el))  # a copy: include paths are made absolute below
+        for include in el.iter("include"):
+            self.include(include)
+        for replicate in el.iter("replicate"):
+            self.check_copies(replicate)
         return "".join(etree.tostring(child, encoding="unicode") for child in el)
+
+    def include(self, el: Any) -> None:
+        """An MJCF <include> in <world>: its file is relative to the scenario, as every path is."""
+        file = el.get("file")
+        if file is None:
+            raise self.error("is required", el, "file")
+        path = self.base_dir / file
+        if not resources.is_file(path):
+            raise self.error(f"included file not found: {path}", el, "file")
+        el.set("file", str(path.resolve()))
+
+    def check_copies(self, el: Any) -> None:
+        copies = 1
+        for replicate in (el, *el.iterancestors("replicate")):
+            text = replicate.get("count", "1").strip()
+            copies *= int(text) if text.isascii() and text.isdigit() else 1  # MuJoCo judges the rest
+        if copies > MAX_WORLD_COPIES:
+            raise self.error(f"nested <replicate> elements make {copies} copies; at most {MAX_WORLD_COPIES} "
+                             "(mjnav.constants.MAX_WORLD_COPIES: each copy is a body or geom MuJoCo builds)",
+                             el, "count")
 
     # -- robots ----------------------------------------------------------------------------
 
+    def robots_checked(self, el: Any, defaults: _Defaults) -> tuple[tuple[RobotSpec, ...], list[str]]:
+        """The robots of <robots>, and their whole-scenario checks once each of them parsed."""
+        before = len(self.errors)
+        robots, geoms = self.robots(el, defaults)
+        if len(self.errors) == before:
+            self.attempt(None, self.check_robots, robots, el)
+        return robots, geoms
+
     def robots(self, el: Any, defaults: _Defaults) -> tuple[tuple[RobotSpec, ...], list[str]]:
         if len(el.attrib):
-            raise self.error("takes no attributes", el, next(iter(el.attrib)))
+            self.errors.append(self.error("takes no attributes", el, next(iter(el.attrib))))
         robots: list[RobotSpec] = []
         geoms: list[str] = []
         keepouts: list[Keepout] = []
         for index, child in enumerate(el):
             if child.tag == "robot":
-                robots.append(self.robot(child, index, defaults))
+                robots.extend(self.attempt([], self.robot, child, index, defaults))
             elif child.tag in GENERATORS:
-                layout, settings = self.generated(child, index, defaults, keepouts)
-                robots.extend(self.make_robot(child, p, settings) for p in layout.robots)
+                layout, settings = self.attempt((Layout(), defaults), self.generated, child, index, defaults, keepouts)
+                if len(robots) + len(layout.robots) > MAX_ROBOTS:
+                    self.errors.append(self.error(f"more than {MAX_ROBOTS} robots in the scenario "
+                                                  "(mjnav.constants.MAX_ROBOTS)", child, "count"))
+                    break
+                robots.extend(self.attempt([], self.make_robots, child, layout.robots, settings))
                 geoms.extend(layout.geoms)
                 keepouts.extend(layout.keepouts)
             else:
                 makers = ", ".join(("robot", *GENERATORS.names()))
-                raise self.error(f"unknown element; <robots> holds {makers}", child)
+                self.errors.append(self.error(f"unknown element; <robots> holds {makers}", child))
         return tuple(robots), geoms
 
     def split_overrides(self, el: Any, own: dict[str, Param]) -> dict[str, dict[str, str]]:
@@ -395,7 +492,7 @@ class _Parser:
         model = Path(values["model"])
         if not model.is_absolute():
             model = (self.base_dir / model).resolve()
-        if not model.is_file():
+        if not resources.is_file(model):
             raise self.error(f"robot model file not found: {model}", el, "model")
         if values["track_width"] / 2 + WHEEL_HALF_WIDTH > values["body_radius"]:
             raise self.error(
@@ -434,7 +531,10 @@ class _Parser:
             raise self.error(problem[1], el, problem[0])
         return spec
 
-    def robot(self, el: Any, index: int, defaults: _Defaults) -> RobotSpec:
+    def make_robots(self, el: Any, placements: list[Placement], settings: _Defaults) -> list[RobotSpec]:
+        return [self.make_robot(el, p, settings) for p in placements]
+
+    def robot(self, el: Any, index: int, defaults: _Defaults) -> list[RobotSpec]:
         parts = self.split_overrides(el, ROBOT_OWN)
         for key in ("pos", "goal"):
             if key not in parts["own"]:
@@ -443,7 +543,7 @@ class _Parser:
         start, goal = values["pos"], values["goal"]
         yaw = values.get("yaw", heading(start, goal))
         placement = Placement(values.get("name", f"r{index}"), start, goal, yaw)
-        return self.make_robot(el, placement, self.resolve(el, parts, defaults))
+        return [self.make_robot(el, placement, self.resolve(el, parts, defaults))]
 
     def generated(self, el: Any, index: int, defaults: _Defaults,
                   keepouts: list[Keepout]) -> tuple[Layout, _Defaults]:
@@ -470,22 +570,30 @@ class _Parser:
         if el is None:
             return
         if len(el.attrib):
-            raise self.error("takes no attributes", el, next(iter(el.attrib)))
+            self.errors.append(self.error("takes no attributes", el, next(iter(el.attrib))))
+        if len(el) > MAX_MOVERS:
+            self.errors.append(self.error(f"{len(el)} movers; at most {MAX_MOVERS} (mjnav.constants.MAX_MOVERS)",
+                                          el[MAX_MOVERS]))
+            return
         names = {r.name for r in robots}
         for index, child in enumerate(el):
-            if child.tag != "mover":
-                raise self.error("unknown element; <movers> holds mover", child)
-            if len(child):
-                raise self.error("takes attributes only, no child elements", child[0])
-            values = self.attributes(child, MOVER_OWN)
-            if values["path"] is None:
-                raise self.error("is required", child, "path")
-            path = self.waypoints(values["path"], child)
-            name = values["name"] or f"m{index}"
-            if name in names:
-                raise self.error(f"name {name!r} is already used", child, "name")
-            names.add(name)
-            yield MoverSpec(name, values["radius"], values["speed"], path, values["loop"], child.sourceline)
+            none: list[MoverSpec] = []
+            yield from self.attempt(none, self.mover, child, index, names)
+
+    def mover(self, el: Any, index: int, names: set[str]) -> list[MoverSpec]:
+        if el.tag != "mover":
+            raise self.error("unknown element; <movers> holds mover", el)
+        if len(el):
+            raise self.error("takes attributes only, no child elements", el[0])
+        values = self.attributes(el, MOVER_OWN)
+        if values["path"] is None:
+            raise self.error("is required", el, "path")
+        path = self.waypoints(values["path"], el)
+        name = values["name"] or f"m{index}"
+        if name in names:
+            raise self.error(f"name {name!r} is already used", el, "name")
+        names.add(name)
+        return [MoverSpec(name, values["radius"], values["speed"], path, values["loop"], el.sourceline)]
 
     def waypoints(self, text: str, el: Any) -> tuple[tuple[float, float], ...]:
         point = Param("vec2", None, "waypoint")
@@ -499,42 +607,54 @@ class _Parser:
     def check_robots(self, robots: tuple[RobotSpec, ...], el: Any) -> None:
         if not robots:
             raise self.error("no robots defined", el)
+        errors: list[ScenarioError] = []
         seen: dict[str, RobotSpec] = {}
         for spec in robots:
             if spec.name in seen:
-                raise self.error(f"duplicate robot name {spec.name!r}", _Line(spec.line, "robot"), "name")
+                errors.append(self.error(f"duplicate robot name {spec.name!r}", _Line(spec.line, "robot"), "name"))
             seen[spec.name] = spec
         largest = max(s.body.body_radius for s in robots)
         for spec in robots:
             needed = spec.body.body_radius + largest
             if spec.controller.safety_radius < needed - 1e-12:
-                raise self.error(
+                errors.append(self.error(
                     f"safety_radius {spec.controller.safety_radius:g} m of robot {spec.name!r} "
                     f"is smaller than two body radii ({needed:g} m): robots could touch",
                     _Line(spec.line, "robot"),
                     "safety_radius",
-                )
-        for i, a in enumerate(robots):
-            for b in robots[i + 1:]:
-                self.check_pair(a, b)
+                ))
+        errors.extend(e for i, j in self.close_pairs(robots) for e in self.check_pair(robots[i], robots[j]))
+        if errors:
+            raise ScenarioErrors.of(errors)
 
-    def check_pair(self, a: RobotSpec, b: RobotSpec) -> None:
+    @staticmethod
+    def close_pairs(robots: tuple[RobotSpec, ...]) -> list[tuple[int, int]]:
+        """Pairs (i < j, sorted) whose starts or goals are close enough to fail `check_pair` (k-d trees)."""
+        starts = np.array([r.start for r in robots])
+        goals = np.array([r.goal.center for r in robots])
+        overlap = 2 * max(r.body.body_radius for r in robots)
+        spacing = max(r.controller.safety_radius for r in robots)
+        pairs = cKDTree(starts).query_pairs(overlap) | cKDTree(goals).query_pairs(spacing)
+        return sorted(pairs)
+
+    def check_pair(self, a: RobotSpec, b: RobotSpec) -> list[ScenarioError]:
         gap = math.dist(a.start, b.start)
         if gap < a.body.body_radius + b.body.body_radius:
-            raise self.error(
+            return [self.error(
                 f"robots {a.name!r} and {b.name!r} start overlapping ({gap:.3f} m apart)",
                 _Line(b.line, "robot"),
                 "pos",
-            )
+            )]
         need = max(a.controller.safety_radius, b.controller.safety_radius)
         gap = math.dist(a.goal.center, b.goal.center)
         if gap < need:
-            raise self.error(
+            return [self.error(
                 f"goals of {a.name!r} and {b.name!r} are {gap:.3f} m apart, closer than the "
                 f"safety radius {need:g} m: both cannot be reached",
                 _Line(b.line, "robot"),
                 "goal",
-            )
+            )]
+        return []
 
 
 class _Attrs:
@@ -567,6 +687,17 @@ class _Line:
 
 
 def _describe(el: Any) -> str:
-    tag = getattr(el, "tag", "?")
+    tag = _tag(el)
     name = el.get("name") if hasattr(el, "get") else None
     return f"{tag} name='{name}'" if name else tag
+
+
+def _tag(el: Any) -> str:
+    """An element's tag; entity references and other nodes have none of their own."""
+    tag = getattr(el, "tag", "?")
+    return tag if isinstance(tag, str) else "&entity;"
+
+
+def _shown(text: str, limit: int = 30) -> str:
+    text = text.strip()
+    return repr(text if len(text) <= limit else text[:limit] + "...")
