@@ -107,7 +107,11 @@ def world_spec(scenario: Scenario) -> mujoco.MjSpec:
     spec.option.timestep = scenario.timestep
     spec.option.integrator = INTEGRATORS[scenario.integrator]
     if not any(g.type == mujoco.mjtGeom.mjGEOM_PLANE for g in spec.geoms):
-        _add_floor(spec)
+        try:
+            _add_floor(spec)
+        except ValueError as err:  # a name the floor needs is taken
+            raise ScenarioError(f"cannot add a floor: {err}", path=scenario.path, line=scenario.world_line,
+                                element="world") from None
     if not spec.lights:
         spec.worldbody.add_light(pos=[0, 0, 6], dir=[0, 0, -1], diffuse=[0.45, 0.45, 0.45],
                                  specular=[0, 0, 0], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)

@@ -7,8 +7,9 @@ exactly what the scenario asked for.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import TypeVar
+from typing import Any
 
 import mujoco
 
@@ -31,14 +32,10 @@ def build_robot(body: RobotBody, rgba: tuple[float, float, float] | None = None,
                 lookahead: float | None = None) -> mujoco.MjSpec:
     """A fresh robot spec sized for `body` (its own copy: attach it once)."""
     spec = load_spec(body.model)
-    try:
-        _resize(spec, body)
-    except (KeyError, AttributeError) as err:
-        raise RobotModelError(
-            f"{body.model}: not a diffdrive model mjnav can size ({err}); it must name body "
-            f"{C.BASE_BODY!r}, geoms {C.CHASSIS_GEOM!r}/{C.CASTER_GEOM!r}, wheel bodies, joints, "
-            f"geoms and actuators {C.WHEEL_JOINTS}"
-        ) from None
+    missing = missing_parts(spec, lookahead is not None)
+    if missing:
+        raise RobotModelError(f"{body.model}: not a diffdrive model mjnav can size: it lacks {'; '.join(missing)}")
+    _resize(spec, body)
     if rgba is not None:
         spec.geom(C.CHASSIS_GEOM).rgba = [*rgba, 1.0]
     if lookahead is not None:
@@ -46,27 +43,38 @@ def build_robot(body: RobotBody, rgba: tuple[float, float, float] | None = None,
     return spec
 
 
-_Element = TypeVar("_Element")
-
-
-def _require(element: _Element | None, what: str) -> _Element:
-    if element is None:
-        raise KeyError(what)
-    return element
+def missing_parts(spec: mujoco.MjSpec, lookahead: bool) -> list[str]:
+    """What the loader reads from a robot model (by name, see mjnav.constants) and this one lacks."""
+    wanted: list[tuple[str, str, Callable[[str], Any]]] = [
+        ("body", C.BASE_BODY, spec.body), ("geom", C.CHASSIS_GEOM, spec.geom), ("geom", C.CASTER_GEOM, spec.geom),
+        *(("body", name, spec.body) for name in C.WHEEL_BODIES), *(("geom", name, spec.geom) for name in C.WHEEL_GEOMS),
+    ]
+    if lookahead:
+        wanted.append(("site", C.LOOKAHEAD_SITE, spec.site))
+    missing = [f"{kind} {name!r}" for kind, name, find in wanted if find(name) is None]
+    joints = [(C.ROOT_JOINT, mujoco.mjtJoint.mjJNT_FREE, "free")]
+    joints += [(name, mujoco.mjtJoint.mjJNT_HINGE, "hinge") for name in C.WHEEL_JOINTS]
+    missing += [f"a {word} joint named {name!r}" for name, kind, word in joints
+                if spec.joint(name) is None or spec.joint(name).type != kind]
+    for actuator, joint in zip(C.WHEEL_ACTUATORS, C.WHEEL_JOINTS, strict=True):
+        act = spec.actuator(actuator)
+        if act is None or act.target != joint:
+            missing.append(f"an actuator {actuator!r} on joint {joint!r}")
+    return missing
 
 
 def _resize(spec: mujoco.MjSpec, body: RobotBody) -> None:
     R, L, rb, m = body.wheel_radius, body.track_width, body.body_radius, body.mass
-    base = _require(spec.body(C.BASE_BODY), C.BASE_BODY)
+    base = spec.body(C.BASE_BODY)
     base.pos = [0.0, 0.0, R]  # origin on the axle
     wheel_mass = C.WHEEL_MASS_FRACTION * m
     chassis_mass = m - 2 * wheel_mass
     hc = C.CHASSIS_HALF_HEIGHT
-    chassis = _require(spec.geom(C.CHASSIS_GEOM), C.CHASSIS_GEOM)
+    chassis = spec.geom(C.CHASSIS_GEOM)
     chassis.size = [rb, hc, 0.0]
     chassis.pos = [0.0, 0.0, C.CHASSIS_CLEARANCE * R + hc - R]
     rc = C.CASTER_RADIUS * R
-    caster = _require(spec.geom(C.CASTER_GEOM), C.CASTER_GEOM)
+    caster = spec.geom(C.CASTER_GEOM)
     caster.size = [rc, 0.0, 0.0]
     caster.pos = [-C.CASTER_X * rb, 0.0, rc - R]
     base.mass = chassis_mass
@@ -82,13 +90,13 @@ def _resize(spec: mujoco.MjSpec, body: RobotBody) -> None:
         if site is not None:
             site.pos[2] = chassis.pos[2] + hc + 0.005
     for side, body_name, geom_name in zip((1.0, -1.0), C.WHEEL_BODIES, C.WHEEL_GEOMS, strict=True):
-        _require(spec.body(body_name), body_name).pos = [0.0, side * L / 2, 0.0]
-        wheel = _require(spec.geom(geom_name), geom_name)
+        spec.body(body_name).pos = [0.0, side * L / 2, 0.0]
+        wheel = spec.geom(geom_name)
         wheel.size = [R, R, C.WHEEL_HALF_WIDTH]
         wheel.mass = wheel_mass
     kv, torque = wheel_kv(body), max_wheel_torque(body)
     for name in C.WHEEL_ACTUATORS:
-        act = _require(spec.actuator(name), name)
+        act = spec.actuator(name)
         act.set_to_velocity(kv=kv)
         act.ctrllimited = True
         act.ctrlrange = [-body.max_wheel_speed, body.max_wheel_speed]
