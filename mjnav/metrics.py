@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +54,8 @@ def compute(rec: Recording) -> dict[str, Any]:
         "realtime_factor": (round(rec.sim_s / max(rec.wall_s - rec.render_s, 1e-9), 3)
                             if rec.wall_s is not None else None),
         "mujoco_warnings": dict(rec.warnings),
+        "complete": rec.complete,  # False: the run stopped early, for `reason`
+        "reason": rec.reason,
     }
 
 
@@ -83,10 +86,21 @@ def _float(value: float) -> float:
 
 
 def write_json(metrics: dict[str, Any], path: str | Path) -> Path:
+    """Strict JSON: a non-finite number (no pair ever measured, nothing to wait for) is written as null."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(metrics, indent=2) + "\n")
+    path.write_text(json.dumps(_finite(metrics), indent=2, allow_nan=False) + "\n")
     return path
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
 
 
 def table(metrics: dict[str, Any]) -> str:

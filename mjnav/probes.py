@@ -38,14 +38,23 @@ class Probe:
         return {}
 
 
+def control_steps(duration: float, period: float) -> int:
+    """Control steps a run of `duration` records, its first state included."""
+    return math.ceil(duration / period - 1e-9) + 1
+
+
 class PerStep(Probe):
     """Arrays indexed [control step, robot, ...], preallocated for the whole run."""
 
     def prepare(self, sim: Simulation) -> None:
         self.count = 0
-        self.capacity = math.ceil(sim.duration / sim.scenario.control_period - 1e-9) + 1
+        self.capacity = control_steps(sim.duration, sim.scenario.control_period)
         self.arrays = {key: np.zeros((self.capacity, *shape), dtype=dtype)
                        for key, (shape, dtype) in self.layout(sim).items()}
+
+    def step_bytes(self, sim: Simulation) -> int:
+        """Bytes of one control step's row of every array."""
+        return sum(math.prod(shape) * np.dtype(dtype).itemsize for shape, dtype in self.layout(sim).values())
 
     def layout(self, sim: Simulation) -> dict[str, tuple[tuple[int, ...], Any]]:
         raise NotImplementedError

@@ -29,6 +29,8 @@ class Recording:
     wall_s: float | None = None  # None when no stopwatch observed the run
     render_s: float = 0.0
     warnings: dict[str, int] = field(default_factory=dict)
+    complete: bool = True  # False when the run stopped early (interrupted, diverged): the arrays end there
+    reason: str | None = None  # why it stopped early
 
     def __getattr__(self, name: str) -> np.ndarray:
         arrays = self.__dict__.get("arrays", {})
@@ -69,7 +71,8 @@ class Recording:
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = {"scenario": self.scenario, "names": list(self.names), "mover_names": list(self.mover_names),
                 "control_period": self.control_period, "sim_s": self.sim_s, "wall_s": self.wall_s,
-                "render_s": self.render_s, "warnings": self.warnings}
+                "render_s": self.render_s, "warnings": self.warnings, "complete": self.complete,
+                "reason": self.reason}
         # Any: numpy's stub would let a `**` mapping of arrays bind the `allow_pickle: bool` keyword.
         arrays: dict[str, Any] = self.arrays
         np.savez_compressed(path, meta=json.dumps(meta), goals=self.goals, safety_radius=self.safety_radius,

@@ -13,6 +13,8 @@ progress bar, a stopwatch, a video) is an `Observer`, never part of the loop its
 from __future__ import annotations
 
 import dataclasses
+import math
+import signal
 import time as clock
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
@@ -24,18 +26,55 @@ from scipy import sparse
 
 from mjnav import kinematics, metrics
 from mjnav.compose import CompiledScene, compile_scene
+from mjnav.constants import MAX_RECORDING_BYTES
 from mjnav.controllers import Controller, make_controller
 from mjnav.controllers.base import Decisions, GroupDecider, Observations
-from mjnav.probes import Arrival, Probe, default_probes
+from mjnav.probes import Arrival, PerStep, Probe, control_steps, default_probes
 from mjnav.recording import Recording
 from mjnav.sensing import Sensing
 from mjnav.sensors import Snapshot
-from mjnav.spec import Scenario
+from mjnav.spec import Scenario, ScenarioError
 from mjnav.task import NavigationTask
 from mjnav.worlds import NEEDS_ROBOT_MODELS, World, make_world
 
 CONTROLLER_SEED_STRIDE = 100_003  # controller k of a run with seed s is seeded s * stride + k
 STAGES = ("sense", "decide", "physics", "record")  # `Simulation.stage_s`: the loop's wall time by stage
+# MuJoCo raises these when the state blows up, and then resets the simulation (its clock back to 0)
+DIVERGENCE_WARNINGS = frozenset({"mjWARN_BADQACC", "mjWARN_BADQVEL", "mjWARN_BADQPOS"})
+GIB = 1 << 30
+
+
+class Divergence(RuntimeError):
+    """The physics blew up: MuJoCo warned and reset its state, or the state is no longer finite."""
+
+
+class _Partial(BaseException):
+    """What a run that ended early leaves: its reason and the result recorded until then."""
+
+    def __init__(self, reason: str, result: Result) -> None:
+        super().__init__(reason)
+        self.reason = reason
+        self.result = result
+
+
+class RunStopped(_Partial, Exception):
+    """The run stopped early (the physics diverged); `result` is marked incomplete."""
+
+
+class RunInterrupted(_Partial, KeyboardInterrupt):
+    """The run was interrupted by `signum` (SIGINT, or SIGTERM when a handler raises `Terminated`)."""
+
+    def __init__(self, reason: str, result: Result, signum: int) -> None:
+        super().__init__(reason, result)
+        self.signum = signum
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised by a signal handler (see `mjnav.cli`) so that SIGTERM ends a run as Ctrl-C does."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
 
 
 @dataclass(frozen=True)
@@ -98,10 +137,31 @@ class Simulation:
         self.n_robots = len(scenario.robots)
         self.n_agents = self.n_robots + len(scenario.movers)
         self.make_probes = probes  # a factory: every reset starts fresh probes
+        self._check_recording(own_duration=duration is None)
         self._wheel_radius = np.array([r.body.wheel_radius for r in scenario.robots])
         self._track_width = np.array([r.body.track_width for r in scenario.robots])
         self._started = False
         self._closed = False
+
+    def recording_bytes(self) -> int:
+        """Bytes the per-step probes preallocate for the whole run."""
+        steps = control_steps(self.duration, self.scenario.control_period)
+        return steps * sum(p.step_bytes(self) for p in self.make_probes() if isinstance(p, PerStep))
+
+    def _check_recording(self, own_duration: bool) -> None:
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"duration must be a finite number of seconds > 0, got {self.duration}")
+        needed = self.recording_bytes()
+        if needed <= MAX_RECORDING_BYTES:
+            return
+        message = (f"the recording of {self.n_robots} robots over {self.duration:g} s at "
+                   f"{self.scenario.control_rate:g} Hz would need {needed / GIB:.3g} GiB, more than "
+                   f"{MAX_RECORDING_BYTES / GIB:g} GiB (mjnav.constants.MAX_RECORDING_BYTES: it is allocated "
+                   "before the run starts); shorten the run or lower the control rate")
+        if own_duration:
+            raise ScenarioError(message, path=self.scenario.path, line=self.scenario.line, element="scenario",
+                                attribute="duration")
+        raise ValueError(f"duration {self.duration:g} s: {message}")
 
     @property
     def scene(self) -> CompiledScene:
@@ -194,6 +254,7 @@ class Simulation:
             stages["record"] += recorded - stepped
             for observer in self.observers:
                 observer.on_physics_step(self)
+        self._check_divergence(snap.time)
         self.reached = self.task.reached(world.poses())
         self.arrival.update(world.time, self.reached)
         state = dataclasses.replace(state, reached=self.reached)
@@ -201,6 +262,14 @@ class Simulation:
         for observer in self.observers:
             observer.on_step(self, state)
         return state
+
+    def _check_divergence(self, started: float) -> None:
+        world = self.world
+        warned = sorted(DIVERGENCE_WARNINGS & set(world.warnings()))
+        if warned or world.time < started or not np.isfinite(world.poses()).all():
+            what = f"MuJoCo warned {', '.join(warned)} and reset" if warned else "the state is no longer finite"
+            raise Divergence(f"the simulation diverged in the control period from t = {started:.3f} s ({what}): "
+                             "the scenario's physics is unstable (sizes, masses, speeds or positions)")
 
     def _snapshot(self) -> Snapshot:
         world = self.world
@@ -259,10 +328,10 @@ class Simulation:
             warnings=self.world.warnings(),
         )
 
-    def result(self) -> Result:
-        """Metrics and recording of the run so far (the run need not be done)."""
+    def result(self, reason: str | None = None) -> Result:
+        """Metrics and recording of the run so far (the run need not be done); `reason`: why it stopped early."""
         self.close()
-        recording = self.recording()
+        recording = dataclasses.replace(self.recording(), complete=reason is None, reason=reason)
         return Result(metrics.compute(recording), recording)
 
     def run(self, *, seed: int | None = None, observers: Iterable[Observer] = ()) -> Result:
@@ -271,8 +340,15 @@ class Simulation:
         self.observers.extend(added)
         try:
             self.reset(seed)
-            while not self.done:
-                self.step()
+            try:
+                while not self.done:
+                    self.step()
+            except Divergence as err:
+                raise RunStopped(str(err), self.result(str(err))) from err
+            except KeyboardInterrupt as err:
+                signum = getattr(err, "signum", signal.SIGINT)
+                reason = f"interrupted by {signal.Signals(signum).name} at t = {self.time:.3f} s"
+                raise RunInterrupted(reason, self.result(reason), signum) from err
             return self.result()
         finally:
             self.close()
