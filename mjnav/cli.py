@@ -3,19 +3,27 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
+import signal
 import sys
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mjnav
-from mjnav import compose, constants, metrics, resources
+from mjnav import compose, config, constants, metrics, outputs, resources
 from mjnav.registry import load_plugin
 from mjnav.spec import ScenarioError
 
+if TYPE_CHECKING:
+    from mjnav.render import VideoOptions
+    from mjnav.simulation import Result, Simulation
+
 EXIT_BAD_INPUT = 2
+EXIT_SIGNAL = 128  # + the signal's number, as a shell reports a process a signal ended
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -27,12 +35,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             for module in args.plugin:
                 load_plugin(module)
             return int(args.handler(args))
-        except ScenarioError as err:
-            print(f"mjnav: error: {err}", file=sys.stderr)
+        except (ScenarioError, ValueError) as err:  # ValueError: bad option values found after parsing
+            _error(err)
             return EXIT_BAD_INPUT
-        except ValueError as err:  # bad option values found after parsing (e.g. --follow)
-            print(f"mjnav: error: {err}", file=sys.stderr)
-            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            print("mjnav: interrupted", file=sys.stderr)
+            return EXIT_SIGNAL + signal.SIGINT
+
+
+def _error(err: Exception | str) -> None:
+    """One `mjnav: error:` line per problem (a scenario's errors come together)."""
+    for line in str(err).splitlines() or [""]:
+        print(f"mjnav: error: {line}", file=sys.stderr)
 
 
 def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
@@ -60,7 +74,7 @@ def _parser() -> argparse.ArgumentParser:
     out.add_argument("--no-video", action="store_true", help="do not render a video")
     run.add_argument("--out", type=Path, help="directory for the recording (<scenario>.npz)")
     run.add_argument("--metrics", type=Path, help="write the metrics as JSON to this file")
-    run.add_argument("--duration", type=_positive_float, help="simulated seconds (overrides the scenario)")
+    run.add_argument("--duration", type=_duration, help="simulated seconds (overrides the scenario)")
     run.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco",
                      help="MuJoCo physics (default) or ideal unicycles (no video)")
     run.add_argument("--seed", type=int, help="seed of the run's randomness (default: the scenario's)")
@@ -137,6 +151,15 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _duration(text: str) -> float:
+    """--duration, judged as the scenario's own duration attribute is."""
+    try:
+        value: float = config.SCENARIO_PARAMS["duration"].parse(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return value
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value <= 0:
@@ -151,43 +174,124 @@ def _setting(text: str) -> tuple[str, str]:
     return key.strip(), value.strip()
 
 
+@dataclass(frozen=True)
+class _Outputs:
+    """Where a run writes, each path checked before the run; `replaces`: those that exist already."""
+
+    video: Path | None
+    recording: Path | None
+    metrics: Path | None
+    replaces: frozenset[Path]
+
+
 def _run(args: argparse.Namespace) -> int:
-    from mjnav.observers import ProgressBar
-    from mjnav.render import VideoOptions, VideoRecorder
-    from mjnav.simulation import Observer
+    from mjnav.render import VideoOptions
+    from mjnav.simulation import RunInterrupted, RunStopped
 
     scn = mjnav.load_scenario(args.scene, overrides=dict(args.set))
     options = VideoOptions(args.width, args.height, args.fps, not args.no_trails,
                            args.sensing_circles, args.follow, args.sensed_links)
+    options.check_follow(scn.names)
     sim = mjnav.Simulation(scn, world=args.world, duration=args.duration)
+    plan = _plan_outputs(args, sim)
+    status, stopped = 0, None
+    with _sigterm_interrupts():
+        try:
+            result = _simulate(sim, args, plan, options)
+        except RunStopped as stop:
+            result, status, stopped = stop.result, EXIT_BAD_INPUT, stop.reason
+        except RunInterrupted as stop:
+            result, status, stopped = stop.result, EXIT_SIGNAL + stop.signum, stop.reason
+    print(metrics.table(result.metrics))
+    written = _write_outputs(result, plan)
+    if stopped is not None:
+        _error(f"{stopped}; what was recorded until then is kept, marked incomplete")
+    return status or (0 if written else EXIT_BAD_INPUT)
+
+
+def _plan_outputs(args: argparse.Namespace, sim: Simulation) -> _Outputs:
+    """Every output path of `run`, checked now: a bad one would otherwise fail after the simulation."""
+    from mjnav.render import VIDEO_SUFFIXES
+
+    name = sim.scenario.name
+    video = None
+    if not args.no_video and args.world == "mujoco":
+        video = args.video or Path("videos") / f"{name}.mp4"
+        if video.suffix.lower() not in VIDEO_SUFFIXES:
+            raise outputs.OutputError(f"--video {video}: the file name must end in {', '.join(VIDEO_SUFFIXES)}")
+    recording = args.out / f"{name}.npz" if args.out is not None else None
+    protected = outputs.inputs(sim.scenario)
+    paths = {"--video": video, "--out": recording, "--metrics": args.metrics}
+    replaces = frozenset(p for option, p in paths.items()
+                         if p is not None and outputs.check(p, option, protected))
+    chosen = [p.resolve() for p in paths.values() if p is not None]
+    if len(set(chosen)) < len(chosen):
+        raise outputs.OutputError("--video, --out and --metrics must name different files")
+    return _Outputs(video, recording, args.metrics, replaces)
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts() -> Iterator[None]:
+    """SIGTERM interrupts a run as Ctrl-C does (partial results are written), then the old handler returns."""
+    from mjnav.simulation import Terminated
+
+    def terminate(signum: int, frame: Any) -> None:
+        raise Terminated(signum)
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _simulate(sim: Simulation, args: argparse.Namespace, plan: _Outputs, options: VideoOptions) -> Result:
+    from mjnav.observers import ProgressBar
+    from mjnav.render import VideoRecorder
+    from mjnav.simulation import Observer
+
     observers: list[Observer] = [] if args.quiet else [ProgressBar()]
-    video_path = None
-    if args.no_video or args.world != "mujoco":
-        result = sim.run(seed=args.seed, observers=observers)
-    else:
-        video_path = args.video or Path("videos") / f"{scn.name}.mp4"
-        with VideoRecorder(sim.scene, video_path, options) as video:
-            result = sim.run(seed=args.seed, observers=[*observers, video])
-    report = result.metrics
-    print(metrics.table(report))
-    report["sensed_fraction"] = metrics.sensed_fraction(result.recording)
-    if video_path is not None:
-        print(f"video: {video_path}")
-    if args.out is not None:
-        print(f"recording: {result.recording.save(args.out / f'{scn.name}.npz')}")
-    if args.metrics is not None:
-        print(f"metrics: {metrics.write_json(report, args.metrics)}")
-    return 0
+    if plan.video is None:
+        return sim.run(seed=args.seed, observers=observers)
+    with VideoRecorder(sim.scene, plan.video, options) as video:  # closed cleanly however the run ends
+        return sim.run(seed=args.seed, observers=[*observers, video])
+
+
+def _write_outputs(result: Result, plan: _Outputs) -> bool:
+    """Write the metrics and the recording, each on its own (one failing keeps the other); True if all went."""
+    report = dict(result.metrics, sensed_fraction=metrics.sensed_fraction(result.recording))
+    writers: list[tuple[str, Path | None, Callable[[Path], Path]]] = [
+        ("metrics", plan.metrics, functools.partial(metrics.write_json, report)),
+        ("recording", plan.recording, result.recording.save),
+    ]
+    if plan.video is not None:
+        print(f"video: {_replaced(plan.video, plan)}")
+    ok = True
+    for label, path, write in writers:
+        if path is None:
+            continue
+        try:
+            print(f"{label}: {_replaced(write(path), plan)}")
+        except OSError as err:
+            _error(f"cannot write the {label} to {path}: {err.strerror or err}")
+            ok = False
+    return ok
+
+
+def _replaced(path: Path, plan: _Outputs) -> str:
+    return f"{path} (replaced the existing file)" if path in plan.replaces else str(path)
 
 
 def _validate(args: argparse.Namespace) -> int:
+    """Every file is checked, whatever the ones before it gave."""
     failed = 0
     for path in args.scenes:
         try:
             scn = mjnav.load_scenario(path)
             scene = compose.compile_scene(scn)
-        except ScenarioError as err:
-            print(f"mjnav: error: {err}", file=sys.stderr)
+            mjnav.Simulation(scn, scene=scene)  # checks what the run would allocate
+        except (ScenarioError, ValueError) as err:
+            _error(err)
             failed += 1
             continue
         m = scene.model
@@ -241,10 +345,15 @@ def _fidelity(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    scene = compose.compile_scene(mjnav.load_scenario(args.scene))
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(scene.to_xml())
-    print(f"wrote {args.output}")
+    scn = mjnav.load_scenario(args.scene)
+    replaces = outputs.check(args.output, "-o", outputs.inputs(scn))
+    scene = compose.compile_scene(scn)
+    try:
+        args.output.parent.mkdir(parents=True, exist_ok=True)
+        args.output.write_text(scene.to_xml())
+    except OSError as err:
+        raise outputs.OutputError(f"-o {args.output}: cannot write: {err.strerror or err}") from None
+    print(f"wrote {args.output}" + (" (replaced the existing file)" if replaces else ""))
     return 0
 
 

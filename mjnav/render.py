@@ -30,6 +30,9 @@ TRAIL_SECONDS = 6.0
 RING_SEGMENTS = 32
 SLICES, STACKS, SAMPLES = 12, 6, 0  # mesh resolution of round geoms and multisampling of the frames
 TRAIL_BUDGET = 1000  # line segments per frame for all trails together: each one is a geom to draw
+FRAME_SIDES = (16, 8192)  # px: the off-screen buffer MuJoCo allocates (8192 x 8192 RGB is 200 MB a frame)
+MAX_FPS = 240
+VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov")  # containers that take the H.264 stream mediapy writes
 
 
 @dataclass(frozen=True)
@@ -43,10 +46,18 @@ class VideoOptions:
     sensed_links: bool = False  # lines from each robot to the agents it sensed last control step
 
     def __post_init__(self) -> None:
-        if self.width < 16 or self.height < 16:
-            raise ValueError(f"video size must be at least 16x16, got {self.width}x{self.height}")
-        if self.fps <= 0:
-            raise ValueError(f"fps must be > 0, got {self.fps}")
+        low, high = FRAME_SIDES
+        if not (low <= self.width <= high and low <= self.height <= high):
+            raise ValueError(f"video size must be from {low}x{low} to {high}x{high} (mjnav.render.FRAME_SIDES), "
+                             f"got {self.width}x{self.height}")
+        if not 0 < self.fps <= MAX_FPS:
+            raise ValueError(f"fps must be in 1-{MAX_FPS}, got {self.fps}")
+
+    def check_follow(self, names: Sequence[str]) -> None:
+        """The robot the camera follows must be one of the scenario's."""
+        if self.follow is not None and self.follow not in names:
+            shown = ", ".join(names[:10]) + (", ..." if len(names) > 10 else "")
+            raise ValueError(f"--follow: no robot named {self.follow!r} (robots: {shown})")
 
 
 class VideoRecorder(Observer):
@@ -56,8 +67,7 @@ class VideoRecorder(Observer):
     """
 
     def __init__(self, scene: CompiledScene, path: str | Path, options: VideoOptions = VideoOptions()) -> None:
-        if options.follow is not None and options.follow not in scene.robots.names:
-            raise ValueError(f"--follow: no robot named {options.follow!r}")
+        options.check_follow(scene.robots.names)
         self.scene, self.path, self.options = scene, Path(path), options
         self.model = copy.deepcopy(scene.model)
         self.model.vis.global_.offwidth = max(options.width, self.model.vis.global_.offwidth)
