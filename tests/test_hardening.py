@@ -127,7 +127,7 @@ def test_ten_thousand_spread_robots_parse_quickly():
     started = time.perf_counter()
     scn = scenario.loads(scenario_xml(robots))
     assert len(scn.robots) == constants.MAX_ROBOTS
-    assert time.perf_counter() - started < 60  # all pairs in Python took minutes
+    assert time.perf_counter() - started < 30  # all pairs in Python took minutes
     pairs = _Parser.close_pairs(scn.robots)
     assert pairs == []
 
