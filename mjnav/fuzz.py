@@ -311,7 +311,7 @@ def run_cases(count: int, seed: int, workers: int = 2, timeout: float = CASE_TIM
 
 def run_case(worker: Worker, case: Case, root: Path, timeout: float) -> Outcome:
     home = root / f"case_{case.number}"
-    out = home / "out"
+    out = home / "a" / "b" / "out"  # deep enough that a name with "../.." still lands in `home`, where it is seen
     home.mkdir()
     scene = home / "scene.xml"
     scene.write_bytes(case.text)
