@@ -10,7 +10,7 @@ accepts it, a short `mjnav run`. Cases run in worker processes with an address-s
     traceback  any other exception (the message is kept)
     hang       the case ran out of time (the worker is killed and replaced)
     memory     MemoryError, or the worker died
-    escape     a file was written outside the paths the case gave
+    escape     a file was written outside the paths the case gave (seen within the case's folder)
 
     python -m mjnav.fuzz --cases 300 --seed 0      # prints the counts; exit 1 on any failure
 """
@@ -169,6 +169,16 @@ def _broken_model(root: Any, elements: list[Any], rng: random.Random, workdir: P
     return what
 
 
+ESCAPES = ("../../escape/x", "../../../x", "a/b", "..", "sub/../../../x")  # all land within the case folder
+
+
+def _path_name(root: Any, elements: list[Any], rng: random.Random, workdir: Path) -> str:
+    """A scenario name that is a path: outputs named after it would land outside the output folder."""
+    name = rng.choice(ESCAPES)
+    root.set("name", name)
+    return f"name={name!r}"
+
+
 def _remove(model: Any, xpath: str) -> None:
     for el in model.findall(xpath):
         el.getparent().remove(el)
@@ -176,7 +186,7 @@ def _remove(model: Any, xpath: str) -> None:
 
 MUTATIONS: dict[str, Callable[[Any, list[Any], random.Random, Path], str]] = {
     "set": _set_attribute, "set2": _set_attribute, "drop": _drop_attribute, "child": _add_child,
-    "remove": _remove_element, "duplicate": _duplicate_element, "model": _broken_model,
+    "remove": _remove_element, "duplicate": _duplicate_element, "model": _broken_model, "name": _path_name,
     "bytes": lambda *_: "raw bytes",
 }
 
