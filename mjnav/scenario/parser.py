@@ -171,8 +171,9 @@ class _Parser:
 
     def error(self, message: str, el: Any = None, attribute: str | None = None) -> ScenarioError:
         option = self.overridden.get(attribute) if attribute else None
-        own = getattr(el, "attrib", {})
-        if option is not None and (getattr(el, "tag", None) == option[0] or attribute not in own):
+        # an overridden setting is also inherited by robots that do not set it themselves
+        inherited = option is not None and option[0] != "scenario" and attribute not in getattr(el, "attrib", {})
+        if option is not None and (getattr(el, "tag", None) == option[0] or inherited):
             return ScenarioError(message, path=f"{self.path} (--set {option[1]})",
                                  element=_describe(el) if el is not None else None, attribute=attribute)
         return ScenarioError(
