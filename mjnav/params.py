@@ -14,10 +14,12 @@ from typing import Any
 
 Check = Callable[[Any], str | None]  # returns an error message, or None when the value is fine
 
-# Every number an attribute holds is 0 or within these magnitudes: beyond them squares and
+# Every real number an attribute holds is 0 or within these magnitudes: beyond them squares and
 # products in the geometry overflow or vanish (1e300 ** 2, 1 / 5e-324) and MuJoCo loses precision.
+# Integers are exact (seeds use the whole range); what they count is bounded where declared.
 MAX_MAGNITUDE = 1e9
 MIN_MAGNITUDE = 1e-9
+MAX_INT_DIGITS = 20
 # Plain ASCII decimal notation only: Python's float() and int() also take "1_0", Unicode digits, "inf".
 _FLOAT = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
 _INT = re.compile(r"[+-]?[0-9]+")
@@ -96,9 +98,9 @@ class Param:
                 return False
             raise ValueError(f"must be true or false, got {_shown(text)}")
         if self.kind == "int":
-            if not _INT.fullmatch(text):
-                raise ValueError(f"must be an integer, got {_shown(text)}")
-            return _bounded(int(text), text)
+            if not _INT.fullmatch(text) or len(text) > MAX_INT_DIGITS:
+                raise ValueError(f"must be an integer of at most {MAX_INT_DIGITS} digits, got {_shown(text)}")
+            return int(text)
         if self.kind == "float":
             return _floats(text, 1)[0]
         if self.kind.startswith("vec"):
