@@ -132,6 +132,21 @@ def test_ten_thousand_spread_robots_parse_quickly():
     assert pairs == []
 
 
+def test_random_fields_are_drawn_without_all_pairs_loops():
+    started = time.perf_counter()
+    scn = scenario.loads(scenario_xml('<random count="3000" area="-100 -100 100 100" seed="1"/>'))
+    assert len(scn.robots) == 3000 and time.perf_counter() - started < 30
+    with pytest.raises(scenario.ScenarioError, match="cannot place 5000 points") as info:
+        scenario.loads(scenario_xml('<random count="5000" area="0 0 10 10"/>'))  # no room: refused at once
+    assert info.value.attribute == "count"
+
+
+def test_seeds_may_be_large_integers():
+    scn = scenario.loads(scenario_xml('<random count="3" area="-3 -3 3 3" seed="1451547300123"/>',
+                                      head='seed="98765432109876"'))
+    assert scn.seed == 98765432109876
+
+
 # -- 3. interrupted runs keep what they recorded -------------------------------------------------
 
 

@@ -125,20 +125,30 @@ MAX_DRAWS = 200  # tries per point before a field is declared too crowded
 def scatter(rng: np.random.Generator, count: int, spacing: float, low: np.ndarray, high: np.ndarray,
             keepouts: list[Keepout], clearance: float) -> np.ndarray:
     """`count` uniform points in the box, `spacing` apart and `clearance` clear of the keep-outs."""
-    points: list[np.ndarray] = []
+    crowded = ValueError(f"count: cannot place {count} points {spacing:g} m apart in the area; "
+                         "make the area larger or the count or min_spacing smaller")
+    if count > _room(spacing, low, high):
+        raise crowded
+    points = np.empty((count, 2))
     centres = np.array([k.center for k in keepouts]).reshape(-1, 2)
     reach = np.array([k.radius + clearance for k in keepouts])
-    for _ in range(count):
+    for k in range(count):
         for _draw in range(MAX_DRAWS * max(count, 1)):
             p = rng.uniform(low, high)
-            if all(np.linalg.norm(p - q) >= spacing for q in points) and \
+            if np.all(np.linalg.norm(points[:k] - p, axis=1) >= spacing) and \
                     np.all(np.linalg.norm(centres - p, axis=1) >= reach):
-                points.append(p)
+                points[k] = p
                 break
         else:
-            raise ValueError(f"count: cannot place {count} points {spacing:g} m apart in the area; "
-                             "make the area larger or the count or min_spacing smaller")
-    return np.round(np.array(points).reshape(-1, 2), 3)  # millimetre grid, as a file would hold
+            raise crowded
+    return np.round(points, 3)  # millimetre grid, as a file would hold
+
+
+def _room(spacing: float, low: np.ndarray, high: np.ndarray) -> float:
+    """Most points `spacing` apart a box can hold: discs of radius spacing / 2 around them, packed
+    hexagonally (density pi / (2 sqrt 3)) into the box grown by spacing / 2 on every side."""
+    width, height = high - low + spacing
+    return float(width * height * (math.pi / (2 * math.sqrt(3))) / (math.pi * spacing**2 / 4))
 
 
 @register("random")
