@@ -38,9 +38,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         except (ScenarioError, ValueError) as err:  # ValueError: bad option values found after parsing
             _error(err)
             return EXIT_BAD_INPUT
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as err:  # outside a run's loop: nothing to keep
             print("mjnav: interrupted", file=sys.stderr)
-            return EXIT_SIGNAL + signal.SIGINT
+            return EXIT_SIGNAL + getattr(err, "signum", signal.SIGINT)
 
 
 def _error(err: Exception | str) -> None:
