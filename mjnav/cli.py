@@ -195,7 +195,7 @@ def _run(args: argparse.Namespace) -> int:
     sim = mjnav.Simulation(scn, world=args.world, duration=args.duration)
     plan = _plan_outputs(args, sim)
     status, stopped = 0, None
-    with _sigterm_interrupts():
+    with _sigterm_interrupts(), _mujoco_warnings_to_stderr():
         try:
             result = _simulate(sim, args, plan, options)
         except RunStopped as stop:
@@ -243,6 +243,20 @@ def _sigterm_interrupts() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def _mujoco_warnings_to_stderr() -> Iterator[None]:
+    """MuJoCo's own warnings as warning lines, instead of its default MUJOCO_LOG.TXT in the working directory
+    (they are counted in the metrics either way)."""
+    import mujoco
+
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda message: print(f"mjnav: warning: MuJoCo: {message}", file=sys.stderr))
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
 
 
 def _simulate(sim: Simulation, args: argparse.Namespace, plan: _Outputs, options: VideoOptions) -> Result:

@@ -234,10 +234,13 @@ def test_bad_cli_options_are_clean_errors(capsys):
 # -- 5. divergence -------------------------------------------------------------------------------
 
 
-def test_divergence_stops_the_run_with_a_message_and_keeps_the_recording(tmp_path, capsys):
+def test_divergence_stops_the_run_with_a_message_and_keeps_the_recording(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
     code, err = cli(capsys, "run", SWAP, "--no-video", "--quiet", "--set", "wheel_radius=1e6",
                     "--out", tmp_path, "--metrics", tmp_path / "m.json")
     assert code == 2 and "diverged" in error_lines(err)[0]
+    assert "mjnav: warning: MuJoCo: Nan, Inf or huge value in QACC" in err
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()  # the working directory is not an output
     report = json.loads((tmp_path / "m.json").read_text())
     assert report["complete"] is False and "mjWARN_BADQACC" in report["reason"]
     assert len(np.load(tmp_path / "swap_2.npz")["time"]) >= 1
