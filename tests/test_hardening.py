@@ -252,7 +252,8 @@ class Blowup(Observer):
             sim.world.data.qvel[:] = np.nan  # what a state that left the float range looks like
 
 
-def test_a_non_finite_state_is_divergence():
+def test_a_non_finite_state_is_divergence(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # where MuJoCo's default handler logs its warning
     with pytest.raises(RunStopped) as info:
         mjnav.load(SWAP).run(observers=[Blowup()])
     assert "diverged" in info.value.reason
