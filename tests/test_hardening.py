@@ -1,6 +1,7 @@
 """Bad input, interrupted runs, divergence and output paths: clean errors, nothing lost, nothing misplaced."""
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -181,9 +182,10 @@ def test_a_signal_writes_partial_results_and_closes_the_video(tmp_path, signum, 
     process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert process.stderr is not None
     seen = ""
-    while "sim s" not in seen:  # the progress bar: the loop is running
-        seen += process.stderr.read(1)
-    time.sleep(1)
+    while not re.search(r"[1-9][0-9.]*/[0-9.]+ sim s", seen):  # the progress bar: the loop has run a while
+        char = process.stderr.read(1)
+        assert char, f"the run ended before the signal: {seen}"
+        seen += char
     process.send_signal(signum)
     _, err = process.communicate(timeout=60)
     assert process.returncode == 128 + signum, err
