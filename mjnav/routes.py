@@ -100,7 +100,7 @@ def grid_bounds(obstacles: Obstacles, points: np.ndarray, clearance: float, reso
 def build_grid(obstacles: Obstacles, low: np.ndarray, high: np.ndarray, clearance: float, resolution: float
                ) -> Grid:
     """Cells over low .. high, each judged exactly against the footprints."""
-    cols, rows = (np.ceil((high - low) / resolution).astype(int) + 1)
+    cols, rows = (int(n) + 1 for n in np.ceil((high - low) / resolution))  # Python ints: a far obstacle overflows int64
     if rows * cols * max(len(obstacles), 1) > MAX_EVALUATIONS:
         raise ValueError(f"a route grid of {rows} x {cols} cells at {resolution:g} m over {len(obstacles)} "
                          f"obstacles exceeds {MAX_EVALUATIONS:.0e} cell-obstacle checks: use a coarser "
