@@ -67,6 +67,8 @@ CHILDREN = (
     '<include file="missing_include.xml"/>', '<mover path="0 0; 1 1" speed="1e308"/>',
     '<geom type="box" size="0.1 0.1 0.1" pos="1e15 0 0"/>', "text<b/>",
 )
+# --duration values: refused, or accepted but short; a legitimately long run would only be slow
+DURATIONS = ("0", "-1", "nan", "inf", "1e300", "1e-320", "5e-324", "1_0", "abc", "", "1e9", "1e15", "0.05", "0.3")
 SETTINGS = ("max_neighbors", "name", "wheel_radius", "duration", "timestep", "rate", "radius", "horizon",
             "sensor.radius", "bogus", "safety_radius", "goal_axes")
 
@@ -220,7 +222,7 @@ def _options(rng: random.Random) -> list[str]:
     if choice == 0:
         return ["--set", f"{rng.choice(SETTINGS)}={rng.choice(NASTY)}"]
     if choice == 1:
-        return ["--duration", rng.choice(NASTY)]
+        return ["--duration", rng.choice(DURATIONS)]
     if choice == 2:
         return ["--follow", rng.choice(("nosuchrobot", "a", ""))]
     return ["--seed", rng.choice(NASTY)]
