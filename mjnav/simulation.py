@@ -33,7 +33,7 @@ from mjnav.probes import Arrival, PerStep, Probe, control_steps, default_probes
 from mjnav.recording import Recording
 from mjnav.sensing import Sensing
 from mjnav.sensors import Snapshot
-from mjnav.spec import Scenario, ScenarioError
+from mjnav.spec import Scenario, ScenarioError, option_source
 from mjnav.task import NavigationTask
 from mjnav.worlds import NEEDS_ROBOT_MODELS, World, make_world
 
@@ -158,9 +158,12 @@ class Simulation:
                    f"{self.scenario.control_rate:g} Hz would need {needed / GIB:.3g} GiB, more than "
                    f"{MAX_RECORDING_BYTES / GIB:g} GiB (mjnav.constants.MAX_RECORDING_BYTES: it is allocated "
                    "before the run starts); shorten the run or lower the control rate")
-        if own_duration:
-            raise ScenarioError(message, path=self.scenario.path, line=self.scenario.line, element="scenario",
+        scn = self.scenario
+        if own_duration and scn.duration_option is not None:
+            raise ScenarioError(message, path=option_source(scn.path, scn.duration_option), element="scenario",
                                 attribute="duration")
+        if own_duration:
+            raise ScenarioError(message, path=scn.path, line=scn.line, element="scenario", attribute="duration")
         raise ValueError(f"duration {self.duration:g} s: {message}")
 
     @property

@@ -42,6 +42,11 @@ class ScenarioError(Exception):
         return f"{where}: {what + ': ' if what else ''}{self.message}"
 
 
+def option_source(path: Path | str | None, option: str) -> str:
+    """Where a value given as `--set KEY=VALUE` (`option`) on the scenario at `path` came from."""
+    return f"{path if path is not None else '<string>'} (--set {option})"
+
+
 MAX_REPORTED_ERRORS = 50  # problems listed for one file; the rest are counted
 
 
@@ -174,6 +179,7 @@ class Scenario:
     movers: tuple[MoverSpec, ...] = ()
     source: str = ""  # the scenario text after overrides (what produced this spec)
     line: int | None = None  # of the <scenario> element (its duration, for errors found later)
+    duration_option: str | None = None  # "duration=VALUE" when --set gave the duration
 
     @property
     def control_period(self) -> float:

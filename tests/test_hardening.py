@@ -109,6 +109,8 @@ def test_recording_memory_is_estimated_before_allocating(capsys):
         Simulation(scenario.loads(scenario_xml(TWO)), duration=1e8)
     code, err = cli(capsys, "run", SWAP, "--no-video", "--duration", "1e8")
     assert code == 2 and "MAX_RECORDING_BYTES" in error_lines(err)[0]
+    code, err = cli(capsys, "run", SWAP, "--set", "duration=1e8")
+    assert code == 2 and "swap_2.xml (--set duration=1e8): <scenario> attribute 'duration'" in error_lines(err)[0]
 
 
 def test_pair_checks_find_the_same_pairs_as_all_pairs():

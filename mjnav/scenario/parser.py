@@ -37,6 +37,7 @@ from mjnav.spec import (
     ScenarioWarning,
     SensorSpec,
     heading,
+    option_source,
 )
 
 TOP_LEVEL = ("physics", "robot_defaults", "controller", "sensor", "world", "robots", "movers")
@@ -174,7 +175,7 @@ class _Parser:
         # an overridden setting is also inherited by robots that do not set it themselves
         inherited = option is not None and option[0] != "scenario" and attribute not in getattr(el, "attrib", {})
         if option is not None and (getattr(el, "tag", None) == option[0] or inherited):
-            return ScenarioError(message, path=f"{self.path} (--set {option[1]})",
+            return ScenarioError(message, path=option_source(self.path, option[1]),
                                  element=_describe(el) if el is not None else None, attribute=attribute)
         return ScenarioError(
             message,
@@ -239,6 +240,7 @@ class _Parser:
             movers=movers,
             source=etree.tostring(root, encoding="unicode"),
             line=root.sourceline,
+            duration_option=self.overridden.get("duration", (None, None))[1],
         )
 
     def stray_text(self, root: Any) -> None:
