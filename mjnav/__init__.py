@@ -68,6 +68,8 @@ _LAZY = {
     "Scenario": ("mjnav.spec", "Scenario"),
     "ScenarioError": ("mjnav.spec", "ScenarioError"),
     "build_scenario": ("mjnav.scenario.build", "build"),
+    "load_recording": ("mjnav.recording", "load_recording"),
+    "Recording": ("mjnav.recording", "Recording"),
 }
 
 

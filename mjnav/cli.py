@@ -12,6 +12,7 @@ from typing import Any
 
 import mjnav
 from mjnav import compose, constants, metrics, resources
+from mjnav.recording import SUFFIX as RECORDING_SUFFIX
 from mjnav.registry import load_plugin
 from mjnav.spec import ScenarioError
 
@@ -58,7 +59,7 @@ def _parser() -> argparse.ArgumentParser:
     out = run.add_mutually_exclusive_group()
     out.add_argument("--video", type=Path, help="video path (default videos/<scenario>.mp4)")
     out.add_argument("--no-video", action="store_true", help="do not render a video")
-    run.add_argument("--out", type=Path, help="directory for the recording (<scenario>.npz)")
+    run.add_argument("--out", type=Path, help="directory for the recording (<scenario>.h5, with the metrics)")
     run.add_argument("--metrics", type=Path, help="write the metrics as JSON to this file")
     run.add_argument("--duration", type=_positive_float, help="simulated seconds (overrides the scenario)")
     run.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco",
@@ -174,7 +175,7 @@ def _run(args: argparse.Namespace) -> int:
     if video_path is not None:
         print(f"video: {video_path}")
     if args.out is not None:
-        print(f"recording: {result.recording.save(args.out / f'{scn.name}.npz')}")
+        print(f"recording: {result.recording.save(args.out / f'{scn.name}{RECORDING_SUFFIX}', report)}")
     if args.metrics is not None:
         print(f"metrics: {metrics.write_json(report, args.metrics)}")
     return 0

@@ -8,9 +8,10 @@ Adding a per-step quantity is one probe: `Simulation(..., probes=lambda: [*defau
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import numpy as np
+from scipy import sparse
 from scipy.spatial import cKDTree
 
 from mjnav.worlds.base import Contacts
@@ -22,8 +23,20 @@ BLAME_SPEED = 0.05  # m/s towards a mover at first contact: the robot could have
 TRACKED_GAP = 0.5  # m beyond the largest safety radius: robot pairs closer than this are measured
 
 
+class Field(NamedTuple):
+    """What one recorded array holds: its unit ("" for counts, flags and indices) and a description."""
+
+    unit: str
+    description: str
+
+
 class Probe:
-    """Base probe: every hook does nothing; `finalize` returns the probe's arrays by name."""
+    """Base probe: every hook does nothing; `finalize` returns the probe's arrays by name.
+
+    `FIELDS` declares every array `finalize` returns (recordings store it with the array).
+    """
+
+    FIELDS: ClassVar[dict[str, Field]] = {}
 
     def prepare(self, sim: Simulation) -> None:
         pass
@@ -65,6 +78,13 @@ class PerStep(Probe):
 class Trajectory(PerStep):
     """time (T,), pose (T, n, 3) x y yaw, velocity (T, n, 2), wheel_speed (T, n, 2) right left measured."""
 
+    FIELDS: ClassVar[dict[str, Field]] = {
+        "time": Field("s", "simulated time of each control step (state sampled before the decision)"),
+        "pose": Field("m, m, rad", "robot pose x, y, yaw [step, robot, 3]"),
+        "velocity": Field("m/s", "robot centre velocity x, y in the world frame [step, robot, 2]"),
+        "wheel_speed": Field("rad/s", "measured wheel speeds right, left [step, robot, 2]"),
+    }
+
     def layout(self, sim: Simulation) -> dict[str, tuple[tuple[int, ...], Any]]:
         n = sim.n_robots
         return {"time": ((), float), "pose": ((n, 3), float), "velocity": ((n, 2), float),
@@ -78,6 +98,17 @@ class Trajectory(PerStep):
 class Decisions(PerStep):
     """command (T, n, 2) v omega, wheel_command (T, n, 2) as applied, status, solve_us, decide_us, clf_slack,
     unknown_readings (sensed neighbours with a NaN position or velocity, taken as the worst case)."""
+
+    FIELDS: ClassVar[dict[str, Field]] = {
+        "command": Field("m/s, rad/s", "commanded forward speed v and yaw rate omega [step, robot, 2]"),
+        "wheel_command": Field("rad/s", "wheel speeds right, left as applied after the actuator limits "
+                                        "[step, robot, 2]"),
+        "status": Field("", "controller status code per decision (0: solved) [step, robot]"),
+        "solve_us": Field("us", "QP solver time per decision [step, robot]"),
+        "decide_us": Field("us", "wall time of each whole decision [step, robot]"),
+        "clf_slack": Field("", "slack of the soft CLF row (0: the CLF held) [step, robot]"),
+        "unknown_readings": Field("", "sensed neighbours with a NaN position or velocity [step, robot]"),
+    }
 
     def layout(self, sim: Simulation) -> dict[str, tuple[tuple[int, ...], Any]]:
         n = sim.n_robots
@@ -98,22 +129,37 @@ class SensedAgents(Probe):
     Sparse, so long runs of many robots stay small; `Recording.sensed` is the dense (T, n, n + m) view.
     """
 
+    FIELDS: ClassVar[dict[str, Field]] = {
+        "sensed_pairs": Field("", "(control step, robot, agent) for every agent a robot sensed; agents are "
+                                  "the robots, then the movers"),
+    }
+
     def prepare(self, sim: Simulation) -> None:
         self.parts: list[np.ndarray] = []
         self.count = 0
 
     def control(self, sim: Simulation, state: StepState) -> None:
-        sensed = state.sensed
-        robots = np.repeat(np.arange(sensed.shape[0]), np.diff(sensed.indptr))
-        self.parts.append(np.column_stack([np.full(len(robots), self.count), robots, sensed.indices]).astype(np.int32))
+        pairs = sensed_pairs(state.sensed)
+        self.parts.append(np.column_stack([np.full(len(pairs), self.count), pairs]).astype(np.int32))
         self.count += 1
 
     def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
         return {"sensed_pairs": np.concatenate([np.empty((0, 3), dtype=np.int32), *self.parts])}
 
 
+def sensed_pairs(sensed: sparse.csr_array) -> np.ndarray:
+    """(k, 2) (robot, agent) of every nonzero of a (n, n + m) sensed matrix, in storage order."""
+    robots = np.repeat(np.arange(sensed.shape[0]), np.diff(sensed.indptr))
+    return np.column_stack([robots, sensed.indices])
+
+
 class ObstacleClearance(PerStep):
     """obstacle_clearance (T, n): body surface to the nearest obstacle footprint (inf without obstacles)."""
+
+    FIELDS: ClassVar[dict[str, Field]] = {
+        "obstacle_clearance": Field("m", "robot body surface to the nearest obstacle footprint (inf without "
+                                         "obstacles) [step, robot]"),
+    }
 
     def prepare(self, sim: Simulation) -> None:
         super().prepare(sim)
@@ -139,6 +185,15 @@ class Separation(Probe):
     their top speed, doubled for margin), and each physics step measures only those (O(n log n) a
     period, not all pairs). A step without such pairs has an infinite min_gap.
     """
+
+    FIELDS: ClassVar[dict[str, Field]] = {
+        "min_gap": Field("m", "smallest robot centre distance during each control period, over the tracked "
+                              "pairs (inf if none) [step]"),
+        "close_pairs": Field("", "robot index pairs (i < j) that came within the tracked range"),
+        "close_pair_gap": Field("m", "smallest centre distance ever of each close pair"),
+        "contact_pairs": Field("", "robot index pairs that touched (MuJoCo contact or overlapping bodies)"),
+        "contact_time": Field("s", "first contact time of each contact pair"),
+    }
 
     def prepare(self, sim: Simulation) -> None:
         self.n = sim.n_robots
@@ -196,6 +251,13 @@ class Separation(Probe):
 class WorldContacts(Probe):
     """mover_contact_pairs (k, 2) with mover_contact_blamed (k,); obstacle_contact_pairs (k, 2) (robot, geom)."""
 
+    FIELDS: ClassVar[dict[str, Field]] = {
+        "mover_contact_pairs": Field("", "(robot, mover) index pairs that touched"),
+        "mover_contact_blamed": Field("", "the robot drove towards the mover at first contact (faster than "
+                                          f"{BLAME_SPEED:g} m/s)"),
+        "obstacle_contact_pairs": Field("", "(robot, MuJoCo geom id) pairs that touched"),
+    }
+
     def prepare(self, sim: Simulation) -> None:
         self.movers: dict[tuple[int, int], bool] = {}
         self.obstacles: set[tuple[int, int]] = set()
@@ -222,6 +284,10 @@ class WorldContacts(Probe):
 class Arrival(Probe):
     """reach_time (n,): first time the task judged each robot inside its goal set, NaN if never."""
 
+    FIELDS: ClassVar[dict[str, Field]] = {
+        "reach_time": Field("s", "first time each robot's centre was inside its goal set (NaN: never)"),
+    }
+
     def prepare(self, sim: Simulation) -> None:
         self.reach_time = np.full(sim.n_robots, np.nan)
 
@@ -233,5 +299,20 @@ class Arrival(Probe):
         return {"reach_time": self.reach_time.copy()}
 
 
+class MoverTrajectory(PerStep):
+    """mover_position (T, m, 2): where each mover was at each control step."""
+
+    FIELDS: ClassVar[dict[str, Field]] = {
+        "mover_position": Field("m", "mover centre x, y at each control step [step, mover, 2]"),
+    }
+
+    def layout(self, sim: Simulation) -> dict[str, tuple[tuple[int, ...], Any]]:
+        return {"mover_position": ((len(sim.scenario.movers), 2), float)}
+
+    def values(self, sim: Simulation, state: StepState) -> dict[str, Any]:
+        return {"mover_position": sim.world.mover_states()[0]}
+
+
 def default_probes() -> list[Probe]:
-    return [Trajectory(), Decisions(), SensedAgents(), ObstacleClearance(), Separation(), WorldContacts()]
+    return [Trajectory(), Decisions(), SensedAgents(), ObstacleClearance(), Separation(), WorldContacts(),
+            MoverTrajectory()]

@@ -1,13 +1,65 @@
-"""What a run leaves behind: the union of its probes' arrays, plus what the run was."""
+"""What a run leaves behind: the union of its probes' arrays, plus what the run was.
+
+Saved as one self-describing HDF5 file (`Recording.save`, read back by `load_recording`):
+
+    /                attributes: format, format_version, scenario, control_period, sim_s, wall_s,
+                     render_s, complete, reason, seed, world, duration, versions, overrides,
+                     warnings, metrics (the last four as JSON text)
+    /scenario_xml    the scenario text after overrides (rebuilds the scene: `mjnav replay`)
+    /robots/         names, goals (n, 2) m, safety_radius (n,) m
+    /movers/         names; one group per mover: path (k, 2) m, attributes radius, speed, loop
+    /arrays/<name>   every probe array, attributes unit and description
+"""
 
 from __future__ import annotations
 
 import json
+import platform
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from mjnav.probes import Field
+from mjnav.spec import MoverSpec
+
+FORMAT = "mjnav-recording"
+FORMAT_VERSION = 1
+SUFFIX = ".h5"
+ROBOT_FIELDS = {
+    "goals": Field("m", "goal centre x, y of each robot [robot, 2]"),
+    "safety_radius": Field("m", "safety radius r of each robot's controller [robot]"),
+    "path": Field("m", "waypoints x, y of the mover's path; it starts at the first [waypoint, 2]"),
+}
+
+
+class RecordingError(ValueError):
+    """A file that is not a recording this mjnav can read."""
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """What made a run: the scenario text, the seed and settings, and the software versions."""
+
+    scenario_xml: str  # after overrides: parsing it again gives the same scene
+    scenario_path: str | None  # where it was read from (its relative model paths start there)
+    seed: int
+    overrides: dict[str, str]
+    world: str
+    duration: float
+    versions: dict[str, str]
+
+
+def versions() -> dict[str, str]:
+    """The versions of the software that produces results."""
+    import mujoco
+
+    import mjnav
+
+    return {"mjnav": mjnav.__version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
+            "python": platform.python_version()}
 
 
 @dataclass
@@ -15,7 +67,7 @@ class Recording:
     """Per-step arrays are indexed [control step, robot, ...]; state is sampled before each decision.
 
     `arrays` holds every probe's output by name (see `mjnav.probes`); they read as attributes too
-    (`recording.pose`).
+    (`recording.pose`). `fields` gives each array's unit and description.
     """
 
     scenario: str
@@ -29,6 +81,11 @@ class Recording:
     wall_s: float | None = None  # None when no stopwatch observed the run
     render_s: float = 0.0
     warnings: dict[str, int] = field(default_factory=dict)
+    fields: dict[str, Field] = field(default_factory=dict)
+    run: RunInfo | None = None  # None for a recording assembled by hand
+    movers: tuple[MoverSpec, ...] = ()
+    complete: bool = True  # False: the run stopped before its end (see `reason`)
+    reason: str = ""
 
     def __getattr__(self, name: str) -> np.ndarray:
         arrays = self.__dict__.get("arrays", {})
@@ -64,14 +121,133 @@ class Recording:
         dense[pairs[:, 0], pairs[:, 1], pairs[:, 2]] = True
         return dense
 
-    def save(self, path: str | Path) -> Path:
+    def save(self, path: str | Path, metrics: Mapping[str, Any] | None = None) -> Path:
+        """Write the recording (and the run's `metrics`, when given) to one HDF5 file."""
+        import h5py
+
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        meta = {"scenario": self.scenario, "names": list(self.names), "mover_names": list(self.mover_names),
-                "control_period": self.control_period, "sim_s": self.sim_s, "wall_s": self.wall_s,
-                "render_s": self.render_s, "warnings": self.warnings}
-        # Any: numpy's stub would let a `**` mapping of arrays bind the `allow_pickle: bool` keyword.
-        arrays: dict[str, Any] = self.arrays
-        np.savez_compressed(path, meta=json.dumps(meta), goals=self.goals, safety_radius=self.safety_radius,
-                            **arrays)
+        with h5py.File(path, "w") as h5:
+            self._write_head(h5, metrics)
+            robots = h5.create_group("robots")
+            _names(robots, self.names)
+            _dataset(robots, "goals", self.goals, ROBOT_FIELDS["goals"])
+            _dataset(robots, "safety_radius", self.safety_radius, ROBOT_FIELDS["safety_radius"])
+            self._write_movers(h5.create_group("movers"))
+            arrays = h5.create_group("arrays")
+            for name, array in self.arrays.items():
+                _dataset(arrays, name, array, self.fields.get(name, Field("", "")))
         return path
+
+    def _write_head(self, h5: Any, metrics: Mapping[str, Any] | None) -> None:
+        attrs = h5.attrs
+        attrs.update({"format": FORMAT, "format_version": FORMAT_VERSION, "scenario": self.scenario,
+                      "control_period": self.control_period, "sim_s": self.sim_s,
+                      "wall_s": np.nan if self.wall_s is None else self.wall_s, "render_s": self.render_s,
+                      "complete": self.complete, "reason": self.reason,
+                      "warnings": json.dumps(self.warnings), "metrics": json.dumps(dict(metrics or {}))})
+        if self.run is not None:
+            run = self.run
+            attrs.update({"seed": run.seed, "world": run.world, "duration": run.duration,
+                          "scenario_path": run.scenario_path or "", "versions": json.dumps(run.versions),
+                          "overrides": json.dumps(run.overrides)})
+            h5["scenario_xml"] = run.scenario_xml
+
+    def _write_movers(self, group: Any) -> None:
+        _names(group, self.mover_names)
+        for mover in self.movers:
+            sub = group.create_group(mover.name)
+            _dataset(sub, "path", np.array(mover.path, dtype=float).reshape(-1, 2), ROBOT_FIELDS["path"])
+            sub.attrs.update({"radius": mover.radius, "speed": mover.speed, "loop": mover.loop,
+                              "radius_unit": "m", "speed_unit": "m/s"})
+
+
+def _names(group: Any, names: tuple[str, ...]) -> None:
+    import h5py
+
+    group.create_dataset("names", data=np.array(names, dtype=object).reshape(-1), dtype=h5py.string_dtype())
+
+
+def _dataset(group: Any, name: str, array: np.ndarray, info: Field) -> None:
+    array = np.asarray(array)
+    compress = {"compression": "gzip", "compression_opts": 4} if array.ndim and array.size > 1024 else {}
+    dataset = group.create_dataset(name, data=array, **compress)
+    dataset.attrs["unit"], dataset.attrs["description"] = info.unit, info.description
+
+
+def load_recording(path: str | Path) -> Recording:
+    """A recording saved by `Recording.save`, with every array as stored (dtype and shape)."""
+    import h5py
+
+    path = Path(path)
+    if not path.is_file():
+        raise RecordingError(f"{path}: no such recording")
+    if not h5py.is_hdf5(path):
+        raise RecordingError(f"{path}: not an mjnav recording (expected HDF5; .npz recordings of mjnav "
+                             f"before the self-describing format cannot be read: run the scene again)")
+    with h5py.File(path, "r") as h5:
+        _check_format(path, h5.attrs)
+        return _read(h5)
+
+
+def load_metrics(path: str | Path) -> dict[str, Any]:
+    """The metrics saved with a recording ({} when none were)."""
+    import h5py
+
+    with h5py.File(path, "r") as h5:
+        _check_format(Path(path), h5.attrs)
+        metrics: dict[str, Any] = json.loads(h5.attrs["metrics"])
+        return metrics
+
+
+def _check_format(path: Path, attrs: Any) -> None:
+    if attrs.get("format") != FORMAT:
+        raise RecordingError(f"{path}: an HDF5 file, but not an mjnav recording (no format={FORMAT!r})")
+    version = int(attrs["format_version"])
+    if version > FORMAT_VERSION:
+        raise RecordingError(f"{path}: recording format {version} is newer than this mjnav reads "
+                             f"({FORMAT_VERSION}): upgrade mjnav")
+
+
+def _read(h5: Any) -> Recording:
+    attrs = h5.attrs
+    arrays = {name: ds[()] for name, ds in h5["arrays"].items()}
+    fields = {name: Field(str(ds.attrs["unit"]), str(ds.attrs["description"])) for name, ds in h5["arrays"].items()}
+    wall_s = float(attrs["wall_s"])
+    return Recording(
+        scenario=str(attrs["scenario"]),
+        names=_strings(h5["robots/names"]),
+        mover_names=_strings(h5["movers/names"]),
+        control_period=float(attrs["control_period"]),
+        goals=h5["robots/goals"][()],
+        safety_radius=h5["robots/safety_radius"][()],
+        arrays=arrays,
+        sim_s=float(attrs["sim_s"]),
+        wall_s=None if np.isnan(wall_s) else wall_s,
+        render_s=float(attrs["render_s"]),
+        warnings=json.loads(attrs["warnings"]),
+        fields=fields,
+        run=_run_info(h5),
+        movers=tuple(_mover(name, h5["movers"][name]) for name in _strings(h5["movers/names"])),
+        complete=bool(attrs["complete"]),
+        reason=str(attrs["reason"]),
+    )
+
+
+def _run_info(h5: Any) -> RunInfo | None:
+    if "scenario_xml" not in h5:
+        return None
+    attrs = h5.attrs
+    return RunInfo(scenario_xml=h5["scenario_xml"][()].decode(), scenario_path=str(attrs["scenario_path"]) or None,
+                   seed=int(attrs["seed"]), overrides=json.loads(attrs["overrides"]), world=str(attrs["world"]),
+                   duration=float(attrs["duration"]), versions=json.loads(attrs["versions"]))
+
+
+def _mover(name: str, group: Any) -> MoverSpec:
+    attrs = group.attrs
+    path = tuple((float(x), float(y)) for x, y in group["path"][()])
+    return MoverSpec(name, float(attrs["radius"]), float(attrs["speed"]), path, bool(attrs["loop"]))
+
+
+def _strings(dataset: Any) -> tuple[str, ...]:
+    return tuple(str(s) for s in dataset.asstr()[()])

@@ -27,7 +27,8 @@ from mjnav.compose import CompiledScene, compile_scene
 from mjnav.controllers import Controller, make_controller
 from mjnav.controllers.base import Decisions, GroupDecider, Observations
 from mjnav.probes import Arrival, Probe, default_probes
-from mjnav.recording import Recording
+from mjnav.recording import SUFFIX as RECORDING_SUFFIX
+from mjnav.recording import Recording, RunInfo, versions
 from mjnav.sensing import Sensing
 from mjnav.sensors import Snapshot
 from mjnav.spec import Scenario
@@ -77,10 +78,10 @@ class Result:
     recording: Recording
 
     def save(self, directory: str | Path) -> dict[str, Path]:
-        """Write `<scenario>.npz` (recording) and `<scenario>.json` (metrics) into `directory`."""
+        """Write `<scenario>.h5` (recording, with the metrics) and `<scenario>.json` (metrics) into `directory`."""
         directory = Path(directory)
         name = self.recording.scenario
-        return {"recording": self.recording.save(directory / f"{name}.npz"),
+        return {"recording": self.recording.save(directory / f"{name}{RECORDING_SUFFIX}", self.metrics),
                 "metrics": metrics.write_json(self.metrics, directory / f"{name}.json")}
 
 
@@ -243,6 +244,7 @@ class Simulation:
         arrays: dict[str, np.ndarray] = {}
         for probe in (*self.probes, self.arrival):
             arrays.update(probe.finalize(self))
+        fields = {name: info for probe in (*self.probes, self.arrival) for name, info in type(probe).FIELDS.items()}
         robots = self.scenario.robots
         timing = [o for o in self.observers if isinstance(o, Stopwatch)]
         return Recording(
@@ -257,7 +259,17 @@ class Simulation:
             wall_s=timing[0].wall_s if timing else None,
             render_s=sum(getattr(o, "render_s", 0.0) for o in self.observers),
             warnings=self.world.warnings(),
+            fields=fields,
+            run=self.run_info(),
+            movers=self.scenario.movers,
         )
+
+    def run_info(self) -> RunInfo:
+        """What made this run (for its recording)."""
+        scn = self.scenario
+        return RunInfo(scenario_xml=scn.source, scenario_path=str(scn.path.resolve()) if scn.path else None,
+                       seed=self.seed, overrides=dict(scn.overrides), world=self.world_kind,
+                       duration=self.duration, versions=versions())
 
     def result(self) -> Result:
         """Metrics and recording of the run so far (the run need not be done)."""

@@ -148,6 +148,7 @@ class Scenario:
     robots: tuple[RobotSpec, ...]
     movers: tuple[MoverSpec, ...] = ()
     source: str = ""  # the scenario text after overrides (what produced this spec)
+    overrides: tuple[tuple[str, str], ...] = ()  # the `--set KEY=VALUE` settings applied to the file
 
     @property
     def control_period(self) -> float:

@@ -57,8 +57,8 @@ def test_step_by_step_matches_run_and_seeds_repeat():
 def test_result_save_writes_recording_and_metrics(tmp_path):
     result = mjnav.load("swap_2", duration=0.5).run()
     paths = result.save(tmp_path)
-    assert paths["recording"].name == "swap_2.npz" and paths["metrics"].name == "swap_2.json"
-    assert np.load(paths["recording"])["pose"].shape == (25, 2, 3)
+    assert paths["recording"].name == "swap_2.h5" and paths["metrics"].name == "swap_2.json"
+    assert mjnav.load_recording(paths["recording"]).pose.shape == (25, 2, 3)
 
 
 def test_a_scenario_built_in_python_equals_the_same_file():

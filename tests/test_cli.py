@@ -5,8 +5,10 @@ import json
 import mujoco
 import numpy as np
 
+import mjnav
 from mjnav import constants
 from mjnav.cli import main
+from mjnav.recording import load_metrics
 
 SWAP = str(constants.SCENES_DIR / "swap_2.xml")
 REQUIRED_KEYS = {
@@ -25,10 +27,11 @@ def test_run_writes_metrics_and_recording(tmp_path, capsys):
     assert set(result) >= REQUIRED_KEYS
     assert result["n_robots"] == 2 and result["sim_s"] == 2.0
     assert "min_separation" in capsys.readouterr().out
-    rec = np.load(tmp_path / "swap_2.npz")
+    rec = mjnav.load_recording(tmp_path / "swap_2.h5")
     steps = 2.0 / 0.02
-    assert rec["pose"].shape == (steps, 2, 3) and rec["command"].shape == (steps, 2, 2)
-    assert np.all(np.diff(rec["pose"][:, 0, 0]) >= -1e-6)  # robot a drives towards +x
+    assert rec.pose.shape == (steps, 2, 3) and rec.command.shape == (steps, 2, 2)
+    assert np.all(np.diff(rec.pose[:, 0, 0]) >= -1e-6)  # robot a drives towards +x
+    assert load_metrics(tmp_path / "swap_2.h5")["sensed_fraction"] == result["sensed_fraction"]
 
 
 def test_validate_and_export(tmp_path, capsys):

@@ -8,6 +8,7 @@ place (`config.MOVED`) are still read, with a one-line `ScenarioWarning` naming 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from collections.abc import Iterable
@@ -66,7 +67,7 @@ def load(path: str | Path, overrides: dict[str, str] | None = None) -> Scenario:
         raise ScenarioError(f"malformed XML: {err.msg}", path=path, line=err.lineno) from None
     root = tree.getroot()
     apply_overrides(root, overrides or {}, path)
-    return _Parser(path, path.parent).scenario(root)
+    return _with_overrides(_Parser(path, path.parent).scenario(root), overrides)
 
 
 def loads(text: str, base_dir: str | Path = ".", name: str = "<string>",
@@ -77,7 +78,11 @@ def loads(text: str, base_dir: str | Path = ".", name: str = "<string>",
     except etree.XMLSyntaxError as err:
         raise ScenarioError(f"malformed XML: {err.msg}", path=name, line=err.lineno) from None
     apply_overrides(root, overrides or {}, name)
-    return _Parser(name, Path(base_dir)).scenario(root)
+    return _with_overrides(_Parser(name, Path(base_dir)).scenario(root), overrides)
+
+
+def _with_overrides(scn: Scenario, overrides: dict[str, str] | None) -> Scenario:
+    return dataclasses.replace(scn, overrides=tuple((overrides or {}).items()))
 
 
 def override_owners() -> dict[str, dict[str, Param]]:

@@ -1,0 +1,86 @@
+"""Recordings say what made them, carry units and descriptions, and load back exactly."""
+
+from dataclasses import replace
+
+import h5py
+import mujoco
+import numpy as np
+import pytest
+
+import mjnav
+from mjnav.probes import default_probes
+from mjnav.recording import RecordingError, load_metrics
+from mjnav.scenario.parser import loads
+
+
+@pytest.fixture(scope="module")
+def pedestrians(tmp_path_factory):
+    """A short pedestrians run (movers) with an override and a seed, saved and loaded back."""
+    result = mjnav.load("pedestrians", overrides={"horizon": 0.4}, duration=0.4).run(seed=5)
+    path = result.save(tmp_path_factory.mktemp("rec"))["recording"]
+    return result, path, mjnav.load_recording(path)
+
+
+def test_arrays_load_back_with_their_dtypes_and_values(pedestrians):
+    result, _, loaded = pedestrians
+    assert set(loaded.arrays) == set(result.recording.arrays)
+    for name, array in result.recording.arrays.items():
+        assert loaded.arrays[name].dtype == array.dtype, name
+        np.testing.assert_array_equal(loaded.arrays[name], array, err_msg=name)
+    assert loaded.names == result.recording.names and loaded.mover_names == result.recording.mover_names
+    np.testing.assert_array_equal(loaded.goals, result.recording.goals)
+
+
+def test_the_file_says_what_made_it(pedestrians):
+    result, path, loaded = pedestrians
+    run = loaded.run
+    assert run.seed == 5 and run.overrides == {"horizon": "0.4"} and run.world == "mujoco" and run.duration == 0.4
+    assert run.versions["mjnav"] == mjnav.__version__ and run.versions["mujoco"] == mujoco.__version__
+    assert run.scenario_path.endswith("pedestrians.xml")
+    again = loads(run.scenario_xml, base_dir=mjnav.constants.SCENES_DIR)
+    original = mjnav.load_scenario("pedestrians", {"horizon": 0.4})
+    assert [replace(r, line=None) for r in again.robots] == [replace(r, line=None) for r in original.robots]
+    assert loaded.complete and loaded.reason == ""
+    assert load_metrics(path) == result.metrics
+
+
+def test_every_array_has_a_unit_and_description(pedestrians):
+    _, path, loaded = pedestrians
+    assert set(loaded.fields) == set(loaded.arrays)
+    assert all(info.description for info in loaded.fields.values())
+    assert loaded.fields["pose"].unit == "m, m, rad" and loaded.fields["time"].unit == "s"
+    with h5py.File(path) as h5:  # readable without mjnav
+        assert h5["arrays/reach_time"].attrs["unit"] == "s"
+        assert h5["robots/goals"].attrs["unit"] == "m"
+
+
+def test_every_probe_declares_what_it_returns():
+    sim = mjnav.load("pedestrians", duration=0.1)
+    sim.reset()
+    sim.step()
+    for probe in default_probes():
+        probe.prepare(sim)
+        assert set(probe.finalize(sim)) == set(type(probe).FIELDS), type(probe).__name__
+
+
+def test_mover_paths_and_positions_are_recorded(pedestrians):
+    _, _, loaded = pedestrians
+    scenario = mjnav.load_scenario("pedestrians")
+    assert [m.path for m in loaded.movers] == [m.path for m in scenario.movers]
+    assert [m.speed for m in loaded.movers] == [m.speed for m in scenario.movers]
+    assert loaded.mover_position.shape == (len(loaded.time), len(scenario.movers), 2)
+    np.testing.assert_allclose(loaded.mover_position[0], [m.path[0] for m in scenario.movers])
+
+
+def test_old_and_foreign_files_give_a_clear_error(tmp_path):
+    old = tmp_path / "swap_2.npz"
+    np.savez(old, pose=np.zeros((2, 2, 3)))
+    with pytest.raises(RecordingError, match=r"npz recordings .* cannot be read"):
+        mjnav.load_recording(old)
+    foreign = tmp_path / "other.h5"
+    with h5py.File(foreign, "w") as h5:
+        h5["x"] = 1
+    with pytest.raises(RecordingError, match="not an mjnav recording"):
+        mjnav.load_recording(foreign)
+    with pytest.raises(RecordingError, match="no such recording"):
+        mjnav.load_recording(tmp_path / "missing.h5")
