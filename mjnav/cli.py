@@ -1,4 +1,4 @@
-"""Command line: `mjnav run | validate | export | fidelity | list | scenes`."""
+"""Command line: `mjnav run | replay | validate | export | fidelity | list | scenes | stress`."""
 
 from __future__ import annotations
 
@@ -8,13 +8,16 @@ import sys
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mjnav
 from mjnav import compose, constants, metrics, resources
 from mjnav.recording import SUFFIX as RECORDING_SUFFIX
 from mjnav.registry import load_plugin
 from mjnav.spec import ScenarioError
+
+if TYPE_CHECKING:
+    from mjnav.render import VideoOptions
 
 EXIT_BAD_INPUT = 2
 
@@ -52,7 +55,6 @@ def _parser() -> argparse.ArgumentParser:
                              "entry points instead)")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    from mjnav.render import VideoOptions
 
     run = sub.add_parser("run", help="simulate a scenario; write video, recording and metrics")
     run.add_argument("scene", help="scenario XML file, or the name of a shipped scene (mjnav scenes)")
@@ -65,19 +67,18 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco",
                      help="MuJoCo physics (default) or ideal unicycles (no video)")
     run.add_argument("--seed", type=int, help="seed of the run's randomness (default: the scenario's)")
-    run.add_argument("--width", type=_positive_int, default=VideoOptions.width, help="video width (px)")
-    run.add_argument("--height", type=_positive_int, default=VideoOptions.height, help="video height (px)")
-    run.add_argument("--fps", type=_positive_int, default=VideoOptions.fps, help="video frame rate")
-    run.add_argument("--follow", metavar="ROBOT", help="camera follows this robot")
-    run.add_argument("--sensing-circles", action="store_true", help="draw each robot's sensing range")
-    run.add_argument("--no-trails", action="store_true", help="do not draw trails")
-    run.add_argument("--sensed-links", action="store_true",
-                     help="draw a line from each robot to every agent it senses")
+    _video_arguments(run)
     run.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], type=_setting,
                      help="override a scenario-wide setting, e.g. --set horizon=0.4 or --set sensor.radius=2 "
                           "(repeatable)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(handler=_run)
+
+    rep = sub.add_parser("replay", help="render a recorded run again, without simulating")
+    rep.add_argument("recording", type=Path, help="a recording (.h5) written by run --out or sweep")
+    rep.add_argument("--video", type=Path, help="video path (default videos/<scenario>.mp4)")
+    _video_arguments(rep)
+    rep.set_defaults(handler=_replay)
 
     validate = sub.add_parser("validate", help="parse and compile scenarios, report problems")
     validate.add_argument("scenes", nargs="+", help="scenario XML files or shipped scene names")
@@ -131,6 +132,28 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _video_arguments(parser: argparse.ArgumentParser) -> None:
+    """The camera and overlay options, the same for a live video and a replay."""
+    from mjnav.render import VideoOptions
+
+    parser.add_argument("--width", type=_positive_int, default=VideoOptions.width, help="video width (px)")
+    parser.add_argument("--height", type=_positive_int, default=VideoOptions.height, help="video height (px)")
+    parser.add_argument("--fps", type=_positive_int, default=VideoOptions.fps, help="video frame rate")
+    parser.add_argument("--follow", metavar="ROBOT", help="camera follows this robot")
+    parser.add_argument("--sensing-circles", action="store_true", help="draw each robot's sensing range")
+    parser.add_argument("--no-trails", action="store_true", help="do not draw trails")
+    parser.add_argument("--sensed-links", action="store_true",
+                        help="draw a line from each robot to every agent it senses")
+    parser.add_argument("--labels", action="store_true", help="write each robot's name next to it")
+
+
+def _video_options(args: argparse.Namespace) -> VideoOptions:
+    from mjnav.render import VideoOptions
+
+    return VideoOptions(args.width, args.height, args.fps, not args.no_trails, args.sensing_circles, args.follow,
+                        args.sensed_links, args.labels)
+
+
 def _positive_float(text: str) -> float:
     value = float(text)
     if not value > 0:
@@ -154,12 +177,11 @@ def _setting(text: str) -> tuple[str, str]:
 
 def _run(args: argparse.Namespace) -> int:
     from mjnav.observers import ProgressBar
-    from mjnav.render import VideoOptions, VideoRecorder
+    from mjnav.render import VideoRecorder
     from mjnav.simulation import Observer
 
     scn = mjnav.load_scenario(args.scene, overrides=dict(args.set))
-    options = VideoOptions(args.width, args.height, args.fps, not args.no_trails,
-                           args.sensing_circles, args.follow, args.sensed_links)
+    options = _video_options(args)
     sim = mjnav.Simulation(scn, world=args.world, duration=args.duration)
     observers: list[Observer] = [] if args.quiet else [ProgressBar()]
     video_path = None
@@ -178,6 +200,16 @@ def _run(args: argparse.Namespace) -> int:
         print(f"recording: {result.recording.save(args.out / f'{scn.name}{RECORDING_SUFFIX}', report)}")
     if args.metrics is not None:
         print(f"metrics: {metrics.write_json(report, args.metrics)}")
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from mjnav import replay
+
+    recording = mjnav.load_recording(args.recording)
+    path = args.video or Path("videos") / f"{recording.scenario}.mp4"
+    frames = replay.replay(recording, path, _video_options(args))
+    print(f"video: {path} ({frames} frames)")
     return 0
 
 

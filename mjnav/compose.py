@@ -14,6 +14,7 @@ import numpy as np
 from lxml import etree
 
 from mjnav import constants as C
+from mjnav.colors import robot_colors
 from mjnav.robot_model import RobotModelError, build_robot
 from mjnav.spec import MoverSpec, Scenario, ScenarioError
 
@@ -69,10 +70,10 @@ class CompiledScene:
 def compile_scene(scenario: Scenario) -> CompiledScene:
     spec = world_spec(scenario)
     lookahead = [s.controller.params.get("lookahead") for s in scenario.robots]
+    colors = robot_colors(len(scenario.robots))
     for k, robot in enumerate(scenario.robots):
-        rgba = C.ROBOT_COLORS[k % len(C.ROBOT_COLORS)]
         try:
-            child = build_robot(robot.body, rgba, lookahead[k])
+            child = build_robot(robot.body, colors[k], lookahead[k])
         except RobotModelError as err:
             raise ScenarioError(str(err), path=scenario.path, line=robot.line,
                                 element=f"robot name='{robot.name}'", attribute="model") from None

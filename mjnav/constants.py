@@ -33,11 +33,5 @@ COM_X = 0.3  # centre of mass behind the axle, in body radii
 WHEEL_MASS_FRACTION = 0.05  # of the robot's total mass, per wheel
 WHEEL_TIME_CONSTANT = 0.01  # s, sets the velocity actuator gain kv = m R^2 / (2 T)
 
-ROBOT_COLORS = (
-    (0.12, 0.47, 0.71), (1.00, 0.50, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16),
-    (0.58, 0.40, 0.74), (0.55, 0.34, 0.29), (0.89, 0.47, 0.76), (0.50, 0.50, 0.50),
-    (0.74, 0.74, 0.13), (0.09, 0.75, 0.81),
-)
-
 # Geom group of everything mjnav adds for looks only (markers, headings): never collides.
 VISUAL_GROUP = 2

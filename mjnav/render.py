@@ -1,7 +1,13 @@
 """Off-screen video of a run (EGL), written with mediapy as frames arrive.
 
-A top-down free camera framed to fit starts, goals and the world; or a tracking camera that
-follows one robot. Goal markers, trails and sensing circles are drawn as extra scene geoms.
+Every frame is drawn from recorded state: robot poses sampled at control steps (interpolated to
+the frame's time) and the movers' positions on their paths. The live video (`VideoRecorder`, an
+observer) and a replay from a recording (`mjnav.replay`) feed the same `Playback`, so the same
+options give the same frames.
+
+A top-down free camera framed to fit starts, goals, movers' paths and the world; or a tracking
+camera that follows one robot. Goal sets, trails and sensing circles are extra scene geoms; time,
+scale bar, legend, goal dots and names are drawn over the image (`mjnav.overlay`).
 """
 
 from __future__ import annotations
@@ -10,7 +16,7 @@ import copy
 import itertools
 import time as clock
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,17 +25,20 @@ import imageio_ffmpeg
 import mediapy
 import mujoco
 import numpy as np
-from scipy import sparse
 
-from mjnav import constants as C
+from mjnav.colors import robot_colors
 from mjnav.compose import CompiledScene
-from mjnav.simulation import Observer, Simulation
+from mjnav.movers import MoverTrack, states
+from mjnav.overlay import Overlay, Projection
+from mjnav.probes import sensed_pairs
+from mjnav.simulation import Observer, Simulation, StepState
 from mjnav.worlds import MujocoWorld
 
 TRAIL_SECONDS = 6.0
 RING_SEGMENTS = 32
 SLICES, STACKS, SAMPLES = 12, 6, 0  # mesh resolution of round geoms and multisampling of the frames
 TRAIL_BUDGET = 1000  # line segments per frame for all trails together: each one is a geom to draw
+TIME_EPS = 1e-9  # s: a frame due at a sample's time is drawn from that sample
 
 
 @dataclass(frozen=True)
@@ -41,6 +50,7 @@ class VideoOptions:
     sensing_circles: bool = False
     follow: str | None = None  # robot name for a tracking camera
     sensed_links: bool = False  # lines from each robot to the agents it sensed last control step
+    labels: bool = False  # robot names next to the robots
 
     def __post_init__(self) -> None:
         if self.width < 16 or self.height < 16:
@@ -49,78 +59,103 @@ class VideoOptions:
             raise ValueError(f"fps must be > 0, got {self.fps}")
 
 
-class VideoRecorder(Observer):
-    """Renders and encodes a run at its own frame rate, as an observer of the simulation.
+@dataclass(frozen=True)
+class Sample:
+    """The recorded state at one control step: what a frame is drawn from."""
 
-    It draws from its own copy of the model (sized for the frame), never the one it is given.
+    time: float
+    poses: np.ndarray  # (n, 3) x y yaw
+    sensed: np.ndarray  # (k, 2) (robot, agent) pairs sensed at this step
+
+
+class Playback:
+    """Renders the frames at t = k / fps from samples given in time order (`add`, then `finish`).
+
+    A frame between two samples shows the robots interpolated between them; movers are placed on
+    their paths at the frame's time. Sensed links show the last step at or before the frame.
     """
 
-    def __init__(self, scene: CompiledScene, path: str | Path, options: VideoOptions = VideoOptions()) -> None:
+    def __init__(self, scene: CompiledScene, options: VideoOptions) -> None:
         if options.follow is not None and options.follow not in scene.robots.names:
             raise ValueError(f"--follow: no robot named {options.follow!r}")
-        self.scene, self.path, self.options = scene, Path(path), options
-        self.model = copy.deepcopy(scene.model)
-        self.model.vis.global_.offwidth = max(options.width, self.model.vis.global_.offwidth)
-        self.model.vis.global_.offheight = max(options.height, self.model.vis.global_.offheight)
-        # software rendering (EGL on llvmpipe) pays for every triangle and sample: robots a few
-        # pixels wide need neither 28-slice spheres nor 4x multisampling (100 robots: 67 -> 23 ms a frame)
-        quality = self.model.vis.quality
-        quality.numslices, quality.numstacks, quality.offsamples = SLICES, STACKS, SAMPLES
-        self.next_time = 0.0
+        self.scene, self.options = scene, options
+        self.model = _render_model(scene.model, options)
+        self.data = mujoco.MjData(self.model)
         self.frames = 0
-        self.render_s = 0.0
+        self._last: Sample | None = None
         robots = scene.scenario.robots
-        self._colors = [C.ROBOT_COLORS[k % len(C.ROBOT_COLORS)] for k in range(len(robots))]
-        self._goals = np.array([r.goal.center for r in robots])
+        self._colors = robot_colors(len(robots))
+        self._goals = np.array([r.goal.center for r in robots]).reshape(-1, 2)
         self._goal_axes = [r.goal.axes for r in robots]
         self._sensing = np.array([r.sensor.radius for r in robots])
+        self._tracks = [MoverTrack(m) for m in scene.scenario.movers]
         self._trails: list[deque[np.ndarray]] = [deque(maxlen=int(TRAIL_SECONDS * options.fps)) for _ in robots]
+        self._overlay = Overlay(scene.robots.names, self._colors, self._goals,
+                                np.array([r.body.body_radius for r in robots]), options.labels, bool(self._tracks))
         self.camera = self._camera(scene, options)
 
-    def on_physics_step(self, sim: Simulation) -> None:
-        if sim.world.time + 1e-9 >= self.next_time:
-            self._timed_capture(sim)
-
-    def on_reset(self, sim: Simulation) -> None:
-        self._timed_capture(sim)
-
-    def _timed_capture(self, sim: Simulation) -> None:
-        if not isinstance(sim.world, MujocoWorld):
-            raise ValueError("video needs the mujoco world")
-        start = clock.perf_counter()
-        self.capture(sim.world, sim.last_state.sensed if sim.last_state is not None else None)
-        self.render_s += clock.perf_counter() - start
-
-    def __enter__(self) -> VideoRecorder:
-        mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+    def __enter__(self) -> Playback:
         o = self.options
         self._renderer = mujoco.Renderer(self.model, o.height, o.width, max_geom=20000)
         flags = self._renderer.scene.flags
         flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
-        self._writer = mediapy.VideoWriter(self.path, shape=(o.height, o.width), fps=o.fps)
-        self._writer.__enter__()
         return self
 
     def __exit__(self, *exc: Any) -> None:
-        self._writer.__exit__(*exc)
         self._renderer.close()
 
-    def capture(self, world: MujocoWorld, sensed: sparse.csr_array | None = None) -> None:
-        positions = world.positions()
+    def add(self, sample: Sample) -> list[np.ndarray]:
+        """The frames from the previous sample's time up to (not including) this one's."""
+        last, self._last = self._last, sample
+        frames: list[np.ndarray] = []
+        if last is None:
+            return frames
+        span = sample.time - last.time
+        while (t := self.frames / self.options.fps) < sample.time - TIME_EPS:
+            poses = _interpolate(last.poses, sample.poses, (t - last.time) / span) if span > 0 else last.poses
+            frames.append(self.render(t, poses, last.sensed))
+        return frames
+
+    def finish(self) -> list[np.ndarray]:
+        """The frames still due at the last sample's time."""
+        last, frames = self._last, []
+        while last is not None and self.frames / self.options.fps <= last.time + TIME_EPS:
+            frames.append(self.render(self.frames / self.options.fps, last.poses, last.sensed))
+        return frames
+
+    def render(self, time: float, poses: np.ndarray, sensed: np.ndarray) -> np.ndarray:
+        """One frame of the scene with the robots at `poses` and the movers where they are at `time`."""
+        self._place(time, poses)
+        positions = poses[:, :2]
         for trail, p in zip(self._trails, positions, strict=True):
             trail.append(p.copy())
-        self._renderer.update_scene(world.data, camera=self.camera)
-        self._decorate(self._renderer.scene, positions)
-        if self.options.sensed_links and sensed is not None:
-            agents = np.vstack([positions, world.mover_states()[0]])
-            for i, j in zip(*sensed.nonzero(), strict=True):
-                self._segment(self._renderer.scene, positions[i], agents[j], [*self._colors[i], 0.6], 1.0)
-        self._writer.add_image(self._renderer.render())
+        scn = self._renderer.scene
+        self._renderer.update_scene(self.data, camera=self.camera)
+        self._decorate(scn, positions)
+        if self.options.sensed_links and len(sensed):
+            agents = np.vstack([positions, self.data.mocap_pos[self.scene.movers.mocap, :2]])
+            for i, j in sensed:
+                self._segment(scn, positions[i], agents[j], [*self._colors[i], 0.6], 1.0)
+        frame = self._overlay.draw(self._renderer.render(), time, Projection.of(scn, self.options.width,
+                                                                               self.options.height), positions)
         self.frames += 1
-        self.next_time = self.frames / self.options.fps
+        return frame
+
+    def _place(self, time: float, poses: np.ndarray) -> None:
+        m, d, index = self.model, self.data, self.scene.robots
+        adr = index.qpos_adr
+        d.qpos[:] = m.qpos0
+        d.qpos[adr], d.qpos[adr + 1] = poses[:, 0], poses[:, 1]
+        d.qpos[adr + 3], d.qpos[adr + 6] = np.cos(poses[:, 2] / 2), np.sin(poses[:, 2] / 2)
+        d.qpos[adr + 4] = d.qpos[adr + 5] = 0.0
+        if self._tracks:
+            d.mocap_pos[self.scene.movers.mocap, :2] = states(self._tracks, time)[0]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_camlight(m, d)
+
 
     # -- camera ---------------------------------------------------------------------------
 
@@ -149,10 +184,8 @@ class VideoRecorder(Observer):
     def _decorate(self, scn: mujoco.MjvScene, positions: np.ndarray) -> None:
         for k, color in enumerate(self._colors):
             a, b = self._goal_axes[k]
-            self._add(scn, mujoco.mjtGeom.mjGEOM_CYLINDER, [a, b, 0.002],  # the goal ellipse
-                      [*self._goals[k], 0.002], [*color, 0.55])
-            self._add(scn, mujoco.mjtGeom.mjGEOM_SPHERE, [0.025, 0, 0], [*self._goals[k], 0.01],
-                      [*color, 1.0])
+            self._add(scn, mujoco.mjtGeom.mjGEOM_CYLINDER, [a, b, 0.002],  # the goal set
+                      [*self._goals[k], 0.002], [*color, 0.45])
             if self.options.trails:
                 self._trail(scn, self._trails[k], color)
             if self.options.sensing_circles:
@@ -196,12 +229,84 @@ class VideoRecorder(Observer):
             self._segment(scn, start, end, [*color, 0.5], 1.0)
 
 
+class VideoRecorder(Observer):
+    """Renders and encodes a run at its own frame rate, as an observer of the simulation.
+
+    It draws from the states the recording holds (poses at control steps, movers on their paths),
+    through its own copy of the model (sized for the frame), never the one it is given.
+    """
+
+    def __init__(self, scene: CompiledScene, path: str | Path, options: VideoOptions = VideoOptions()) -> None:
+        self.path, self.options = Path(path), options
+        self.playback = Playback(scene, options)
+        self.render_s = 0.0
+
+    @property
+    def frames(self) -> int:
+        return self.playback.frames
+
+    def on_step(self, sim: Simulation, state: StepState) -> None:
+        if not isinstance(sim.world, MujocoWorld):
+            raise ValueError("video needs the mujoco world")
+        sample = Sample(state.time, state.poses, sensed_pairs(state.sensed))
+        self._write(lambda: self.playback.add(sample))
+
+    def on_close(self, sim: Simulation) -> None:
+        self._write(self.playback.finish)
+
+    def _write(self, frames: Callable[[], list[np.ndarray]]) -> None:
+        start = clock.perf_counter()
+        for frame in frames():
+            self._writer.add_image(frame)
+        self.render_s += clock.perf_counter() - start
+
+    def __enter__(self) -> VideoRecorder:
+        self._writer = open_video(self.path, self.options)
+        self.playback.__enter__()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self._writer.__exit__(*exc)
+        self.playback.__exit__(*exc)
+
+
+def open_video(path: Path, options: VideoOptions) -> mediapy.VideoWriter:
+    """An open mp4 writer for frames of the options' size and rate."""
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writer = mediapy.VideoWriter(path, shape=(options.height, options.width), fps=options.fps)
+    writer.__enter__()
+    return writer
+
+
+def _render_model(model: mujoco.MjModel, options: VideoOptions) -> mujoco.MjModel:
+    model = copy.deepcopy(model)
+    model.vis.global_.offwidth = max(options.width, model.vis.global_.offwidth)
+    model.vis.global_.offheight = max(options.height, model.vis.global_.offheight)
+    # software rendering (EGL on llvmpipe) pays for every triangle and sample: robots a few
+    # pixels wide need neither 28-slice spheres nor 4x multisampling (100 robots: 67 -> 23 ms a frame)
+    quality = model.vis.quality
+    quality.numslices, quality.numstacks, quality.offsamples = SLICES, STACKS, SAMPLES
+    return model
+
+
+def _interpolate(a: np.ndarray, b: np.ndarray, fraction: float) -> np.ndarray:
+    """Poses a fraction of the way from a to b, yaw the short way round."""
+    turn = (b[:, 2] - a[:, 2] + np.pi) % (2 * np.pi) - np.pi
+    return np.column_stack([a[:, :2] + fraction * (b[:, :2] - a[:, :2]), a[:, 2] + fraction * turn])
+
+
 def _scene_bounds(scene: CompiledScene) -> tuple[np.ndarray, np.ndarray]:
-    """x-y box holding every start and goal (with a robot-size margin) and the world's objects."""
+    """x-y box holding every start and goal (with a robot-size margin), every mover's path (with its
+    radius) and the world's objects."""
     robots = scene.scenario.robots
     pts = np.array([p for r in robots for p in (r.start, r.goal.center)])
     margin = max(r.body.body_radius for r in robots) + 0.4
     lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
+    for mover in scene.scenario.movers:
+        path = np.array(mover.path)
+        lo = np.minimum(lo, path.min(axis=0) - mover.radius - 0.2)
+        hi = np.maximum(hi, path.max(axis=0) + mover.radius + 0.2)
     m = scene.model
     static = (m.body_weldid[m.geom_bodyid] == 0) & (m.geom_type != mujoco.mjtGeom.mjGEOM_PLANE)
     if static.any():
