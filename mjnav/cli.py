@@ -129,6 +129,25 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--json", type=Path, help="write every run and the summary as JSON")
     st.add_argument("--markdown", action="store_true", help="print the summary as a Markdown table")
     st.set_defaults(handler=_stress)
+
+    from mjnav import parallel
+
+    sw = sub.add_parser("sweep", help="a scene over a grid of settings times seeds, in parallel; a result table")
+    sw.add_argument("scene", help="scenario XML file or shipped scene name")
+    sw.add_argument("--set", metavar="KEY=V1,V2,...", action="append", default=[], type=_setting,
+                    help="a setting and its values, comma-separated (numbers of a vector value separated by "
+                         "spaces); several --set make a grid of every combination")
+    sw.add_argument("--seeds", default="0", type=stress.parse_seeds, help="seeds per grid point, e.g. 0-9 or 0,3,7")
+    sw.add_argument("--workers", type=_positive_int, default=parallel.default_workers(),
+                    help="parallel processes (with --backend ray: the CPUs of the local Ray)")
+    sw.add_argument("--backend", choices=parallel.BACKENDS, default="process",
+                    help="local worker processes, or Ray (pip install 'mjnav[ray]')")
+    sw.add_argument("--ray-address", metavar="ADDRESS",
+                    help="a running Ray cluster (e.g. ray://host:10001); default: start a local one")
+    sw.add_argument("--out", type=Path, help="directory for recordings and tables (default sweeps/<scenario>)")
+    sw.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco")
+    sw.add_argument("--duration", type=_positive_float, help="simulated seconds (overrides the scenario)")
+    sw.set_defaults(handler=_sweep)
     return parser
 
 
@@ -308,6 +327,32 @@ def _stress(args: argparse.Namespace) -> int:
     if args.json is not None:
         print(f"json: {stress.write_json(rows, summary, args.json)}")
     return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from mjnav import sweep
+
+    name = mjnav.load_scenario(args.scene).name  # fails early on a bad file
+    out = args.out or Path("sweeps") / name
+    items = sweep.runs(args.scene, args.set, args.seeds, world=args.world, duration=args.duration, out=out)
+    keys = [key for key, _ in args.set]
+    with tqdm(total=len(items), unit="run", leave=False) as bar:
+        def advance(row: dict[str, Any]) -> None:
+            bar.set_description(" ".join(f"{k}={row[k]}" for k in (*keys, "seed")))
+            bar.update()
+
+        table = sweep.run_sweep(items, workers=args.workers, backend=args.backend, progress=advance,
+                                ray_address=args.ray_address)
+    summary = sweep.summarise(table, keys)
+    print(sweep.text_table(summary, keys))
+    for _, row in table[table["error"] != ""].iterrows():
+        print(f"mjnav: failed run ({', '.join(f'{k}={row[k]}' for k in (*keys, 'seed'))}): {row['error']}",
+              file=sys.stderr)
+    for kind, path in sweep.write(table, summary, out).items():
+        print(f"{kind}: {path}")
+    return 1 if (table["error"] != "").any() else 0
 
 
 def _scenes(args: argparse.Namespace) -> int:

@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -20,7 +18,7 @@ from typing import Any
 import numpy as np
 from tabulate import tabulate
 
-from mjnav import resources
+from mjnav import parallel, resources
 from mjnav.scenario.parser import loads
 from mjnav.spec import Scenario
 
@@ -168,21 +166,7 @@ def run_suite(families: Iterable[str], seeds: Iterable[int], noise: Iterable[boo
               workers: int = 2, progress: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
     """Every (family, seed, noise) run, in parallel processes; rows in a fixed order."""
     runs = [Run(f, s, n, world) for f in families for n in noise for s in seeds]
-    rows: list[dict[str, Any]] = []
-    if workers <= 1:
-        for run in runs:
-            rows.append(execute(run))
-            if progress:
-                progress(rows[-1])
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(execute, run) for run in runs]
-            for future in as_completed(futures):
-                rows.append(future.result())
-                if progress:
-                    progress(rows[-1])
-    order = {run: k for k, run in enumerate(runs)}
-    return sorted(rows, key=lambda r: order[Run(r["family"], r["seed"], r["noise"], r["world"])])
+    return parallel.run_all(execute, runs, workers=workers, progress=progress)
 
 
 def table(summary: Sequence[dict[str, Any]], fmt: str = "simple") -> str:
@@ -207,4 +191,4 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def default_workers() -> int:
-    return max(1, min(2, os.cpu_count() or 1))
+    return parallel.default_workers()

@@ -1,0 +1,151 @@
+"""Sweeps: one scene over a grid of settings (the cartesian product of `--set KEY=V1,V2,...`) times seeds.
+
+Every run is recorded (`<out>/runs/*.h5`); the result table has one row per run (`runs.csv`,
+`runs.parquet`) and the summary one row per grid point with the mean and standard deviation of
+each metric over its seeds (`summary.csv`). A run that fails is a row with its error; the others
+go on. Runs go to local worker processes or to a Ray cluster (`mjnav.parallel`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from mjnav import parallel
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+Point = tuple[tuple[str, str], ...]  # one grid point: (key, value) settings
+METRICS = ("n_robots", "n_reached", "success_rate", "collisions", "safety_violations", "min_separation",
+           "mean_time_to_goal", "makespan", "mean_wait_s", "infeasible_steps", "obstacle_collisions",
+           "mover_collisions", "wall_s")
+SUMMARISED = ("success_rate", "min_separation", "mean_time_to_goal", "makespan", "mean_wait_s",
+              "collisions", "safety_violations", "infeasible_steps")
+SHOWN = ("success_rate", "min_separation", "makespan", "mean_wait_s", "safety_violations")  # printed summary
+TIMING = ("wall_s",)  # differs from run to run; everything else is determined by scene, point and seed
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    scene: str  # scenario file or shipped scene name
+    point: Point
+    seed: int
+    world: str = "mujoco"
+    duration: float | None = None
+    out: str | None = None  # directory for the recording; None: not recorded
+
+    @property
+    def label(self) -> str:
+        return " ".join([*(f"{k}={v}" for k, v in self.point), f"seed={self.seed}"])
+
+
+def grid(settings: Sequence[tuple[str, str]]) -> list[Point]:
+    """Every combination of the values of `settings` ((key, "v1,v2,...") pairs), first key slowest."""
+    keys = [key for key, _ in settings]
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"--set: a key given twice in {', '.join(keys)}; list its values once, comma-separated")
+    values = [[v.strip() for v in text.split(",")] for _, text in settings]
+    if any(not v for vs in values for v in vs):
+        raise ValueError("--set: an empty value in a comma-separated list")
+    return [tuple(zip(keys, combo, strict=True)) for combo in itertools.product(*values)]
+
+
+def runs(scene: str, settings: Sequence[tuple[str, str]], seeds: Sequence[int], *, world: str = "mujoco",
+         duration: float | None = None, out: Path | None = None) -> list[SweepRun]:
+    directory = str(out / "runs") if out is not None else None
+    return [SweepRun(scene, point, seed, world, duration, directory) for point in grid(settings) for seed in seeds]
+
+
+def execute(run: SweepRun) -> dict[str, Any]:
+    """One run of the sweep as a table row; an error is caught and becomes the row's `error`."""
+    import mjnav
+
+    row: dict[str, Any] = {"scene": run.scene, **dict(run.point), "seed": run.seed, "error": "", "recording": ""}
+    try:
+        sim = mjnav.load(run.scene, overrides=dict(run.point), world=run.world, duration=run.duration)
+        result = sim.run(seed=run.seed)
+    except Exception as err:  # a failed run is reported, the sweep goes on
+        return {**row, "error": f"{type(err).__name__}: {err}"}
+    if run.out is not None:
+        path = Path(run.out) / f"{_file_name(result.recording.scenario, run)}.h5"
+        row["recording"] = str(result.recording.save(path, result.metrics))
+    return {**row, **{key: result.metrics[key] for key in METRICS}}
+
+
+def _file_name(scenario: str, run: SweepRun) -> str:
+    parts = [scenario, *(f"{k}={v}" for k, v in run.point), f"seed{run.seed}"]
+    return re.sub(r"[^\w.=+-]", "_", "__".join(parts))
+
+
+def run_sweep(items: Sequence[SweepRun], *, workers: int = 2, backend: str = "process",
+              progress: Callable[[dict[str, Any]], None] | None = None,
+              ray_address: str | None = None) -> pd.DataFrame:
+    """Every run, in parallel; the result table in the order of `items`."""
+    try:
+        import pandas as pd
+    except ImportError:
+        raise ValueError("sweeps need pandas and pyarrow: pip install 'mjnav[sweep]'") from None
+
+    rows = parallel.run_all(execute, items, workers=workers, backend=backend, progress=progress,
+                            ray_address=ray_address)
+    table = pd.DataFrame(rows, columns=list(dict.fromkeys(key for row in rows for key in row)))
+    for key, _ in items[0].point if items else ():
+        table[key] = _numbers(table[key])
+    return table.reindex(columns=[*table.columns, *(m for m in METRICS if m not in table)])
+
+
+def _numbers(column: pd.Series) -> pd.Series:
+    """The grid values as numbers when they all are ("0.3"), else as given ("exact")."""
+    import pandas as pd
+
+    try:
+        return pd.to_numeric(column)
+    except (ValueError, TypeError):
+        return column
+
+
+def summarise(table: pd.DataFrame, keys: Sequence[str]) -> pd.DataFrame:
+    """Per grid point: runs, failures, and the mean and standard deviation over seeds of each metric
+    (failed runs have no metrics and count only as failures)."""
+    import pandas as pd
+
+    data = table.assign(failed=table["error"] != "",
+                        **{metric: pd.to_numeric(table[metric], errors="coerce") for metric in SUMMARISED})
+    groups = data.groupby(["scene", *keys], sort=False)
+    counts = groups.agg(runs=("seed", "size"), failed=("failed", "sum"))
+    stats = groups[list(SUMMARISED)].agg(["mean", "std"])
+    stats.columns = [f"{metric}_{stat}" for metric, stat in stats.columns]
+    return counts.join(stats).reset_index()
+
+
+def write(table: pd.DataFrame, summary: pd.DataFrame, out: Path) -> dict[str, Path]:
+    """runs.csv, runs.parquet and summary.csv in `out`."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"runs": out / "runs.csv", "parquet": out / "runs.parquet", "summary": out / "summary.csv"}
+    table.to_csv(paths["runs"], index=False)
+    table.to_parquet(paths["parquet"], index=False)
+    summary.to_csv(paths["summary"], index=False)
+    return paths
+
+
+def text_table(summary: pd.DataFrame, keys: Sequence[str]) -> str:
+    """The summary as an aligned text table: per grid point, "mean ± std" of the main metrics."""
+    from tabulate import tabulate
+
+    shown = summary[["scene", *keys, "runs", "failed"]].copy()
+    for metric in SHOWN:
+        shown[metric] = [_mean_std(m, s) for m, s in zip(summary[f"{metric}_mean"], summary[f"{metric}_std"],
+                                                          strict=True)]
+    text: str = tabulate(shown, headers="keys", tablefmt="simple", showindex=False)
+    return text
+
+
+def _mean_std(mean: float, std: float) -> str:
+    if mean != mean:  # NaN: no run of the point gave this metric
+        return "-"
+    return f"{mean:.4g}" if std != std else f"{mean:.4g} ± {std:.2g}"
