@@ -80,6 +80,11 @@ def _parser() -> argparse.ArgumentParser:
     _video_arguments(rep)
     rep.set_defaults(handler=_replay)
 
+    plot = sub.add_parser("plot", help="figures of a recorded run: paths, separation, speeds, solve times")
+    plot.add_argument("recording", type=Path, help="a recording (.h5) written by run --out or sweep")
+    plot.add_argument("-o", "--output", type=Path, help="directory for the PNGs (default: the recording's)")
+    plot.set_defaults(handler=_plot)
+
     validate = sub.add_parser("validate", help="parse and compile scenarios, report problems")
     validate.add_argument("scenes", nargs="+", help="scenario XML files or shipped scene names")
     validate.set_defaults(handler=_validate)
@@ -229,6 +234,16 @@ def _replay(args: argparse.Namespace) -> int:
     path = args.video or Path("videos") / f"{recording.scenario}.mp4"
     frames = replay.replay(recording, path, _video_options(args))
     print(f"video: {path} ({frames} frames)")
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from mjnav import plots, replay
+
+    recording = mjnav.load_recording(args.recording)
+    obstacles = replay.obstacles_of(recording) if recording.run is not None else None
+    for path in plots.recording_plots(recording, args.output or args.recording.parent, obstacles):
+        print(f"plot: {path}")
     return 0
 
 

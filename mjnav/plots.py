@@ -1,7 +1,10 @@
-"""Matplotlib figures (PNG, headless) for fidelity reports, sweeps and closed-loop comparisons."""
+"""Matplotlib figures (PNG, headless) for fidelity reports, sweeps, closed-loop comparisons and
+recorded runs (`mjnav plot`)."""
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +14,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
+
+from mjnav.colors import robot_colors
+from mjnav.metrics import VIOLATION_TOLERANCE
+from mjnav.obstacles import Obstacles
+from mjnav.recording import Recording
 
 
 def _save(fig: Figure, path: str | Path) -> Path:
@@ -82,4 +90,99 @@ def closed_loop(result: dict[str, Any], path: str | Path) -> Path:
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(alpha=0.3)
     fig.tight_layout()
+    return _save(fig, path)
+
+
+# -- a recorded run (`mjnav plot RECORDING`) ---------------------------------------------------
+
+OUTLINE_DIRECTIONS = 48  # samples of a rounded footprint's outline
+
+
+def recording_plots(rec: Recording, directory: str | Path, obstacles: Obstacles | None = None) -> list[Path]:
+    """Every figure of a run, as `<scenario>_<figure>.png` in `directory`."""
+    directory = Path(directory)
+    figures: dict[str, Callable[[Recording, Path], Path]] = {
+        "trajectories": functools.partial(trajectories, obstacles=obstacles),
+        "separation": separation, "speeds": speeds, "solve_time": solve_times}
+    return [draw(rec, directory / f"{rec.scenario}_{name}.png") for name, draw in figures.items()]
+
+
+def trajectories(rec: Recording, path: str | Path, obstacles: Obstacles | None = None) -> Path:
+    """Every robot's path from its start (circle) to its goal (star), movers' paths dashed, obstacles grey."""
+    fig, ax = plt.subplots(figsize=(7, 7))
+    for k in range(len(obstacles) if obstacles is not None else 0):
+        assert obstacles is not None
+        ax.fill(*footprint_outline(obstacles, k).T, color="0.6", zorder=1)
+    for k, (name, color) in enumerate(zip(rec.names, robot_colors(rec.n_robots), strict=True)):
+        xy = rec.pose[:, k, :2]
+        ax.plot(xy[:, 0], xy[:, 1], "-", color=color, lw=1.4, zorder=2, label=name)
+        if len(xy):
+            ax.plot(*xy[0], "o", mfc="white", mec=color, mew=1.5, ms=6, zorder=3)
+        ax.plot(*rec.goals[k], "*", color=color, mec="black", mew=0.5, ms=11, zorder=4)
+    for k in range(len(rec.mover_names)):
+        ax.plot(rec.mover_position[:, k, 0], rec.mover_position[:, k, 1], "--", color="0.45", lw=1, zorder=2)
+    ax.set(title=f"{rec.scenario}: paths from start (o) to goal (*) over {rec.sim_s:.1f} s",
+           xlabel="x (m)", ylabel="y (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    if rec.n_robots <= 20:
+        ax.legend(fontsize=7, loc="best", ncols=2)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def footprint_outline(obstacles: Obstacles, k: int) -> np.ndarray:
+    """(p, 2) outline of footprint k: its core (a point, a segment or a box) grown by its radius."""
+    half = obstacles.half[k]
+    core = np.array([[sx * half[0], sy * half[1]] for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))])
+    angles = np.linspace(0, 2 * np.pi, OUTLINE_DIRECTIONS, endpoint=False)
+    directions = np.column_stack([np.cos(angles), np.sin(angles)])
+    support = core[np.argmax(core @ directions.T, axis=0)] + obstacles.radius[k] * directions
+    outline: np.ndarray = obstacles.center[k] + support @ obstacles.axes[k].T
+    return outline
+
+
+def separation(rec: Recording, path: str | Path) -> Path:
+    """The smallest robot centre distance in each control period against the safety radius r."""
+    fig, ax = plt.subplots(figsize=(9, 4))
+    gap = np.where(np.isfinite(rec.min_gap), rec.min_gap, np.nan)
+    ax.plot(rec.time[: len(gap)], gap, color="C0", lw=1.2, label="closest pair")
+    radius = float(rec.safety_radius.min()) if rec.n_robots else 0.0
+    ax.axhline(radius, color="C3", lw=1, label=f"r = {radius:g} m")
+    ax.axhline(radius - VIOLATION_TOLERANCE, color="C3", lw=1, ls="--", label="r - 1 cm")
+    ax.set(title=f"{rec.scenario}: minimum separation (pairs within the tracked range)",
+           xlabel="time (s)", ylabel="centre distance (m)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def speeds(rec: Recording, path: str | Path) -> Path:
+    """Each robot's speed and its measured wheel speeds over time."""
+    fig, (speed, wheels) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    for k, color in enumerate(robot_colors(rec.n_robots)):
+        speed.plot(rec.time, np.linalg.norm(rec.velocity[:, k], axis=1), color=color, lw=0.9)
+        wheels.plot(rec.time, rec.wheel_speed[:, k, 0], color=color, lw=0.8)
+        wheels.plot(rec.time, rec.wheel_speed[:, k, 1], color=color, lw=0.8, ls="--")
+    speed.set(title=f"{rec.scenario}: speed of each robot", ylabel="speed (m/s)")
+    wheels.set(title="wheel speeds (right solid, left dashed)", xlabel="time (s)", ylabel="wheel speed (rad/s)")
+    for ax in (speed, wheels):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def solve_times(rec: Recording, path: str | Path) -> Path:
+    """Histogram of the QP solve time per robot and control step, with median and 99th percentile."""
+    fig, ax = plt.subplots(figsize=(8, 4))
+    solve = rec.solve_us.ravel()
+    solve = solve[np.isfinite(solve)]
+    if len(solve):
+        ax.hist(solve, bins=60, color="C0", alpha=0.8)
+        for q, style in ((50, "-"), (99, "--")):
+            value = float(np.percentile(solve, q))
+            ax.axvline(value, color="C3", ls=style, lw=1, label=f"p{q} = {value:.3g} us")
+        ax.legend(fontsize=8)
+    ax.set(title=f"{rec.scenario}: QP solve time per robot and control step ({len(solve)} solves)",
+           xlabel="solve time (us)", ylabel="count")
+    ax.grid(alpha=0.3)
     return _save(fig, path)

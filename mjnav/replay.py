@@ -9,17 +9,33 @@ from __future__ import annotations
 from collections.abc import Iterator
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
-from mjnav import resources
-from mjnav.compose import CompiledScene, compile_scene
+from mjnav import obstacles, resources
+from mjnav.compose import CompiledScene, compile_scene, compile_world
+from mjnav.obstacles import Obstacles
 from mjnav.recording import Recording, RecordingError
 from mjnav.render import Playback, Sample, VideoOptions, open_video
 from mjnav.scenario.parser import loads
+from mjnav.spec import Scenario
 
 
 def scene_of(recording: Recording) -> CompiledScene:
     """The compiled scene of a recorded run, from the scenario text it holds."""
+    return compile_scene(scenario_of(recording))
+
+
+def obstacles_of(recording: Recording) -> Obstacles:
+    """The static obstacles' footprints of a recorded run (the world alone is compiled)."""
+    model = compile_world(scenario_of(recording))
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    return obstacles.from_model(model, data)
+
+
+def scenario_of(recording: Recording) -> Scenario:
+    """The scenario of a recorded run, parsed from the text it holds."""
     run = recording.run
     if run is None:
         raise RecordingError(f"the recording of {recording.scenario!r} holds no scenario text: it cannot be replayed")
@@ -27,7 +43,7 @@ def scene_of(recording: Recording) -> CompiledScene:
     # relative model paths start at the scenario's directory; a shipped scene's still work when it is gone
     base_dir = origin.parent if origin is not None and origin.parent.is_dir() else resources.scenes_dir()
     name = str(origin) if origin is not None else f"{recording.scenario}.xml"
-    return compile_scene(loads(run.scenario_xml, base_dir=base_dir, name=name))
+    return loads(run.scenario_xml, base_dir=base_dir, name=name)
 
 
 def samples(recording: Recording) -> Iterator[Sample]:
