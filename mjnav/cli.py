@@ -1,4 +1,5 @@
-"""Command line: `mjnav run | replay | validate | export | fidelity | list | scenes | stress`."""
+"""Command line: `mjnav run | replay | plot | sweep | validate | export | schema | fidelity | list | scenes |
+stress`."""
 
 from __future__ import annotations
 
@@ -115,6 +116,9 @@ def _parser() -> argparse.ArgumentParser:
 
     listing = sub.add_parser("list", help="every controller, sensor and generator with its parameters")
     listing.set_defaults(handler=_list)
+
+    schema = sub.add_parser("schema", help="print the XML Schema of scenario files (for editors)")
+    schema.set_defaults(handler=_schema)
 
     scenes = sub.add_parser("scenes", help="the shipped scenes (usable by name)")
     scenes.set_defaults(handler=_scenes)
@@ -368,6 +372,13 @@ def _sweep(args: argparse.Namespace) -> int:
     for kind, path in sweep.write(table, summary, out).items():
         print(f"{kind}: {path}")
     return 1 if (table["error"] != "").any() else 0
+
+
+def _schema(args: argparse.Namespace) -> int:
+    from mjnav import xsd
+
+    print(xsd.generate(), end="")
+    return 0
 
 
 def _scenes(args: argparse.Namespace) -> int:

@@ -14,6 +14,7 @@ import numpy as np
 from lxml import etree
 
 from mjnav import constants as C
+from mjnav import obstacles
 from mjnav.colors import robot_colors
 from mjnav.robot_model import RobotModelError, build_robot
 from mjnav.spec import MoverSpec, Scenario, ScenarioError
@@ -85,6 +86,7 @@ def compile_scene(scenario: Scenario) -> CompiledScene:
         model = spec.compile()
     except ValueError as err:
         raise ScenarioError(f"MuJoCo cannot compile the scene: {err}", path=scenario.path) from None
+    check_placements(scenario, model)
     return CompiledScene(scenario, spec, model, _index(model, scenario), _mover_index(model, scenario))
 
 
@@ -98,7 +100,30 @@ def compile_world(scenario: Scenario) -> mujoco.MjModel:
         model: mujoco.MjModel = world_spec(scenario).compile()
     except ValueError as err:
         raise ScenarioError(f"MuJoCo cannot compile the world: {err}", path=scenario.path) from None
+    check_placements(scenario, model)
     return model
+
+
+def check_placements(scenario: Scenario, model: mujoco.MjModel) -> None:
+    """No robot may start, or have its goal, where its body would overlap a static obstacle."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    footprints = obstacles.from_model(model, data)
+    if len(footprints) == 0:
+        return
+    robots = scenario.robots
+    body = np.array([r.body.body_radius for r in robots])
+    for attribute, what in (("pos", "starts"), ("goal", "has its goal")):
+        points = np.array([r.start if attribute == "pos" else r.goal.center for r in robots])
+        distance = footprints.closest_many(points)[1]
+        inside = np.flatnonzero(distance.min(axis=1) < body)
+        if len(inside):
+            k = int(inside[0])
+            geom = int(footprints.geom_ids[np.argmin(distance[k])])
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom) or f"#{geom}"
+            raise ScenarioError(f"robot {robots[k].name!r} {what} inside obstacle geom {name!r}: its body "
+                                f"(radius {body[k]:g} m) would overlap it", path=scenario.path,
+                                line=robots[k].line, element=f"robot name='{robots[k].name}'", attribute=attribute)
 
 
 def world_spec(scenario: Scenario) -> mujoco.MjSpec:

@@ -9,6 +9,7 @@ place (`config.MOVED`) are still read, with a one-line `ScenarioWarning` naming 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import warnings
 from collections.abc import Iterable
@@ -85,6 +86,12 @@ def _with_overrides(scn: Scenario, overrides: dict[str, str] | None) -> Scenario
     return dataclasses.replace(scn, overrides=tuple((overrides or {}).items()))
 
 
+def did_you_mean(word: str, choices: Iterable[str]) -> str:
+    """' (did you mean 'x'?)' for the closest of `choices` to a misspelt `word`, else ''."""
+    close = difflib.get_close_matches(word, list(choices), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
 def override_owners() -> dict[str, dict[str, Param]]:
     """Where `--set KEY=VALUE` puts a key, in the order the keys are looked up."""
     return {
@@ -105,9 +112,11 @@ def apply_overrides(root: Any, overrides: dict[str, str], path: Path | str) -> N
     owners = override_owners()
     for key, value in overrides.items():
         tag, _, attribute = key.rpartition(".")
+        known = [*(name for params in owners.values() for name in params),
+                 *(f"{tag}.{name}" for tag, params in owners.items() for name in params)]
         if tag:
             if tag not in owners or attribute not in owners[tag]:
-                raise ScenarioError(f"--set: unknown setting {key!r}", path=path)
+                raise ScenarioError(f"--set: unknown setting {key!r}{did_you_mean(key, known)}", path=path)
         else:
             moved = next(((new_tag, new) for (old_tag, old), (new_tag, new) in config.MOVED.items()
                           if old == attribute and new_tag != "robot_defaults"), None)
@@ -115,7 +124,7 @@ def apply_overrides(root: Any, overrides: dict[str, str], path: Path | str) -> N
             if found is None and moved is not None:
                 found, attribute = moved
             if found is None:
-                raise ScenarioError(f"--set: unknown setting {key!r}", path=path)
+                raise ScenarioError(f"--set: unknown setting {key!r}{did_you_mean(key, known)}", path=path)
             tag = found
         el = root if tag == "scenario" else root.find(tag)
         if el is None:
@@ -204,7 +213,8 @@ class _Parser:
         found: dict[str, Any] = {}
         for child in root:
             if child.tag not in TOP_LEVEL:
-                raise self.error(f"unknown element; a scenario holds {', '.join(TOP_LEVEL)}", child)
+                raise self.error(f"unknown element{did_you_mean(child.tag, TOP_LEVEL)}; a scenario holds "
+                                 f"{', '.join(TOP_LEVEL)}", child)
             if child.tag in found:
                 raise self.error("may appear only once", child)
             found[child.tag] = child
@@ -236,7 +246,8 @@ class _Parser:
             return values
         for key, text in el.attrib.items():
             if key not in params:
-                raise self.error(f"unknown attribute; allowed: {', '.join(params)}", el, key)
+                raise self.error(f"unknown attribute{did_you_mean(key, params)}; allowed: {', '.join(params)}",
+                                 el, key)
             values[key] = self.parse(params[key], text, el, key)
         return values
 
@@ -276,7 +287,8 @@ class _Parser:
         type_text = el.get("type") if el is not None else None
         ctype = type_text if type_text is not None else base.get("type", common["type"].default)
         if ctype not in CONTROLLERS:
-            raise self.error(f"unknown controller {ctype!r}; known: {', '.join(CONTROLLERS.names())}", el, "type")
+            raise self.error(f"unknown controller {ctype!r}{did_you_mean(ctype, CONTROLLERS.names())}; known: "
+                             f"{', '.join(CONTROLLERS.names())}", el, "type")
         params = {**common, **CONTROLLERS.params(ctype)}
         if base and base.get("type") != ctype:  # a new type starts from its own defaults
             base = {k: base[k] for k in common if k in base}
@@ -297,7 +309,8 @@ class _Parser:
         if stype not in SENSORS:
             where = ((el, "type") if el is not None and "type" in el.attrib
                      else moved.get("type", (None, el, "type"))[1:])
-            raise self.error(f"unknown sensor {stype!r}; known: {', '.join(SENSORS.names())}", *where)
+            raise self.error(f"unknown sensor {stype!r}{did_you_mean(stype, SENSORS.names())}; known: "
+                             f"{', '.join(SENSORS.names())}", *where)
         params = {**common, **SENSORS.params(stype)}
         if base and base.get("type") != stype:
             base = {k: base[k] for k in common if k in base}
@@ -343,8 +356,9 @@ class _Parser:
                 geoms.extend(layout.geoms)
                 keepouts.extend(layout.keepouts)
             else:
-                makers = ", ".join(("robot", *GENERATORS.names()))
-                raise self.error(f"unknown element; <robots> holds {makers}", child)
+                makers = ("robot", *GENERATORS.names())
+                raise self.error(f"unknown element{did_you_mean(child.tag, makers)}; <robots> holds "
+                                 f"{', '.join(makers)}", child)
         return tuple(robots), geoms
 
     def split_overrides(self, el: Any, own: dict[str, Param]) -> dict[str, dict[str, str]]:
@@ -369,7 +383,8 @@ class _Parser:
                 parts["controller"][key] = text
             else:
                 allowed = ", ".join([*own, "robot_defaults, goal and controller attributes"])
-                raise self.error(f"unknown attribute; allowed: {allowed}", el, key)
+                known = [*own, *config.ROBOT_PARAMS, *config.GOAL_PARAMS, *ctrl_keys]
+                raise self.error(f"unknown attribute{did_you_mean(key, known)}; allowed: {allowed}", el, key)
         return parts
 
     def resolve(self, el: Any, parts: dict[str, dict[str, str]], defaults: _Defaults) -> _Defaults:
@@ -388,7 +403,8 @@ class _Parser:
         found = None
         for child in el:
             if child.tag != "sensor":
-                raise self.error(f"unknown child element; <{el.tag}> may hold one <sensor>", child)
+                raise self.error(f"unknown child element{did_you_mean(child.tag, ['sensor'])}; <{el.tag}> may "
+                                 "hold one <sensor>", child)
             if found is not None:
                 raise self.error("may appear only once", child)
             if len(child):
@@ -479,7 +495,8 @@ class _Parser:
         names = {r.name for r in robots}
         for index, child in enumerate(el):
             if child.tag != "mover":
-                raise self.error("unknown element; <movers> holds mover", child)
+                raise self.error(f"unknown element{did_you_mean(child.tag, ['mover'])}; <movers> holds mover",
+                                 child)
             if len(child):
                 raise self.error("takes attributes only, no child elements", child[0])
             values = self.attributes(child, MOVER_OWN)

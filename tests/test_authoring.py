@@ -1,0 +1,67 @@
+"""Authoring help: the shipped XML Schema, "did you mean" for misspelt names, placements inside obstacles."""
+
+import pytest
+from lxml import etree
+
+import mjnav
+from mjnav import resources, xsd
+from mjnav.cli import main
+from mjnav.scenario.parser import load
+from mjnav.spec import ScenarioError
+from tests.conftest import scenario_xml
+
+PAIR = '<robot name="a" pos="-1 0" goal="1 0"/><robot name="b" pos="1 0" goal="-1 0"/>'
+
+
+def test_the_shipped_schema_is_the_generated_one_and_mjnav_schema_prints_it(capsys):
+    assert xsd.SHIPPED.read_text() == xsd.generate()
+    assert main(["schema"]) == 0
+    assert capsys.readouterr().out == xsd.generate()
+
+
+@pytest.mark.parametrize("name", resources.scene_names())
+def test_every_shipped_scene_validates_against_the_schema(name):
+    schema = xsd.validator()
+    assert schema.validate(etree.parse(str(resources.resolve_scene(name)))), schema.error_log.last_error
+
+
+def test_the_schema_rejects_a_misspelt_attribute_and_a_missing_goal():
+    schema = xsd.validator()
+    misspelt = etree.fromstring(scenario_xml(PAIR, controller='safety_radus="0.3"').encode())
+    assert not schema.validate(misspelt) and "safety_radus" in str(schema.error_log.last_error)
+    no_goal = etree.fromstring(scenario_xml('<robot name="a" pos="0 0"/>').encode())
+    assert not schema.validate(no_goal) and "goal" in str(schema.error_log.last_error)
+
+
+@pytest.mark.parametrize("robots, settings, suggestion", [
+    (PAIR, {"controller": 'safety_radus="0.3"'}, "safety_radius"),
+    ('<robot name="a" pos="-1 0" goal="1 0" max_wheel_sped="9"/>', {}, "max_wheel_speed"),
+    ('<circel count="3" radius="2"/>', {}, "circle"),
+    (PAIR, {"sensor": 'type="rang"'}, "range"),
+])
+def test_unknown_names_suggest_the_closest(write_scene, robots, settings, suggestion):
+    with pytest.raises(ScenarioError, match=f"did you mean '{suggestion}'"):
+        load(write_scene(scenario_xml(robots, **settings)))
+
+
+def test_unknown_override_suggests_the_closest():
+    with pytest.raises(ScenarioError, match="did you mean 'horizon'"):
+        mjnav.load_scenario("swap_2", overrides={"horizn": 0.3})
+    with pytest.raises(ScenarioError, match=r"did you mean 'sensor\.radius'"):
+        mjnav.load_scenario("swap_2", overrides={"sensor.radios": 2})
+
+
+@pytest.mark.parametrize("robot, attribute, what", [
+    ('<robot name="a" pos="0.05 1" goal="2 -1"/>', "pos", "starts"),
+    ('<robot name="a" pos="-2 -1" goal="0.25 1"/>', "goal", "has its goal"),
+])
+def test_a_start_or_goal_inside_an_obstacle_is_an_error_with_file_and_line(write_scene, capsys, robot, attribute,
+                                                                          what):
+    world = '<geom name="crate" type="box" size="0.2 0.2 0.2" pos="0 1 0.2"/>'
+    path = write_scene(scenario_xml(f'<robot name="b" pos="-2 -2" goal="2 -2"/>\n    {robot}', world=world))
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}:9:" in err and f"attribute '{attribute}'" in err
+    assert f"robot 'a' {what} inside obstacle geom 'crate'" in err
+    with pytest.raises(ScenarioError, match="inside obstacle"):
+        mjnav.load(path, world="unicycle").reset()
