@@ -25,6 +25,13 @@ def test_every_shipped_scene_validates_against_the_schema(name):
     assert schema.validate(etree.parse(str(resources.resolve_scene(name)))), schema.error_log.last_error
 
 
+def test_a_scene_naming_its_schema_parses_and_validates(write_scene):
+    text = scenario_xml(PAIR, head='duration="5" xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance" '
+                                   f'xsi:noNamespaceSchemaLocation="{xsd.SHIPPED.as_uri()}"')
+    assert len(load(write_scene(text)).robots) == 2
+    assert xsd.validator().validate(etree.fromstring(text.encode()))
+
+
 def test_the_schema_rejects_a_misspelt_attribute_and_a_missing_goal():
     schema = xsd.validator()
     misspelt = etree.fromstring(scenario_xml(PAIR, controller='safety_radus="0.3"').encode())

@@ -195,6 +195,7 @@ def test_wheel_contents(fresh: FreshInstall) -> None:
         metadata = wheel.read(f"{dist_info}/METADATA").decode()
     assert f"{dist_info}/licenses/LICENSE" in names
     assert "mjnav/py.typed" in names
+    assert "mjnav/schema/mjnav.xsd" in names
     assert "mjnav/__main__.py" in names
     assert "mjnav/resources.py" in names
     assert {f"mjnav/data/scenes/{s}.xml" for s in REPO_SCENES} <= names

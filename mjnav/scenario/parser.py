@@ -54,6 +54,7 @@ MOVER_OWN = {
     "path": Param("str", None, "waypoints 'x y; x y; ...'", unit="m"),
     "loop": Param("bool", True, "return to the first waypoint and go on"),
 }
+XSI = "{http://www.w3.org/2001/XMLSchema-instance}"
 XML_PARSER = {"remove_comments": True, "resolve_entities": False, "no_network": True}
 
 
@@ -245,6 +246,8 @@ class _Parser:
         if el is None:
             return values
         for key, text in el.attrib.items():
+            if key.startswith(XSI):  # where an editor finds the schema: not a setting
+                continue
             if key not in params:
                 raise self.error(f"unknown attribute{did_you_mean(key, params)}; allowed: {', '.join(params)}",
                                  el, key)
