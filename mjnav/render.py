@@ -38,6 +38,8 @@ TRAIL_SECONDS = 6.0
 RING_SEGMENTS = 32
 SLICES, STACKS, SAMPLES = 12, 6, 0  # mesh resolution of round geoms and multisampling of the frames
 TRAIL_BUDGET = 1000  # line segments per frame for all trails together: each one is a geom to draw
+LINE_Z = 0.005  # m: trails, rings and links just above the floor
+_IDENTITY, _ZERO = np.eye(3).ravel(), np.zeros(3)
 TIME_EPS = 1e-9  # s: a frame due at a sample's time is drawn from that sample
 
 
@@ -129,15 +131,15 @@ class Playback:
         """One frame of the scene with the robots at `poses` and the movers where they are at `time`."""
         self._place(time, poses)
         positions = poses[:, :2]
-        for trail, p in zip(self._trails, positions, strict=True):
-            trail.append(p.copy())
+        for trail, p in zip(self._trails, _lifted(positions), strict=True):
+            trail.append(p)
         scn = self._renderer.scene
         self._renderer.update_scene(self.data, camera=self.camera)
         self._decorate(scn, positions)
         if self.options.sensed_links and len(sensed):
-            agents = np.vstack([positions, self.data.mocap_pos[self.scene.movers.mocap, :2]])
+            agents = _lifted(np.vstack([positions, self.data.mocap_pos[self.scene.movers.mocap, :2]]))
             for i, j in sensed:
-                self._segment(scn, positions[i], agents[j], [*self._colors[i], 0.6], 1.0)
+                self._segment(scn, agents[i], agents[j], np.array([*self._colors[i], 0.6], np.float32), 1.0)
         frame = self._overlay.draw(self._renderer.render(), time, Projection.of(scn, self.options.width,
                                                                                self.options.height), positions)
         self.frames += 1
@@ -197,20 +199,19 @@ class Playback:
             return None
         geom = scn.geoms[scn.ngeom]
         mujoco.mjv_initGeom(geom, kind, np.asarray(size, float), np.asarray(pos, float),
-                            np.eye(3).ravel(), np.asarray(rgba, np.float32))
+                            _IDENTITY, np.asarray(rgba, np.float32))
         geom.category = mujoco.mjtCatBit.mjCAT_DECOR
         scn.ngeom += 1
         return geom
 
-    def _segment(self, scn: mujoco.MjvScene, start: np.ndarray, end: np.ndarray, rgba: Sequence[float],
+    def _segment(self, scn: mujoco.MjvScene, start: np.ndarray, end: np.ndarray, rgba: np.ndarray,
                  width: float) -> None:
+        """A line between two points (x y z, z = LINE_Z) in float32 `rgba` (called ~1000 times a frame)."""
         if scn.ngeom >= scn.maxgeom:
             return
         geom = scn.geoms[scn.ngeom]
-        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, np.zeros(3), np.zeros(3),
-                            np.eye(3).ravel(), np.asarray(rgba, np.float32))
-        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width,
-                             np.array([start[0], start[1], 0.005]), np.array([end[0], end[1], 0.005]))
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, _ZERO, _ZERO, _IDENTITY, rgba)
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, width, start, end)
         scn.ngeom += 1
 
     def _trail(self, scn: mujoco.MjvScene, trail: deque[np.ndarray], color: Sequence[float]) -> None:
@@ -219,14 +220,16 @@ class Playback:
         # sampled on absolute frame numbers, so the vertices stay put from frame to frame
         first = (-(self.frames - len(trail))) % stride
         points = list(trail)[first::stride] + ([trail[-1]] if trail else [])
+        rgba = np.array([*color, 0.8], np.float32)
         for start, end in itertools.pairwise(points):
-            self._segment(scn, start, end, [*color, 0.8], 2.0)
+            self._segment(scn, start, end, rgba, 2.0)
 
     def _ring(self, scn: mujoco.MjvScene, center: np.ndarray, radius: float, color: Sequence[float]) -> None:
         angles = np.linspace(0, 2 * np.pi, RING_SEGMENTS + 1)
-        ring = center + radius * np.column_stack([np.cos(angles), np.sin(angles)])
+        ring = _lifted(center + radius * np.column_stack([np.cos(angles), np.sin(angles)]))
+        rgba = np.array([*color, 0.5], np.float32)
         for start, end in itertools.pairwise(ring):
-            self._segment(scn, start, end, [*color, 0.5], 1.0)
+            self._segment(scn, start, end, rgba, 1.0)
 
 
 class VideoRecorder(Observer):
@@ -288,6 +291,11 @@ def _render_model(model: mujoco.MjModel, options: VideoOptions) -> mujoco.MjMode
     quality = model.vis.quality
     quality.numslices, quality.numstacks, quality.offsamples = SLICES, STACKS, SAMPLES
     return model
+
+
+def _lifted(points: np.ndarray) -> np.ndarray:
+    """(k, 3) floor points at the height lines are drawn at."""
+    return np.column_stack([points, np.full(len(points), LINE_Z)])
 
 
 def _interpolate(a: np.ndarray, b: np.ndarray, fraction: float) -> np.ndarray:
