@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mjnav import parallel
+from mjnav import parallel, resources
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -32,7 +32,7 @@ TIMING = ("wall_s",)  # differs from run to run; everything else is determined b
 
 @dataclass(frozen=True)
 class SweepRun:
-    scene: str  # scenario file or shipped scene name
+    scene: str  # scenario file
     point: Point
     seed: int
     world: str = "mujoco"
@@ -57,15 +57,18 @@ def grid(settings: Sequence[tuple[str, str]]) -> list[Point]:
 
 def runs(scene: str, settings: Sequence[tuple[str, str]], seeds: Sequence[int], *, world: str = "mujoco",
          duration: float | None = None, out: Path | None = None) -> list[SweepRun]:
-    directory = str(out / "runs") if out is not None else None
-    return [SweepRun(scene, point, seed, world, duration, directory) for point in grid(settings) for seed in seeds]
+    # absolute paths: a Ray worker need not share this process's working directory
+    directory = str((out / "runs").resolve()) if out is not None else None
+    path = str(resources.resolve_scene(scene).resolve())
+    return [SweepRun(path, point, seed, world, duration, directory) for point in grid(settings) for seed in seeds]
 
 
 def execute(run: SweepRun) -> dict[str, Any]:
     """One run of the sweep as a table row; an error is caught and becomes the row's `error`."""
     import mjnav
 
-    row: dict[str, Any] = {"scene": run.scene, **dict(run.point), "seed": run.seed, "error": "", "recording": ""}
+    row: dict[str, Any] = {"scene": Path(run.scene).stem, **dict(run.point), "seed": run.seed, "error": "",
+                           "recording": ""}
     try:
         sim = mjnav.load(run.scene, overrides=dict(run.point), world=run.world, duration=run.duration)
         result = sim.run(seed=run.seed)
