@@ -56,7 +56,6 @@ def _parser() -> argparse.ArgumentParser:
                              "entry points instead)")
     sub = parser.add_subparsers(dest="command", required=True)
 
-
     run = sub.add_parser("run", help="simulate a scenario; write video, recording and metrics")
     run.add_argument("scene", help="scenario XML file, or the name of a shipped scene (mjnav scenes)")
     out = run.add_mutually_exclusive_group()

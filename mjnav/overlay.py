@@ -3,7 +3,8 @@ a scale bar, a legend, each goal as a dot in its robot's colour above everything
 robot names.
 
 Goals, scale bar and legend only move with the camera: they are drawn once per camera view and
-pasted onto every frame; each name is drawn once and pasted where its robot is; the time per frame.
+blended onto every frame (their pixels only); each name is drawn once and pasted where its robot is;
+the time is drawn per frame into its corner.
 """
 
 from __future__ import annotations
@@ -92,20 +93,21 @@ class Overlay:
         self.names, self.goals, self.body_radius = list(names), np.asarray(goals, float), body_radius
         self.colors = [tuple(round(255 * c) for c in rgb) for rgb in colors]
         self.labels, self.movers = labels, movers
-        self._static: tuple[Projection, Image.Image] | None = None
+        self._static: tuple[Projection, Sprite] | None = None
 
     def draw(self, frame: np.ndarray, time: float, view: Projection, positions: np.ndarray) -> np.ndarray:
-        image = Image.fromarray(frame)
-        layer = self._layer(view)
-        image.paste(layer, (0, 0), layer)
+        """`frame` with the overlay drawn into it (in place)."""
+        self._layer(view).blend(frame)
         if self.labels:
+            image = Image.fromarray(frame)
             self._names(image, view, positions)
-        _panel(ImageDraw.Draw(image, "RGBA"), (MARGIN_PX, MARGIN_PX), f"t = {time:6.2f} s")
-        return np.asarray(image)
+            frame[:] = np.asarray(image)
+        _time_panel(frame, time)
+        return frame
 
-    def _layer(self, view: Projection) -> Image.Image:
+    def _layer(self, view: Projection) -> Sprite:
         if self._static is None or self._static[0] != view:
-            self._static = (view, self._draw_static(view))
+            self._static = (view, Sprite.of(self._draw_static(view)))
         return self._static[1]
 
     def _draw_static(self, view: Projection) -> Image.Image:
@@ -156,10 +158,38 @@ def _label(name: str) -> Image.Image:
     return sprite
 
 
-def _panel(draw: ImageDraw.ImageDraw, corner: tuple[int, int], text: str) -> None:
-    left, top, right, bottom = draw.textbbox(corner, text, font=font())
-    draw.rectangle((left - 3, top - 3, right + 3, bottom + 3), fill=PANEL)
-    draw.text(corner, text, fill=INK, font=font())
+@dataclass(frozen=True)
+class Sprite:
+    """The drawn pixels of an RGBA layer only, to blend onto frames without touching the rest."""
+
+    rows: np.ndarray
+    columns: np.ndarray
+    color: np.ndarray  # (k, 3) float32
+    alpha: np.ndarray  # (k, 1) float32, 0-1
+
+    @classmethod
+    def of(cls, layer: Image.Image) -> Sprite:
+        pixels = np.asarray(layer)
+        rows, columns = np.nonzero(pixels[..., 3])
+        drawn = pixels[rows, columns].astype(np.float32)
+        return cls(rows, columns, drawn[:, :3], drawn[:, 3:] / 255)
+
+    def blend(self, frame: np.ndarray) -> None:
+        under = frame[self.rows, self.columns].astype(np.float32)
+        frame[self.rows, self.columns] = (under + self.alpha * (self.color - under) + 0.5).astype(np.uint8)
+
+
+def _time_panel(frame: np.ndarray, time: float) -> None:
+    """The simulated time in the top-left corner, drawn into that corner only."""
+    text = f"t = {time:6.2f} s"
+    left, top, right, bottom = font().getbbox(text)
+    height, width = min(bottom + 2 * MARGIN_PX, frame.shape[0]), min(right + 2 * MARGIN_PX, frame.shape[1])
+    corner = Image.fromarray(frame[:height, :width])
+    draw = ImageDraw.Draw(corner, "RGBA")
+    draw.rectangle((MARGIN_PX + left - 3, MARGIN_PX + top - 3, MARGIN_PX + right + 3, MARGIN_PX + bottom + 3),
+                   fill=PANEL)
+    draw.text((MARGIN_PX, MARGIN_PX), text, fill=INK, font=font())
+    frame[:height, :width] = np.asarray(corner)
 
 
 def _scale_bar(draw: ImageDraw.ImageDraw, view: Projection) -> None:
