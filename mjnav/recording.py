@@ -7,7 +7,8 @@ Saved as one self-describing HDF5 file (`Recording.save`, read back by `load_rec
                      warnings, metrics (the last four as JSON text)
     /scenario_xml    the scenario text after overrides (rebuilds the scene: `mjnav replay`)
     /robots/         names, goals (n, 2) m, safety_radius (n,) m
-    /movers/         names; one group per mover: path (k, 2) m, attributes radius, speed, loop
+    /movers/         names; one group per mover, by index (/movers/0, ...; names may hold any text):
+                     path (k, 2) m, attributes name, radius, speed, loop
     /arrays/<name>   every probe array, attributes unit and description
 """
 
@@ -155,10 +156,10 @@ class Recording:
 
     def _write_movers(self, group: Any) -> None:
         _names(group, self.mover_names)
-        for mover in self.movers:
-            sub = group.create_group(mover.name)
+        for k, mover in enumerate(self.movers):
+            sub = group.create_group(str(k))
             _dataset(sub, "path", np.array(mover.path, dtype=float).reshape(-1, 2), ROBOT_FIELDS["path"])
-            sub.attrs.update({"radius": mover.radius, "speed": mover.speed, "loop": mover.loop,
+            sub.attrs.update({"name": mover.name, "radius": mover.radius, "speed": mover.speed, "loop": mover.loop,
                               "radius_unit": "m", "speed_unit": "m/s"})
 
 
@@ -228,7 +229,7 @@ def _read(h5: Any) -> Recording:
         warnings=json.loads(attrs["warnings"]),
         fields=fields,
         run=_run_info(h5),
-        movers=tuple(_mover(name, h5["movers"][name]) for name in _strings(h5["movers/names"])),
+        movers=_movers(h5["movers"]),
         complete=bool(attrs["complete"]),
         reason=str(attrs["reason"]),
     )
@@ -243,10 +244,15 @@ def _run_info(h5: Any) -> RunInfo | None:
                    duration=float(attrs["duration"]), versions=json.loads(attrs["versions"]))
 
 
-def _mover(name: str, group: Any) -> MoverSpec:
+def _movers(group: Any) -> tuple[MoverSpec, ...]:
+    # a recording assembled by hand may name movers without their paths: groups 0 .. count - 1 only
+    return tuple(_mover(group[str(k)]) for k in range(len(group) - 1))  # - 1: the names dataset
+
+
+def _mover(group: Any) -> MoverSpec:
     attrs = group.attrs
     path = tuple((float(x), float(y)) for x, y in group["path"][()])
-    return MoverSpec(name, float(attrs["radius"]), float(attrs["speed"]), path, bool(attrs["loop"]))
+    return MoverSpec(str(attrs["name"]), float(attrs["radius"]), float(attrs["speed"]), path, bool(attrs["loop"]))
 
 
 def _strings(dataset: Any) -> tuple[str, ...]:

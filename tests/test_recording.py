@@ -9,8 +9,9 @@ import pytest
 
 import mjnav
 from mjnav.probes import default_probes
-from mjnav.recording import RecordingError, load_metrics
+from mjnav.recording import Recording, RecordingError, load_metrics
 from mjnav.scenario.parser import loads
+from mjnav.spec import MoverSpec
 
 
 @pytest.fixture(scope="module")
@@ -84,3 +85,14 @@ def test_old_and_foreign_files_give_a_clear_error(tmp_path):
         mjnav.load_recording(foreign)
     with pytest.raises(RecordingError, match="no such recording"):
         mjnav.load_recording(tmp_path / "missing.h5")
+
+
+@pytest.mark.parametrize("name", ["names", ".", "a/b", "fußgänger"])
+def test_any_mover_name_saves_and_loads_back(tmp_path, name):
+    """Mover names are text, not HDF5 paths: "names", "." or "a/b" neither collide nor nest."""
+    movers = (MoverSpec(name, 0.2, 0.4, ((0.0, 0.0), (1.0, 0.0)), True), MoverSpec("a", 0.3, 0.5, ((2.0, 2.0),), False))
+    rec = Recording(scenario="hand", names=("r0",), mover_names=tuple(m.name for m in movers), control_period=0.1,
+                    goals=np.zeros((1, 2)), safety_radius=np.full(1, 0.3), arrays={"time": np.zeros(0)}, sim_s=0.0,
+                    movers=movers)
+    loaded = mjnav.load_recording(rec.save(tmp_path / "hand.h5"))
+    assert loaded.mover_names == rec.mover_names and loaded.movers == movers
