@@ -69,14 +69,14 @@ def execute(run: SweepRun) -> dict[str, Any]:
 
     row: dict[str, Any] = {"scene": Path(run.scene).stem, **dict(run.point), "seed": run.seed, "error": "",
                            "recording": ""}
-    try:
+    try:  # saving too: a full disk fails this run, not the sweep
         sim = mjnav.load(run.scene, overrides=dict(run.point), world=run.world, duration=run.duration)
         result = sim.run(seed=run.seed)
+        if run.out is not None:
+            path = Path(run.out) / f"{_file_name(result.recording.scenario, run)}.h5"
+            row["recording"] = str(result.recording.save(path, result.metrics))
     except Exception as err:  # a failed run is reported, the sweep goes on
         return {**row, "error": f"{type(err).__name__}: {err}"}
-    if run.out is not None:
-        path = Path(run.out) / f"{_file_name(result.recording.scenario, run)}.h5"
-        row["recording"] = str(result.recording.save(path, result.metrics))
     return {**row, **{key: result.metrics[key] for key in METRICS}}
 
 

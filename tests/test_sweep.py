@@ -54,3 +54,11 @@ def test_sweep_on_a_local_ray_equals_sequential_runs():
     assert not ray.is_initialized()  # the local Ray it started is stopped again
     columns = [c for c in DETERMINED if c != "safety_radius"]
     pd.testing.assert_frame_equal(on_ray[columns], sweep.run_sweep(items, workers=1)[columns])
+
+
+def test_a_recording_that_cannot_be_saved_fails_its_run_not_the_sweep(tmp_path):
+    blocker = tmp_path / "runs"
+    blocker.write_text("a file where the recordings' directory should be")
+    [item] = sweep.runs("swap_2", [], [0], duration=0.1, out=tmp_path)
+    row = sweep.execute(item)
+    assert row["error"] and row["recording"] == ""
