@@ -12,6 +12,7 @@ scale bar, legend, goal dots and names are drawn over the image (`mjnav.overlay`
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import itertools
 import time as clock
@@ -158,7 +159,6 @@ class Playback:
         mujoco.mj_comPos(m, d)
         mujoco.mj_camlight(m, d)
 
-
     # -- camera ---------------------------------------------------------------------------
 
     def _camera(self, scene: CompiledScene, options: VideoOptions) -> mujoco.MjvCamera:
@@ -264,13 +264,14 @@ class VideoRecorder(Observer):
         self.render_s += clock.perf_counter() - start
 
     def __enter__(self) -> VideoRecorder:
-        self._writer = open_video(self.path, self.options)
-        self.playback.__enter__()
+        with contextlib.ExitStack() as stack:  # a renderer that fails to start closes the writer
+            self._writer = stack.enter_context(contextlib.closing(open_video(self.path, self.options)))
+            stack.enter_context(self.playback)
+            self._open = stack.pop_all()
         return self
 
     def __exit__(self, *exc: Any) -> None:
-        self._writer.__exit__(*exc)
-        self.playback.__exit__(*exc)
+        self._open.__exit__(*exc)  # each closed even if the other fails to
 
 
 def open_video(path: Path, options: VideoOptions) -> mediapy.VideoWriter:

@@ -6,7 +6,8 @@ the same `render.Playback` as the live video, so the same options give the same 
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
+from contextlib import closing
 from pathlib import Path
 
 import mujoco
@@ -55,7 +56,7 @@ def samples(recording: Recording) -> Iterator[Sample]:
         yield Sample(float(time[k]), recording.pose[k], pairs[bounds[k]:bounds[k + 1], 1:])
 
 
-def frames(recording: Recording, options: VideoOptions) -> Iterator[np.ndarray]:
+def frames(recording: Recording, options: VideoOptions) -> Generator[np.ndarray, None, None]:
     """Every frame of the run's video for these options."""
     with Playback(scene_of(recording), options) as playback:
         for sample in samples(recording):
@@ -67,11 +68,9 @@ def replay(recording: Recording, path: str | Path, options: VideoOptions | None 
     """Write the run's video to `path`; returns the number of frames."""
     options = options or VideoOptions()
     count = 0
-    writer = open_video(Path(path), options)
-    try:
-        for frame in frames(recording, options):
+    # closing the frames too: a failed write closes the renderer now, not when collected
+    with closing(open_video(Path(path), options)) as writer, closing(frames(recording, options)) as stream:
+        for frame in stream:
             writer.add_image(frame)
             count += 1
-    finally:
-        writer.__exit__(None, None, None)
     return count

@@ -2,9 +2,10 @@
 
 import imageio_ffmpeg
 import numpy as np
+import pytest
 
 import mjnav
-from mjnav import compose, constants, overlay, replay, scenario
+from mjnav import compose, constants, overlay, render, replay, scenario
 from mjnav.cli import main
 from mjnav.colors import robot_colors
 from mjnav.render import Playback, VideoOptions, VideoRecorder
@@ -94,3 +95,21 @@ def test_robot_colours_stay_distinct_for_many_robots():
 
 def test_scale_bar_lengths_are_round():
     assert [overlay.nice_length(x) for x in (0.7, 1.0, 3.9, 7, 12)] == [0.5, 1, 2, 5, 10]
+
+
+def test_a_renderer_that_fails_to_start_closes_the_video_writer(monkeypatch, tmp_path):
+    closed = []
+
+    class Writer:
+        def close(self):
+            closed.append(True)
+
+    def no_renderer(self):
+        raise RuntimeError("no EGL")
+
+    monkeypatch.setattr(render, "open_video", lambda path, options: Writer())
+    monkeypatch.setattr(Playback, "__enter__", no_renderer)
+    scene = compose.compile_scene(scenario.load(constants.SCENES_DIR / "swap_2.xml"))
+    with pytest.raises(RuntimeError, match="no EGL"), VideoRecorder(scene, tmp_path / "x.mp4"):
+        pass
+    assert closed == [True]
