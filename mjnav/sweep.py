@@ -49,6 +49,8 @@ def grid(settings: Sequence[tuple[str, str]]) -> list[Point]:
     keys = [key for key, _ in settings]
     if len(set(keys)) != len(keys):
         raise ValueError(f"--set: a key given twice in {', '.join(keys)}; list its values once, comma-separated")
+    if "seed" in keys:  # the table's seed column is the run's seed: a grid of seeds would not show in it
+        raise ValueError("--set: seed is not a grid setting; give the seeds with --seeds")
     values = [[v.strip() for v in text.split(",")] for _, text in settings]
     if any(not v for vs in values for v in vs):
         raise ValueError("--set: an empty value in a comma-separated list")

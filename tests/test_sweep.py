@@ -22,6 +22,8 @@ def test_grid_is_the_cartesian_product_first_key_slowest():
         sweep.grid([("a", "1"), ("a", "2")])
     with pytest.raises(ValueError, match="empty value"):
         sweep.grid([("a", "1,")])
+    with pytest.raises(ValueError, match="--seeds"):
+        sweep.grid([("seed", "1,2")])
 
 
 def test_sweep_on_two_workers_equals_sequential_runs_and_reports_failures(tmp_path, capsys):
