@@ -128,17 +128,25 @@ class Recording:
 
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        with h5py.File(path, "w") as h5:
-            self._write_head(h5, metrics)
-            robots = h5.create_group("robots")
-            _names(robots, self.names)
-            _dataset(robots, "goals", self.goals, ROBOT_FIELDS["goals"])
-            _dataset(robots, "safety_radius", self.safety_radius, ROBOT_FIELDS["safety_radius"])
-            self._write_movers(h5.create_group("movers"))
-            arrays = h5.create_group("arrays")
-            for name, array in self.arrays.items():
-                _dataset(arrays, name, array, self.fields.get(name, Field("", "")))
-        return path
+        partial = path.with_name(f"{path.name}.partial")  # a failed save leaves no half-written file
+        try:
+            with h5py.File(partial, "w") as h5:
+                self._write(h5, metrics)
+        except BaseException:
+            partial.unlink(missing_ok=True)
+            raise
+        return partial.replace(path)
+
+    def _write(self, h5: Any, metrics: Mapping[str, Any] | None) -> None:
+        self._write_head(h5, metrics)
+        robots = h5.create_group("robots")
+        _names(robots, self.names)
+        _dataset(robots, "goals", self.goals, ROBOT_FIELDS["goals"])
+        _dataset(robots, "safety_radius", self.safety_radius, ROBOT_FIELDS["safety_radius"])
+        self._write_movers(h5.create_group("movers"))
+        arrays = h5.create_group("arrays")
+        for name, array in self.arrays.items():
+            _dataset(arrays, name, array, self.fields.get(name, Field("", "")))
 
     def _write_head(self, h5: Any, metrics: Mapping[str, Any] | None) -> None:
         attrs = h5.attrs
@@ -146,12 +154,12 @@ class Recording:
                       "control_period": self.control_period, "sim_s": self.sim_s,
                       "wall_s": np.nan if self.wall_s is None else self.wall_s, "render_s": self.render_s,
                       "complete": self.complete, "reason": self.reason,
-                      "warnings": json.dumps(self.warnings), "metrics": json.dumps(dict(metrics or {}))})
+                      "warnings": _json(self.warnings), "metrics": _json(dict(metrics or {}))})
         if self.run is not None:
             run = self.run
             attrs.update({"seed": run.seed, "world": run.world, "duration": run.duration,
-                          "scenario_path": run.scenario_path or "", "versions": json.dumps(run.versions),
-                          "overrides": json.dumps(run.overrides)})
+                          "scenario_path": run.scenario_path or "", "versions": _json(run.versions),
+                          "overrides": _json(run.overrides)})
             h5["scenario_xml"] = run.scenario_xml
 
     def _write_movers(self, group: Any) -> None:
@@ -161,6 +169,17 @@ class Recording:
             _dataset(sub, "path", np.array(mover.path, dtype=float).reshape(-1, 2), ROBOT_FIELDS["path"])
             sub.attrs.update({"name": mover.name, "radius": mover.radius, "speed": mover.speed, "loop": mover.loop,
                               "radius_unit": "m", "speed_unit": "m/s"})
+
+
+def _json(value: Mapping[str, Any]) -> str:
+    """JSON text of an attribute; numpy numbers and arrays (from a caller's metrics) as plain ones."""
+    return json.dumps(value, default=_plain)
+
+
+def _plain(value: object) -> Any:
+    if isinstance(value, np.ndarray | np.generic):
+        return value.tolist()
+    raise TypeError(f"a recording's metrics hold numbers, text, lists and dicts, not {type(value).__name__}")
 
 
 def _names(group: Any, names: tuple[str, ...]) -> None:

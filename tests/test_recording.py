@@ -91,8 +91,25 @@ def test_old_and_foreign_files_give_a_clear_error(tmp_path):
 def test_any_mover_name_saves_and_loads_back(tmp_path, name):
     """Mover names are text, not HDF5 paths: "names", "." or "a/b" neither collide nor nest."""
     movers = (MoverSpec(name, 0.2, 0.4, ((0.0, 0.0), (1.0, 0.0)), True), MoverSpec("a", 0.3, 0.5, ((2.0, 2.0),), False))
-    rec = Recording(scenario="hand", names=("r0",), mover_names=tuple(m.name for m in movers), control_period=0.1,
-                    goals=np.zeros((1, 2)), safety_radius=np.full(1, 0.3), arrays={"time": np.zeros(0)}, sim_s=0.0,
-                    movers=movers)
+    rec = by_hand(movers)
     loaded = mjnav.load_recording(rec.save(tmp_path / "hand.h5"))
     assert loaded.mover_names == rec.mover_names and loaded.movers == movers
+
+
+def by_hand(movers=()):
+    """A recording assembled without a run: one robot, no steps."""
+    return Recording(scenario="hand", names=("r0",), mover_names=tuple(m.name for m in movers), control_period=0.1,
+                     goals=np.zeros((1, 2)), safety_radius=np.full(1, 0.3), arrays={"time": np.zeros(0)}, sim_s=0.0,
+                     movers=movers)
+
+
+def test_numpy_metrics_are_saved_as_plain_numbers(tmp_path):
+    path = by_hand().save(tmp_path / "hand.h5", {"count": np.int64(3), "gaps": np.array([0.5, np.inf])})
+    assert load_metrics(path) == {"count": 3, "gaps": [0.5, np.inf]}
+
+
+def test_a_failed_save_leaves_the_previous_file_and_no_partial_one(tmp_path):
+    path = by_hand().save(tmp_path / "hand.h5", {"count": 1})
+    with pytest.raises(TypeError, match="not object"):
+        by_hand().save(path, {"count": object()})
+    assert load_metrics(path) == {"count": 1} and sorted(p.name for p in tmp_path.iterdir()) == ["hand.h5"]
