@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import json
 import platform
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -197,9 +198,22 @@ def _dataset(group: Any, name: str, array: np.ndarray, info: Field) -> None:
 
 def load_recording(path: str | Path) -> Recording:
     """A recording saved by `Recording.save`, with every array as stored (dtype and shape)."""
+    with _open(Path(path)) as h5:
+        return _read(h5)
+
+
+def load_metrics(path: str | Path) -> dict[str, Any]:
+    """The metrics saved with a recording ({} when none were)."""
+    with _open(Path(path)) as h5:
+        metrics: dict[str, Any] = json.loads(h5.attrs["metrics"])
+        return metrics
+
+
+@contextmanager
+def _open(path: Path) -> Iterator[Any]:
+    """The recording at `path` open for reading; a clear error for anything else."""
     import h5py
 
-    path = Path(path)
     if not path.is_file():
         raise RecordingError(f"{path}: no such recording")
     if not h5py.is_hdf5(path):
@@ -207,17 +221,7 @@ def load_recording(path: str | Path) -> Recording:
                              f"before the self-describing format cannot be read: run the scene again)")
     with h5py.File(path, "r") as h5:
         _check_format(path, h5.attrs)
-        return _read(h5)
-
-
-def load_metrics(path: str | Path) -> dict[str, Any]:
-    """The metrics saved with a recording ({} when none were)."""
-    import h5py
-
-    with h5py.File(path, "r") as h5:
-        _check_format(Path(path), h5.attrs)
-        metrics: dict[str, Any] = json.loads(h5.attrs["metrics"])
-        return metrics
+        yield h5
 
 
 def _check_format(path: Path, attrs: Any) -> None:

@@ -76,8 +76,9 @@ def test_mover_paths_and_positions_are_recorded(pedestrians):
 def test_old_and_foreign_files_give_a_clear_error(tmp_path):
     old = tmp_path / "swap_2.npz"
     np.savez(old, pose=np.zeros((2, 2, 3)))
-    with pytest.raises(RecordingError, match=r"npz recordings .* cannot be read"):
-        mjnav.load_recording(old)
+    for load in (mjnav.load_recording, load_metrics):
+        with pytest.raises(RecordingError, match=r"npz recordings .* cannot be read"):
+            load(old)
     foreign = tmp_path / "other.h5"
     with h5py.File(foreign, "w") as h5:
         h5["x"] = 1
