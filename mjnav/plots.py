@@ -110,9 +110,9 @@ def recording_plots(rec: Recording, directory: str | Path, obstacles: Obstacles 
 def trajectories(rec: Recording, path: str | Path, obstacles: Obstacles | None = None) -> Path:
     """Every robot's path from its start (circle) to its goal (star), movers' paths dashed, obstacles grey."""
     fig, ax = plt.subplots(figsize=(7, 7))
-    for k in range(len(obstacles) if obstacles is not None else 0):
-        assert obstacles is not None
-        ax.fill(*footprint_outline(obstacles, k).T, color="0.6", zorder=1)
+    if obstacles is not None:
+        for k in range(len(obstacles)):
+            ax.fill(*footprint_outline(obstacles, k).T, color="0.6", zorder=1)
     for k, (name, color) in enumerate(zip(rec.names, robot_colors(rec.n_robots), strict=True)):
         xy = rec.pose[:, k, :2]
         ax.plot(xy[:, 0], xy[:, 1], "-", color=color, lw=1.4, zorder=2, label=name)

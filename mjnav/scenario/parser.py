@@ -111,10 +111,10 @@ def apply_overrides(root: Any, overrides: dict[str, str], path: Path | str) -> N
     `sensor.radius`. Per-robot attributes in the file still win over these.
     """
     owners = override_owners()
+    known = [*(name for params in owners.values() for name in params),
+             *(f"{owner}.{name}" for owner, params in owners.items() for name in params)]
     for key, value in overrides.items():
         tag, _, attribute = key.rpartition(".")
-        known = [*(name for params in owners.values() for name in params),
-                 *(f"{tag}.{name}" for tag, params in owners.items() for name in params)]
         if tag:
             if tag not in owners or attribute not in owners[tag]:
                 raise ScenarioError(f"--set: unknown setting {key!r}{did_you_mean(key, known)}", path=path)
