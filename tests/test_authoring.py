@@ -72,3 +72,15 @@ def test_a_start_or_goal_inside_an_obstacle_is_an_error_with_file_and_line(write
     assert f"robot 'a' {what} inside obstacle geom 'crate'" in err
     with pytest.raises(ScenarioError, match="inside obstacle"):
         mjnav.load(path, world="unicycle").reset()
+
+
+@pytest.mark.parametrize("loop, valid", [("yes", True), ("False", True), (" true ", True), ("maybe", False)])
+def test_the_schema_and_the_parser_agree_on_bools(write_scene, loop, valid):
+    mover = f'<movers><mover radius="0.2" speed="0.3" path="0 3; 1 3" loop="{loop}"/></movers>'
+    text = scenario_xml(PAIR).replace("</robots>", f"</robots>\n  {mover}")
+    assert xsd.validator().validate(etree.fromstring(text.encode())) == valid
+    if valid:
+        load(write_scene(text))
+    else:
+        with pytest.raises(ScenarioError, match="must be true or false"):
+            load(write_scene(text))
