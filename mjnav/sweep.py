@@ -62,7 +62,12 @@ def runs(scene: str, settings: Sequence[tuple[str, str]], seeds: Sequence[int], 
     # absolute paths: a Ray worker need not share this process's working directory
     directory = str((out / "runs").resolve()) if out is not None else None
     path = str(resources.resolve_scene(scene).resolve())
-    return [SweepRun(path, point, seed, world, duration, directory) for point in grid(settings) for seed in seeds]
+    items = [SweepRun(path, point, seed, world, duration, directory) for point in grid(settings) for seed in seeds]
+    names = [_file_name("", item) for item in items]
+    if directory is not None and len(set(names)) < len(names):  # one run's recording would overwrite another's
+        raise ValueError("two runs would write the same recording: a seed given twice, or --set values that "
+                         "differ only in characters a file name cannot hold (a/b, a_b)")
+    return items
 
 
 def execute(run: SweepRun) -> dict[str, Any]:
