@@ -59,6 +59,8 @@ def grid(settings: Sequence[tuple[str, str]]) -> list[Point]:
 
 def runs(scene: str, settings: Sequence[tuple[str, str]], seeds: Sequence[int], *, world: str = "mujoco",
          duration: float | None = None, out: Path | None = None) -> list[SweepRun]:
+    if not seeds:
+        raise ValueError("--seeds: no seeds (a range is low-high, e.g. 0-9)")
     # absolute paths: a Ray worker need not share this process's working directory
     directory = str((out / "runs").resolve()) if out is not None else None
     path = str(resources.resolve_scene(scene).resolve())

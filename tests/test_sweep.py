@@ -66,9 +66,11 @@ def test_a_recording_that_cannot_be_saved_fails_its_run_not_the_sweep(tmp_path):
     assert row["error"] and row["recording"] == ""
 
 
-def test_values_that_would_share_a_recording_file_are_refused(tmp_path):
+def test_no_seeds_and_runs_that_would_share_a_recording_file_are_refused(tmp_path):
     with pytest.raises(ValueError, match="file name"):
         sweep.runs("swap_2", [("robot_defaults.model", "a/b.xml,a_b.xml")], [0], out=tmp_path)
+    with pytest.raises(ValueError, match="no seeds"):
+        sweep.runs("swap_2", [], [], out=tmp_path)
     with pytest.raises(ValueError, match="seed given twice"):
         sweep.runs("swap_2", [], [0, 0], out=tmp_path)
     assert len(sweep.runs("swap_2", [("robot_defaults.model", "a/b.xml,a_b.xml")], [0])) == 2  # not recorded
