@@ -1,4 +1,5 @@
-"""Command line: `mjnav run | validate | export | fidelity | list | scenes`."""
+"""Command line: `mjnav run | replay | plot | sweep | validate | export | schema | fidelity | list | scenes |
+stress`."""
 
 from __future__ import annotations
 
@@ -15,8 +16,10 @@ from typing import TYPE_CHECKING, Any
 
 import mjnav
 from mjnav import compose, config, constants, metrics, outputs, resources
+from mjnav.recording import SUFFIX as RECORDING_SUFFIX
 from mjnav.registry import load_plugin
 from mjnav.spec import ScenarioError
+from mjnav.worlds.mujoco import warnings_to_stderr
 
 if TYPE_CHECKING:
     from mjnav.render import VideoOptions
@@ -65,32 +68,34 @@ def _parser() -> argparse.ArgumentParser:
                              "entry points instead)")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    from mjnav.render import VideoOptions
-
     run = sub.add_parser("run", help="simulate a scenario; write video, recording and metrics")
     run.add_argument("scene", help="scenario XML file, or the name of a shipped scene (mjnav scenes)")
     out = run.add_mutually_exclusive_group()
     out.add_argument("--video", type=Path, help="video path (default videos/<scenario>.mp4)")
     out.add_argument("--no-video", action="store_true", help="do not render a video")
-    run.add_argument("--out", type=Path, help="directory for the recording (<scenario>.npz)")
+    run.add_argument("--out", type=Path, help="directory for the recording (<scenario>.h5, with the metrics)")
     run.add_argument("--metrics", type=Path, help="write the metrics as JSON to this file")
     run.add_argument("--duration", type=_duration, help="simulated seconds (overrides the scenario)")
     run.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco",
                      help="MuJoCo physics (default) or ideal unicycles (no video)")
     run.add_argument("--seed", type=int, help="seed of the run's randomness (default: the scenario's)")
-    run.add_argument("--width", type=_positive_int, default=VideoOptions.width, help="video width (px)")
-    run.add_argument("--height", type=_positive_int, default=VideoOptions.height, help="video height (px)")
-    run.add_argument("--fps", type=_positive_int, default=VideoOptions.fps, help="video frame rate")
-    run.add_argument("--follow", metavar="ROBOT", help="camera follows this robot")
-    run.add_argument("--sensing-circles", action="store_true", help="draw each robot's sensing range")
-    run.add_argument("--no-trails", action="store_true", help="do not draw trails")
-    run.add_argument("--sensed-links", action="store_true",
-                     help="draw a line from each robot to every agent it senses")
+    _video_arguments(run)
     run.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], type=_setting,
                      help="override a scenario-wide setting, e.g. --set horizon=0.4 or --set sensor.radius=2 "
                           "(repeatable)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(handler=_run)
+
+    rep = sub.add_parser("replay", help="render a recorded run again, without simulating")
+    rep.add_argument("recording", type=Path, help="a recording (.h5) written by run --out or sweep")
+    rep.add_argument("--video", type=Path, help="video path (default videos/<scenario>.mp4)")
+    _video_arguments(rep)
+    rep.set_defaults(handler=_replay)
+
+    plot = sub.add_parser("plot", help="figures of a recorded run: paths, separation, speeds, solve times")
+    plot.add_argument("recording", type=Path, help="a recording (.h5) written by run --out or sweep")
+    plot.add_argument("-o", "--output", type=Path, help="directory for the PNGs (default: the recording's)")
+    plot.set_defaults(handler=_plot)
 
     validate = sub.add_parser("validate", help="parse and compile scenarios, report problems")
     validate.add_argument("scenes", nargs="+", help="scenario XML files or shipped scene names")
@@ -123,6 +128,9 @@ def _parser() -> argparse.ArgumentParser:
     listing = sub.add_parser("list", help="every controller, sensor and generator with its parameters")
     listing.set_defaults(handler=_list)
 
+    schema = sub.add_parser("schema", help="print the XML Schema of scenario files (for editors)")
+    schema.set_defaults(handler=_schema)
+
     scenes = sub.add_parser("scenes", help="the shipped scenes (usable by name)")
     scenes.set_defaults(handler=_scenes)
 
@@ -141,7 +149,48 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--json", type=Path, help="write every run and the summary as JSON")
     st.add_argument("--markdown", action="store_true", help="print the summary as a Markdown table")
     st.set_defaults(handler=_stress)
+
+    from mjnav import parallel
+
+    sw = sub.add_parser("sweep", help="a scene over a grid of settings times seeds, in parallel; a result table")
+    sw.add_argument("scene", help="scenario XML file or shipped scene name")
+    sw.add_argument("--set", metavar="KEY=V1,V2,...", action="append", default=[], type=_setting,
+                    help="a setting and its values, comma-separated (numbers of a vector value separated by "
+                         "spaces); several --set make a grid of every combination")
+    sw.add_argument("--seeds", default="0", type=stress.parse_seeds, help="seeds per grid point, e.g. 0-9 or 0,3,7")
+    sw.add_argument("--workers", type=_positive_int, default=parallel.default_workers(),
+                    help="parallel processes (with --backend ray: the CPUs of the local Ray)")
+    sw.add_argument("--backend", choices=parallel.BACKENDS, default="process",
+                    help="local worker processes, or Ray (pip install 'mjnav[ray]')")
+    sw.add_argument("--ray-address", metavar="ADDRESS",
+                    help="a running Ray cluster (e.g. ray://host:10001); default: start a local one")
+    sw.add_argument("--out", type=Path, help="directory for recordings and tables (default sweeps/<scenario>)")
+    sw.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco")
+    sw.add_argument("--duration", type=_positive_float, help="simulated seconds (overrides the scenario)")
+    sw.set_defaults(handler=_sweep)
     return parser
+
+
+def _video_arguments(parser: argparse.ArgumentParser) -> None:
+    """The camera and overlay options, the same for a live video and a replay."""
+    from mjnav.render import VideoOptions
+
+    parser.add_argument("--width", type=_positive_int, default=VideoOptions.width, help="video width (px)")
+    parser.add_argument("--height", type=_positive_int, default=VideoOptions.height, help="video height (px)")
+    parser.add_argument("--fps", type=_positive_int, default=VideoOptions.fps, help="video frame rate")
+    parser.add_argument("--follow", metavar="ROBOT", help="camera follows this robot")
+    parser.add_argument("--sensing-circles", action="store_true", help="draw each robot's sensing range")
+    parser.add_argument("--no-trails", action="store_true", help="do not draw trails")
+    parser.add_argument("--sensed-links", action="store_true",
+                        help="draw a line from each robot to every agent it senses")
+    parser.add_argument("--labels", action="store_true", help="write each robot's name next to it")
+
+
+def _video_options(args: argparse.Namespace) -> VideoOptions:
+    from mjnav.render import VideoOptions
+
+    return VideoOptions(args.width, args.height, args.fps, not args.no_trails, args.sensing_circles, args.follow,
+                        args.sensed_links, args.labels)
 
 
 def _positive_float(text: str) -> float:
@@ -185,17 +234,15 @@ class _Outputs:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from mjnav.render import VideoOptions
     from mjnav.simulation import RunInterrupted, RunStopped
 
     scn = mjnav.load_scenario(args.scene, overrides=dict(args.set))
-    options = VideoOptions(args.width, args.height, args.fps, not args.no_trails,
-                           args.sensing_circles, args.follow, args.sensed_links)
+    options = _video_options(args)
     options.check_follow(scn.names)
     sim = mjnav.Simulation(scn, world=args.world, duration=args.duration)
     plan = _plan_outputs(args, sim)
     status, stopped = 0, None
-    with _sigterm_interrupts(), _mujoco_warnings_to_stderr():
+    with _sigterm_interrupts(), warnings_to_stderr():
         try:
             result = _simulate(sim, args, plan, options)
         except RunStopped as stop:
@@ -219,7 +266,7 @@ def _plan_outputs(args: argparse.Namespace, sim: Simulation) -> _Outputs:
         video = args.video or Path("videos") / f"{name}.mp4"
         if video.suffix.lower() not in VIDEO_SUFFIXES:
             raise outputs.OutputError(f"--video {video}: the file name must end in {', '.join(VIDEO_SUFFIXES)}")
-    recording = args.out / f"{name}.npz" if args.out is not None else None
+    recording = args.out / f"{name}{RECORDING_SUFFIX}" if args.out is not None else None
     protected = outputs.inputs(sim.scenario)
     paths = {"--video": video, "--out": recording, "--metrics": args.metrics}
     replaces = frozenset(p for option, p in paths.items()
@@ -245,20 +292,6 @@ def _sigterm_interrupts() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
-@contextlib.contextmanager
-def _mujoco_warnings_to_stderr() -> Iterator[None]:
-    """MuJoCo's own warnings as warning lines, instead of its default MUJOCO_LOG.TXT in the working directory
-    (they are counted in the metrics either way)."""
-    import mujoco
-
-    previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(lambda message: print(f"mjnav: warning: MuJoCo: {message}", file=sys.stderr))
-    try:
-        yield
-    finally:
-        mujoco.set_mju_user_warning(previous)
-
-
 def _simulate(sim: Simulation, args: argparse.Namespace, plan: _Outputs, options: VideoOptions) -> Result:
     from mjnav.observers import ProgressBar
     from mjnav.render import VideoRecorder
@@ -276,7 +309,7 @@ def _write_outputs(result: Result, plan: _Outputs) -> bool:
     report = dict(result.metrics, sensed_fraction=metrics.sensed_fraction(result.recording))
     writers: list[tuple[str, Path | None, Callable[[Path], Path]]] = [
         ("metrics", plan.metrics, functools.partial(metrics.write_json, report)),
-        ("recording", plan.recording, result.recording.save),
+        ("recording", plan.recording, functools.partial(result.recording.save, metrics=report)),
     ]
     if plan.video is not None:
         print(f"video: {_replaced(plan.video, plan)}")
@@ -294,6 +327,32 @@ def _write_outputs(result: Result, plan: _Outputs) -> bool:
 
 def _replaced(path: Path, plan: _Outputs) -> str:
     return f"{path} (replaced the existing file)" if path in plan.replaces else str(path)
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from mjnav import replay
+    from mjnav.render import VIDEO_SUFFIXES
+
+    recording = mjnav.load_recording(args.recording)
+    path = args.video or Path("videos") / f"{recording.scenario}.mp4"
+    options = _video_options(args)
+    options.check_follow(recording.names)
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
+        raise outputs.OutputError(f"--video {path}: the file name must end in {', '.join(VIDEO_SUFFIXES)}")
+    outputs.check(path, "--video", {Path(args.recording).resolve()})
+    frames = replay.replay(recording, path, options)
+    print(f"video: {path} ({frames} frames)")
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from mjnav import plots, replay
+
+    recording = mjnav.load_recording(args.recording)
+    obstacles = replay.obstacles_of(recording) if recording.run is not None else None
+    for path in plots.recording_plots(recording, args.output or args.recording.parent, obstacles):
+        print(f"plot: {path}")
+    return 0
 
 
 def _validate(args: argparse.Namespace) -> int:
@@ -397,6 +456,41 @@ def _stress(args: argparse.Namespace) -> int:
     print(stress.table(summary, "github" if args.markdown else "simple"))
     if args.json is not None:
         print(f"json: {stress.write_json(rows, summary, args.json)}")
+    return 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from mjnav import sweep
+
+    scn = mjnav.load_scenario(args.scene)  # fails early on a bad file (a bad grid value fails its runs only)
+    out = args.out or Path("sweeps") / scn.name
+    for table_file in sweep.TABLE_FILES.values():
+        outputs.check(out / table_file, "--out", outputs.inputs(scn))
+    items = sweep.runs(args.scene, args.set, args.seeds, world=args.world, duration=args.duration, out=out)
+    keys = [key for key, _ in args.set]
+    with tqdm(total=len(items), unit="run", leave=False) as bar:
+        def advance(row: dict[str, Any]) -> None:
+            bar.set_description(" ".join(f"{k}={row[k]}" for k in (*keys, "seed")))
+            bar.update()
+
+        table = sweep.run_sweep(items, workers=args.workers, backend=args.backend, progress=advance,
+                                ray_address=args.ray_address)
+    summary = sweep.summarise(table, keys)
+    print(sweep.text_table(summary, keys))
+    for _, row in table[table["error"] != ""].iterrows():
+        print(f"mjnav: failed run ({', '.join(f'{k}={row[k]}' for k in (*keys, 'seed'))}): {row['error']}",
+              file=sys.stderr)
+    for kind, path in sweep.write(table, summary, out).items():
+        print(f"{kind}: {path}")
+    return 1 if (table["error"] != "").any() else 0
+
+
+def _schema(args: argparse.Namespace) -> int:
+    from mjnav import xsd
+
+    print(xsd.generate(), end="")
     return 0
 
 

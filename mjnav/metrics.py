@@ -55,7 +55,7 @@ def compute(rec: Recording) -> dict[str, Any]:
                             if rec.wall_s is not None else None),
         "mujoco_warnings": dict(rec.warnings),
         "complete": rec.complete,  # False: the run stopped early, for `reason`
-        "reason": rec.reason,
+        "reason": rec.reason or None,
     }
 
 

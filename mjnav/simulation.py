@@ -30,7 +30,8 @@ from mjnav.constants import MAX_RECORDING_BYTES
 from mjnav.controllers import Controller, make_controller
 from mjnav.controllers.base import Decisions, GroupDecider, Observations
 from mjnav.probes import Arrival, PerStep, Probe, control_steps, default_probes
-from mjnav.recording import Recording
+from mjnav.recording import SUFFIX as RECORDING_SUFFIX
+from mjnav.recording import Recording, RunInfo, versions
 from mjnav.sensing import Sensing
 from mjnav.sensors import Snapshot
 from mjnav.spec import Scenario, ScenarioError, option_source
@@ -116,10 +117,10 @@ class Result:
     recording: Recording
 
     def save(self, directory: str | Path) -> dict[str, Path]:
-        """Write `<scenario>.npz` (recording) and `<scenario>.json` (metrics) into `directory`."""
+        """Write `<scenario>.h5` (recording, with the metrics) and `<scenario>.json` (metrics) into `directory`."""
         directory = Path(directory)
         name = self.recording.scenario
-        return {"recording": self.recording.save(directory / f"{name}.npz"),
+        return {"recording": self.recording.save(directory / f"{name}{RECORDING_SUFFIX}", self.metrics),
                 "metrics": metrics.write_json(self.metrics, directory / f"{name}.json")}
 
 
@@ -315,6 +316,7 @@ class Simulation:
         arrays: dict[str, np.ndarray] = {}
         for probe in (*self.probes, self.arrival):
             arrays.update(probe.finalize(self))
+        fields = {name: info for probe in (*self.probes, self.arrival) for name, info in type(probe).FIELDS.items()}
         robots = self.scenario.robots
         timing = [o for o in self.observers if isinstance(o, Stopwatch)]
         return Recording(
@@ -329,12 +331,22 @@ class Simulation:
             wall_s=timing[0].wall_s if timing else None,
             render_s=sum(getattr(o, "render_s", 0.0) for o in self.observers),
             warnings=self.world.warnings(),
+            fields=fields,
+            run=self.run_info(),
+            movers=self.scenario.movers,
         )
+
+    def run_info(self) -> RunInfo:
+        """What made this run (for its recording)."""
+        scn = self.scenario
+        return RunInfo(scenario_xml=scn.source, scenario_path=str(scn.path.resolve()) if scn.path else None,
+                       seed=self.seed, overrides=dict(scn.overrides), world=self.world_kind,
+                       duration=self.duration, versions=versions())
 
     def result(self, reason: str | None = None) -> Result:
         """Metrics and recording of the run so far (the run need not be done); `reason`: why it stopped early."""
         self.close()
-        recording = dataclasses.replace(self.recording(), complete=reason is None, reason=reason)
+        recording = dataclasses.replace(self.recording(), complete=reason is None, reason=reason or "")
         return Result(metrics.compute(recording), recording)
 
     def run(self, *, seed: int | None = None, observers: Iterable[Observer] = ()) -> Result:

@@ -180,6 +180,7 @@ class Scenario:
     source: str = ""  # the scenario text after overrides (what produced this spec)
     line: int | None = None  # of the <scenario> element (its duration, for errors found later)
     duration_option: str | None = None  # "duration=VALUE" when --set gave the duration
+    overrides: tuple[tuple[str, str], ...] = ()  # the `--set KEY=VALUE` settings applied to the file
 
     @property
     def control_period(self) -> float:

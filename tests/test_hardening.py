@@ -194,9 +194,9 @@ def test_a_signal_writes_partial_results_and_closes_the_video(tmp_path, signum, 
     assert "Traceback" not in err and "marked incomplete" in err
     report = json.loads(metrics_path.read_text())
     assert report["complete"] is False and signal.Signals(signum).name in report["reason"]
-    recording = np.load(out / "circle_15.npz")
-    meta = json.loads(str(recording["meta"]))
-    assert meta["complete"] is False and 0 < len(recording["time"]) < 3001
+    recording = mjnav.load_recording(out / "circle_15.h5")
+    assert recording.complete is False and signal.Signals(signum).name in recording.reason
+    assert 0 < len(recording.time) < 3001
     if video:
         reader = imageio_ffmpeg.read_frames(str(video_path))
         next(reader)  # the header: the file was closed cleanly
@@ -247,7 +247,7 @@ def test_divergence_stops_the_run_with_a_message_and_keeps_the_recording(tmp_pat
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()  # the working directory is not an output
     report = json.loads((tmp_path / "m.json").read_text())
     assert report["complete"] is False and "mjWARN_BADQACC" in report["reason"]
-    assert len(np.load(tmp_path / "swap_2.npz")["time"]) >= 1
+    assert len(mjnav.load_recording(tmp_path / "swap_2.h5").time) >= 1
 
 
 def test_a_far_obstacle_is_a_clean_error_not_an_allocation():
@@ -335,7 +335,7 @@ def test_outputs_are_checked_before_simulating(tmp_path, capsys, monkeypatch):
         (["--video", tmp_path], "must end in"),
         (["--width", "100000"], "video size"),
         (["--no-video", "--metrics", tmp_path / ("m" * 300 + ".json")], "too long"),
-        (["--no-video", "--metrics", tmp_path / "x.npz", "--out", tmp_path, "--set", "name=x"], "different files"),
+        (["--no-video", "--metrics", tmp_path / "x.h5", "--out", tmp_path, "--set", "name=x"], "different files"),
     ]:
         code, err = cli(capsys, "run", SWAP, "--quiet", *options)
         assert code == 2 and words in error_lines(err)[0], options
@@ -360,7 +360,7 @@ def test_replacing_an_output_is_said(tmp_path, capsys):
 
 
 def test_a_failing_recording_keeps_the_metrics(tmp_path, capsys, monkeypatch):
-    def broken(self, path):
+    def broken(self, path, metrics=None):
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(mjnav.recording.Recording, "save", broken)

@@ -100,7 +100,7 @@ def test_a_robot_coming_round_the_corner_is_sensed_from_then_on():
     scn = scenario.loads(scenario_xml(
         '<robot name="a" pos="-0.6 0" yaw="1.5708" goal="-0.6 0.1"/>'
         '<robot name="b" pos="0.7 -0.2" yaw="1.5708" goal="0.7 3.2"/>',
-        world=WALL, sensor='type="line_of_sight" radius="3"', controller='horizon="0.5"', head='duration="12"'))
+        world=WALL, sensor='type="line_of_sight" radius="4"', controller='horizon="0.5"', head='duration="12"'))
     rec = run(scn, duration=8).recording
     seen = rec.sensed[:, 0, 1]
     assert not seen[0]

@@ -8,6 +8,8 @@ place (`config.MOVED`) are still read, with a one-line `ScenarioWarning` naming 
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
 import math
 import warnings
 from collections.abc import Callable, Iterable
@@ -60,6 +62,7 @@ MOVER_OWN = {
 # never processed); these keep it so and drop what a scenario has no use for.
 XML_PARSER = {"remove_comments": True, "remove_pis": True, "resolve_entities": False, "no_network": True,
               "huge_tree": False}
+XSI = "{http://www.w3.org/2001/XMLSchema-instance}"
 Overridden = dict[str, tuple[str, str]]  # attribute -> (element it was set on, "KEY=VALUE" as given)
 
 
@@ -72,7 +75,7 @@ def load(path: str | Path, overrides: dict[str, str] | None = None) -> Scenario:
         raise ScenarioError(f"cannot read the scenario file: {err.strerror or err}", path=path) from None
     root = _parse_xml(data, path)
     overridden = apply_overrides(root, overrides or {}, path)
-    return _Parser(path, path.parent, overridden).scenario(root)
+    return _with_overrides(_Parser(path, path.parent, overridden).scenario(root), overrides)
 
 
 def loads(text: str, base_dir: str | Path = ".", name: str = "<string>",
@@ -80,7 +83,7 @@ def loads(text: str, base_dir: str | Path = ".", name: str = "<string>",
     """Parse and validate scenario XML text (paths in it are relative to `base_dir`)."""
     root = _parse_xml(text.encode(errors="replace"), name)
     overridden = apply_overrides(root, overrides or {}, name)
-    return _Parser(name, Path(base_dir), overridden).scenario(root)
+    return _with_overrides(_Parser(name, Path(base_dir), overridden).scenario(root), overrides)
 
 
 def _parse_xml(data: bytes, path: Path | str) -> Any:
@@ -88,6 +91,16 @@ def _parse_xml(data: bytes, path: Path | str) -> Any:
         return etree.fromstring(data, etree.XMLParser(**XML_PARSER))
     except etree.XMLSyntaxError as err:
         raise ScenarioError(f"malformed XML: {err.msg}", path=path, line=err.lineno) from None
+
+
+def _with_overrides(scn: Scenario, overrides: dict[str, str] | None) -> Scenario:
+    return dataclasses.replace(scn, overrides=tuple((overrides or {}).items()))
+
+
+def did_you_mean(word: str, choices: Iterable[str]) -> str:
+    """' (did you mean 'x'?)' for the closest of `choices` to a misspelt `word`, else ''."""
+    close = difflib.get_close_matches(word, list(choices), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def override_owners() -> dict[str, dict[str, Param]]:
@@ -110,11 +123,13 @@ def apply_overrides(root: Any, overrides: dict[str, str], path: Path | str) -> O
     """
     owners = override_owners()
     overridden: Overridden = {}
+    known = [*(name for params in owners.values() for name in params),
+             *(f"{owner}.{name}" for owner, params in owners.items() for name in params)]
     for key, value in overrides.items():
         tag, _, attribute = key.rpartition(".")
         if tag:
             if tag not in owners or attribute not in owners[tag]:
-                raise ScenarioError(f"--set: unknown setting {key!r}", path=path)
+                raise ScenarioError(f"--set: unknown setting {key!r}{did_you_mean(key, known)}", path=path)
         else:
             moved = next(((new_tag, new) for (old_tag, old), (new_tag, new) in config.MOVED.items()
                           if old == attribute and new_tag != "robot_defaults"), None)
@@ -122,7 +137,7 @@ def apply_overrides(root: Any, overrides: dict[str, str], path: Path | str) -> O
             if found is None and moved is not None:
                 found, attribute = moved
             if found is None:
-                raise ScenarioError(f"--set: unknown setting {key!r}", path=path)
+                raise ScenarioError(f"--set: unknown setting {key!r}{did_you_mean(key, known)}", path=path)
             tag = found
         el = root if tag == "scenario" else root.find(tag)
         if el is None:
@@ -260,7 +275,8 @@ class _Parser:
         found: dict[str, Any] = {}
         for child in root:
             if child.tag not in TOP_LEVEL:
-                self.errors.append(self.error(f"unknown element; a scenario holds {', '.join(TOP_LEVEL)}", child))
+                self.errors.append(self.error(f"unknown element{did_you_mean(child.tag, TOP_LEVEL)}; a scenario "
+                                              f"holds {', '.join(TOP_LEVEL)}", child))
             elif child.tag in found:
                 self.errors.append(self.error("may appear only once", child))
             else:
@@ -293,8 +309,11 @@ class _Parser:
         if el is None:
             return values
         for key, text in el.attrib.items():
+            if key.startswith(XSI):  # where an editor finds the schema: not a setting
+                continue
             if key not in params:
-                raise self.error(f"unknown attribute; allowed: {', '.join(params)}", el, key)
+                raise self.error(f"unknown attribute{did_you_mean(key, params)}; allowed: {', '.join(params)}",
+                                 el, key)
             values[key] = self.parse(params[key], text, el, key)
         return values
 
@@ -334,7 +353,8 @@ class _Parser:
         type_text = el.get("type") if el is not None else None
         ctype = type_text if type_text is not None else base.get("type", common["type"].default)
         if ctype not in CONTROLLERS:
-            raise self.error(f"unknown controller {ctype!r}; known: {', '.join(CONTROLLERS.names())}", el, "type")
+            raise self.error(f"unknown controller {ctype!r}{did_you_mean(ctype, CONTROLLERS.names())}; known: "
+                             f"{', '.join(CONTROLLERS.names())}", el, "type")
         params = {**common, **CONTROLLERS.params(ctype)}
         if base and base.get("type") != ctype:  # a new type starts from its own defaults
             base = {k: base[k] for k in common if k in base}
@@ -355,7 +375,8 @@ class _Parser:
         if stype not in SENSORS:
             where = ((el, "type") if el is not None and "type" in el.attrib
                      else moved.get("type", (None, el, "type"))[1:])
-            raise self.error(f"unknown sensor {stype!r}; known: {', '.join(SENSORS.names())}", *where)
+            raise self.error(f"unknown sensor {stype!r}{did_you_mean(stype, SENSORS.names())}; known: "
+                             f"{', '.join(SENSORS.names())}", *where)
         params = {**common, **SENSORS.params(stype)}
         if base and base.get("type") != stype:
             base = {k: base[k] for k in common if k in base}
@@ -438,8 +459,9 @@ class _Parser:
                 geoms.extend(layout.geoms)
                 keepouts.extend(layout.keepouts)
             else:
-                makers = ", ".join(("robot", *GENERATORS.names()))
-                self.errors.append(self.error(f"unknown element; <robots> holds {makers}", child))
+                makers = ("robot", *GENERATORS.names())
+                self.errors.append(self.error(f"unknown element{did_you_mean(child.tag, makers)}; <robots> holds "
+                                              f"{', '.join(makers)}", child))
         return tuple(robots), geoms
 
     def split_overrides(self, el: Any, own: dict[str, Param]) -> dict[str, dict[str, str]]:
@@ -464,7 +486,8 @@ class _Parser:
                 parts["controller"][key] = text
             else:
                 allowed = ", ".join([*own, "robot_defaults, goal and controller attributes"])
-                raise self.error(f"unknown attribute; allowed: {allowed}", el, key)
+                known = [*own, *config.ROBOT_PARAMS, *config.GOAL_PARAMS, *ctrl_keys]
+                raise self.error(f"unknown attribute{did_you_mean(key, known)}; allowed: {allowed}", el, key)
         return parts
 
     def resolve(self, el: Any, parts: dict[str, dict[str, str]], defaults: _Defaults) -> _Defaults:
@@ -483,7 +506,8 @@ class _Parser:
         found = None
         for child in el:
             if child.tag != "sensor":
-                raise self.error(f"unknown child element; <{el.tag}> may hold one <sensor>", child)
+                raise self.error(f"unknown child element{did_you_mean(child.tag, ['sensor'])}; <{el.tag}> may "
+                                 "hold one <sensor>", child)
             if found is not None:
                 raise self.error("may appear only once", child)
             if len(child):
@@ -585,7 +609,7 @@ class _Parser:
 
     def mover(self, el: Any, index: int, names: set[str]) -> list[MoverSpec]:
         if el.tag != "mover":
-            raise self.error("unknown element; <movers> holds mover", el)
+            raise self.error(f"unknown element{did_you_mean(el.tag, ['mover'])}; <movers> holds mover", el)
         if len(el):
             raise self.error("takes attributes only, no child elements", el[0])
         values = self.attributes(el, MOVER_OWN)

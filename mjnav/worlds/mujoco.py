@@ -5,6 +5,10 @@ This is the only module that touches `mjData` during a run.
 
 from __future__ import annotations
 
+import contextlib
+import sys
+from collections.abc import Iterator
+
 import mujoco
 import numpy as np
 
@@ -148,3 +152,15 @@ def _mixed(robot: np.ndarray, other: np.ndarray) -> np.ndarray:
     second = (robot[:, 1] >= 0) & (other[:, 0] >= 0)
     return np.vstack([np.column_stack([robot[first, 0], other[first, 1]]),
                       np.column_stack([robot[second, 1], other[second, 0]])]).astype(int)
+
+
+@contextlib.contextmanager
+def warnings_to_stderr() -> Iterator[None]:
+    """MuJoCo's own warnings as warning lines, instead of its default MUJOCO_LOG.TXT in the working directory
+    (they are counted in the metrics either way)."""
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda message: print(f"mjnav: warning: MuJoCo: {message}", file=sys.stderr))
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
