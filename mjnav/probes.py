@@ -213,7 +213,7 @@ class Separation(Probe):
         top_speed = max((r.body.max_wheel_speed * r.body.wheel_radius for r in robots), default=0.0)
         self.reach = self.cutoff + 2 * 2 * top_speed * sim.scenario.control_period
         self.keys, self.gaps = np.empty(0, dtype=np.int64), np.empty(0)  # i * n + j (i < j), sorted
-        self.pairs, self.period_gap = np.empty((0, 2), dtype=np.int64), np.empty(0)
+        self.pairs, self.period_d2 = np.empty((0, 2), dtype=np.int64), np.empty(0)
 
     def control(self, sim: Simulation, state: StepState) -> None:
         self._merge()
@@ -221,26 +221,28 @@ class Separation(Probe):
         positions = sim.world.positions()
         self.pairs = (cKDTree(positions).query_pairs(self.reach, output_type="ndarray").reshape(-1, 2)
                       if len(positions) > 1 else np.empty((0, 2), dtype=np.int64))
-        self.period_gap = np.full(len(self.pairs), np.inf)
+        self.period_d2 = np.full(len(self.pairs), np.inf)
 
     def physics(self, sim: Simulation, contacts: Contacts) -> None:
+        # every physics step, so as few operations as can be: squared distances, judged at the period's end
         if len(self.pairs):
             positions = sim.world.positions()
-            gaps = np.linalg.norm(positions[self.pairs[:, 0]] - positions[self.pairs[:, 1]], axis=1)
-            gaps = np.where(gaps <= self.cutoff, gaps, np.inf)
-            np.minimum(self.period_gap, gaps, out=self.period_gap)
-            self.min_gap[-1] = min(self.min_gap[-1], float(gaps.min()))
+            offset = positions[self.pairs[:, 0]] - positions[self.pairs[:, 1]]
+            np.minimum(self.period_d2, np.einsum("ij,ij->i", offset, offset), out=self.period_d2)
         for i, j in contacts.robots:
             self.contacts.setdefault((int(i), int(j)), sim.world.time)
 
     def _merge(self) -> None:
-        """Fold the period's pair gaps into the run's (smallest gap per pair)."""
-        seen = np.isfinite(self.period_gap)
+        """The period's smallest gap, and its pair gaps folded into the run's (smallest gap per pair)."""
+        period_gap = np.sqrt(self.period_d2)
+        seen = period_gap <= self.cutoff
+        self.period_d2 = np.empty(0)
         if not seen.any():
             return
+        self.min_gap[-1] = float(period_gap[seen].min())
         pairs = np.sort(self.pairs[seen], axis=1)
         keys = np.concatenate([self.keys, pairs[:, 0] * self.n + pairs[:, 1]])
-        gaps = np.concatenate([self.gaps, self.period_gap[seen]])
+        gaps = np.concatenate([self.gaps, period_gap[seen]])
         order = np.argsort(keys, kind="stable")
         keys, gaps = keys[order], gaps[order]
         first = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
@@ -248,7 +250,6 @@ class Separation(Probe):
 
     def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
         self._merge()
-        self.period_gap = np.empty(0)
         pairs = sorted(self.contacts)
         return {"min_gap": np.array(self.min_gap),
                 "close_pairs": np.column_stack([self.keys // self.n, self.keys % self.n]).astype(int).reshape(-1, 2),

@@ -139,6 +139,8 @@ class MujocoWorld:
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised so far, by name."""
+        if not self.data.warning.number.any():  # checked every control step: the cheap test first
+            return {}
         return {
             mujoco.mjtWarning(k).name: int(w.number)
             for k, w in enumerate(self.data.warning)
