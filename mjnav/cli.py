@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import mjnav
-from mjnav import compose, config, constants, metrics, outputs, resources
+from mjnav import compose, config, constants, metrics, outputs, parallel, resources
 from mjnav.recording import SUFFIX as RECORDING_SUFFIX
 from mjnav.registry import load_plugin
 from mjnav.spec import ScenarioError
@@ -143,14 +143,12 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--noise", choices=("off", "on", "both"), default="both",
                     help="declared sensor noise (position, velocity, latency, dropout): off, on or both")
     st.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco")
-    st.add_argument("--workers", type=_positive_int, default=stress.default_workers(), help="parallel processes")
+    st.add_argument("--workers", type=_positive_int, default=parallel.default_workers(), help="parallel processes")
     st.add_argument("--quick", action="store_true",
                     help="the short suite of `make test`: the quick families, one seed, noise off and on")
     st.add_argument("--json", type=Path, help="write every run and the summary as JSON")
     st.add_argument("--markdown", action="store_true", help="print the summary as a Markdown table")
     st.set_defaults(handler=_stress)
-
-    from mjnav import parallel
 
     sw = sub.add_parser("sweep", help="a scene over a grid of settings times seeds, in parallel; a result table")
     sw.add_argument("scene", help="scenario XML file or shipped scene name")
@@ -258,14 +256,11 @@ def _run(args: argparse.Namespace) -> int:
 
 def _plan_outputs(args: argparse.Namespace, sim: Simulation) -> _Outputs:
     """Every output path of `run`, checked now: a bad one would otherwise fail after the simulation."""
-    from mjnav.render import VIDEO_SUFFIXES
-
     name = sim.scenario.name
     video = None
     if not args.no_video and args.world == "mujoco":
         video = args.video or Path("videos") / f"{name}.mp4"
-        if video.suffix.lower() not in VIDEO_SUFFIXES:
-            raise outputs.OutputError(f"--video {video}: the file name must end in {', '.join(VIDEO_SUFFIXES)}")
+        outputs.check_video(video)
     recording = args.out / f"{name}{RECORDING_SUFFIX}" if args.out is not None else None
     protected = outputs.inputs(sim.scenario)
     paths = {"--video": video, "--out": recording, "--metrics": args.metrics}
@@ -331,14 +326,11 @@ def _replaced(path: Path, plan: _Outputs) -> str:
 
 def _replay(args: argparse.Namespace) -> int:
     from mjnav import replay
-    from mjnav.render import VIDEO_SUFFIXES
-
     recording = mjnav.load_recording(args.recording)
     path = args.video or Path("videos") / f"{recording.scenario}.mp4"
     options = _video_options(args)
     options.check_follow(recording.names)
-    if path.suffix.lower() not in VIDEO_SUFFIXES:
-        raise outputs.OutputError(f"--video {path}: the file name must end in {', '.join(VIDEO_SUFFIXES)}")
+    outputs.check_video(path)
     outputs.check(path, "--video", {Path(args.recording).resolve()})
     frames = replay.replay(recording, path, options)
     print(f"video: {path} ({frames} frames)")

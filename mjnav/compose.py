@@ -106,9 +106,7 @@ def compile_world(scenario: Scenario) -> mujoco.MjModel:
 
 def check_placements(scenario: Scenario, model: mujoco.MjModel) -> None:
     """No robot may start, or have its goal, where its body would overlap a static obstacle."""
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    footprints = obstacles.from_model(model, data)
+    footprints = obstacles.of_model(model)
     if len(footprints) == 0:
         return
     robots = scenario.robots

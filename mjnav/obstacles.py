@@ -164,6 +164,13 @@ def from_model(model: mujoco.MjModel, data: mujoco.MjData) -> Obstacles:
     return Obstacles(ids, kind, center, axes, half, radius)
 
 
+def of_model(model: mujoco.MjModel) -> Obstacles:
+    """Footprints of every static obstacle of a model at its initial pose (kinematics computed here)."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    return from_model(model, data)
+
+
 def _footprint(m: mujoco.MjModel, d: mujoco.MjData, g: int) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float]:
     G = mujoco.mjtGeom
     kind, size = mujoco.mjtGeom(int(m.geom_type[g])), m.geom_size[g]

@@ -25,6 +25,14 @@ def inputs(scenario: Scenario) -> set[Path]:
     return {_resolved(p, "input") for p in files}
 
 
+def check_video(path: Path) -> None:
+    """A video's name must end in a container the H.264 stream fits (`render.VIDEO_SUFFIXES`)."""
+    from mjnav.render import VIDEO_SUFFIXES
+
+    if path.suffix.lower() not in VIDEO_SUFFIXES:
+        raise OutputError(f"--video {path}: the file name must end in {', '.join(VIDEO_SUFFIXES)}")
+
+
 def check(path: Path, option: str, protected: Iterable[Path]) -> bool:
     """Raise OutputError unless `path` can be written as a file; True when it replaces an existing one."""
     target = _resolved(path, option)

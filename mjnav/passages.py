@@ -1,14 +1,14 @@
 """Passages too narrow for two robots: one direction at a time, decided locally.
 
-A stretch of a robot's route is narrow where no disc of radius `rho` = clearance + (r + 2 l_a) / 2
-fits around it: two robots could not pass there with their avoidance points the safety
-radius apart. Before it enters one, a robot looks at the robots it senses that contend for the
-same stretch from the other side (inside it and not moving its way, or beyond its middle and
-not moving away) and yields to any that is inside, or nearer the middle (ties broken by
-position, the same way for both). A yielding robot waits beside the mouth, off to its right,
-so the robots coming out have the way clear; when no contender has priority it goes. Robots
-going the same way follow each other through. No robot is told anything: both of a pair judge
-the same sensed positions.
+A stretch of a robot's route is narrow where the way across, wall to wall, is shorter than
+2 rho, rho = clearance + r / 2 + l_a (+ MARGIN): two robots could not pass there with their
+avoidance points the safety radius apart. Before it enters one, a robot looks at the robots it
+senses that contend for the same stretch from the other side (inside it and not moving its way,
+or beyond its middle and not moving away) and yields to any that is inside, or nearer the
+middle (ties broken by position, the same way for both). A yielding robot waits beside the
+mouth, off to its right, so the robots coming out have the way clear; when no contender has
+priority it goes. Robots going the same way follow each other through. No robot is told
+anything: both of a pair judge the same sensed positions.
 """
 
 from __future__ import annotations
@@ -18,12 +18,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from mjnav.constants import MOVING  # a contender slower than this is standing (and still contends)
 from mjnav.routes import Grid, Route
 
 LOOK_AHEAD = 2.5  # m of route ahead searched for a narrow stretch
 CONTEND_RANGE = 1.5  # m from the stretch's middle within which a robot beyond it contends
 TIE = 0.05  # m: distances to the middle closer than this are a tie
-MOVING = 0.05  # m/s: a contender slower than this is standing (and still contends)
 WAIT_BACK = 0.3  # m: the waiting point is this far back from the mouth ...
 WAIT_SIDE_FACTOR = 2.0  # ... and this many rho to the right of the route
 MARGIN = 0.02  # m added to rho, so a passage exactly two robots wide counts as narrow
@@ -79,12 +79,6 @@ def narrow_stretches(grid: Grid, rho: float) -> tuple[np.ndarray, np.ndarray]:
         _NARROW.pop(next(iter(_NARROW)))
     _NARROW[key] = grid, labels, centroids
     return labels, centroids
-
-
-def narrow_cells(grid: Grid, rho: float) -> np.ndarray:
-    """(rows, cols) whether each cell is narrow (see `narrow_stretches`)."""
-    narrow: np.ndarray = narrow_stretches(grid, rho)[0] > 0
-    return narrow
 
 
 def passing_rho(clearance: float, safety_radius: float, avoid_lookahead: float) -> float:
@@ -145,6 +139,16 @@ def waiting_point(route: Route, passage: Passage, rho: float) -> np.ndarray:
     return free
 
 
+def _in_stretch(grid: Grid, rho: float, passage: Passage, points: np.ndarray) -> np.ndarray:
+    """(k,) whether each point stands in a cell of the passage's stretch."""
+    cols, rows = np.round((points - grid.origin) / grid.resolution).astype(int).T
+    on = (rows >= 0) & (rows < grid.shape[0]) & (cols >= 0) & (cols < grid.shape[1])
+    labels = narrow_stretches(grid, rho)[0]
+    inside: np.ndarray = on & (labels[np.clip(rows, 0, grid.shape[0] - 1), np.clip(cols, 0, grid.shape[1] - 1)]
+                              == passage.label)
+    return inside
+
+
 def _tie_key(points: np.ndarray) -> np.ndarray:
     points = np.asarray(points, dtype=float)
     key: np.ndarray = points[..., 0] + 1e-3 * points[..., 1]
@@ -162,13 +166,11 @@ def yield_point(route: Route, position: np.ndarray, rho: float, others: np.ndarr
         return False, None
     known = np.all(np.isfinite(others), axis=1)
     others, velocities = others[known], np.nan_to_num(velocities[known])
-    labels = narrow_stretches(route.grid, rho)[0]
-    cells = [route.grid.cell(p) for p in others]
-    in_stretch = np.array([c is not None and labels[c] == passage.label for c in cells], dtype=bool)
-    if not must_yield(passage, position, others, velocities, in_stretch):
+    if passage.inside or len(others) == 0:  # it goes (`must_yield`)
+        return True, None
+    if not must_yield(passage, position, others, velocities, _in_stretch(route.grid, rho, passage, others)):
         return True, None
     return True, waiting_point(route, passage, rho)
-
 
 
 class PassageRule:
@@ -179,9 +181,6 @@ class PassageRule:
         self.rho, self.lookahead, self.period = rho, lookahead, period
         self.wait: np.ndarray | None = None
         self.hold_s = 0.0
-
-    def reset(self) -> None:
-        self.wait, self.hold_s = None, 0.0
 
     def aim(self, route: Route, pose: np.ndarray, others: np.ndarray, velocities: np.ndarray
             ) -> tuple[bool, np.ndarray | None]:

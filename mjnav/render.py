@@ -261,7 +261,9 @@ class VideoRecorder(Observer):
     def on_step(self, sim: Simulation, state: StepState) -> None:
         if not isinstance(sim.world, MujocoWorld):
             raise ValueError("video needs the mujoco world")
-        sample = Sample(state.time, state.poses, sensed_pairs(state.sensed))
+        # the links are the only use of what was sensed: the pairs are built only when drawn
+        links = sensed_pairs(state.sensed) if self.options.sensed_links else np.empty((0, 2), dtype=int)
+        sample = Sample(state.time, state.poses, links)
         self._write(lambda: self.playback.add(sample))
 
     def on_close(self, sim: Simulation) -> None:
@@ -298,7 +300,8 @@ def _render_model(model: mujoco.MjModel, options: VideoOptions) -> mujoco.MjMode
     model.vis.global_.offwidth = max(options.width, model.vis.global_.offwidth)
     model.vis.global_.offheight = max(options.height, model.vis.global_.offheight)
     # software rendering (EGL on llvmpipe) pays for every triangle and sample: robots a few
-    # pixels wide need neither 28-slice spheres nor 4x multisampling (100 robots: 67 -> 23 ms a frame)
+    # pixels wide need neither 28-slice spheres nor 4x multisampling (100 robots: 67 -> 23 ms a frame,
+    # `benchmarks/render_speed.py 100`)
     quality = model.vis.quality
     quality.numslices, quality.numstacks, quality.offsamples = SLICES, STACKS, SAMPLES
     return model

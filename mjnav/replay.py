@@ -10,7 +10,6 @@ from collections.abc import Generator, Iterator
 from contextlib import closing
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from mjnav import obstacles, resources
@@ -29,10 +28,7 @@ def scene_of(recording: Recording) -> CompiledScene:
 
 def obstacles_of(recording: Recording) -> Obstacles:
     """The static obstacles' footprints of a recorded run (the world alone is compiled)."""
-    model = compile_world(scenario_of(recording))
-    data = mujoco.MjData(model)
-    mujoco.mj_kinematics(model, data)
-    return obstacles.from_model(model, data)
+    return obstacles.of_model(compile_world(scenario_of(recording)))
 
 
 def scenario_of(recording: Recording) -> Scenario:

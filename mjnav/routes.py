@@ -18,6 +18,8 @@ solves again, so a jammed passage is avoided when another way exists.
 
 from __future__ import annotations
 
+import bisect
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,9 +71,13 @@ class Grid:
     def flat(self, cell: tuple[int, int]) -> int:
         return cell[0] * self.shape[1] + cell[1]
 
+    @functools.cached_property
+    def any_free(self) -> bool:
+        return bool(self.free.any())
+
     def nearest_free(self, point: np.ndarray) -> int | None:
         """The free cell closest to `point` (flat index; off the grid: from the nearest edge cell)."""
-        if not self.free.any():
+        if not self.any_free:
             return None
         col, row = np.round((np.asarray(point) - self.origin) / self.resolution).astype(int)
         row, col = int(np.clip(row, 0, self.shape[0] - 1)), int(np.clip(col, 0, self.shape[1] - 1))
@@ -80,9 +86,8 @@ class Grid:
     def factor(self, move: np.ndarray, rows: np.ndarray, cols: np.ndarray, extra: np.ndarray | None = None
                ) -> np.ndarray:
         """A move's cost per metre at cells (rows, cols) along `move` (indices into MOVES); inf where blocked."""
-        factor = 1.0 + WALL_COST * self.closeness[rows, cols] + LANE_COST * self.left_wall[move, rows, cols]
-        if extra is not None:
-            factor = factor + extra[rows, cols]
+        factor = cost_factor(self.closeness[rows, cols], self.left_wall[move, rows, cols],
+                             0.0 if extra is None else extra[rows, cols])
         result: np.ndarray = np.where(self.free[rows, cols], factor, np.inf)
         return result
 
@@ -150,7 +155,7 @@ def edges(grid: Grid, extra: np.ndarray | None = None) -> sparse.csr_matrix:
     """
     rows, cols = grid.shape
     index = np.arange(rows * cols).reshape(rows, cols)
-    weight_field = 1.0 + grid.closeness * WALL_COST + (0.0 if extra is None else extra)
+    extra_field = 0.0 if extra is None else extra
     heads, tails, weights = [], [], []
     for move, (dr, dc) in enumerate(MOVES):
         r0, r1 = max(0, -dr), rows - max(0, dr)
@@ -160,12 +165,18 @@ def edges(grid: Grid, extra: np.ndarray | None = None) -> sparse.csr_matrix:
         ok = grid.free[a] & grid.free[b]
         if dr and dc:  # a diagonal never cuts a blocked corner
             ok &= grid.free[r0 + dr:r1 + dr, c0:c1] & grid.free[r0:r1, c0 + dc:c1 + dc]
-        factor = weight_field + LANE_COST * grid.left_wall[move]
+        factor = cost_factor(grid.closeness, grid.left_wall[move], extra_field)
         heads.append(index[a][ok])
         tails.append(index[b][ok])
         weights.append(grid.resolution * np.hypot(dr, dc) * 0.5 * (factor[a][ok] + factor[b][ok]))
     n = rows * cols
     return sparse.csr_matrix((np.concatenate(weights), (np.concatenate(heads), np.concatenate(tails))), shape=(n, n))
+
+
+def cost_factor(closeness: np.ndarray, left_wall: np.ndarray, extra: np.ndarray | float) -> np.ndarray:
+    """A move's cost per metre of path: 1 + WALL_COST c + extra + LANE_COST c_left."""
+    factor: np.ndarray = 1.0 + closeness * WALL_COST + extra + LANE_COST * left_wall
+    return factor
 
 
 def _left_walls(obstacles: Obstacles, centres: np.ndarray, clearance: float) -> np.ndarray:
@@ -215,10 +226,13 @@ class Route:
         self.lookahead = lookahead
         self.grid, self.graph = shared_grid(obstacles, np.vstack([start, goal]), clearance, resolution)
         self.extra: np.ndarray | None = None  # the cost added round blockers by `replan`
+        self._walk: tuple[int, list[int], list[float]] | None = None  # the last `path` walk
+        self._walk_length = 0.0
         self.solve(self.graph)
         self.base = self.cost, self.next
 
     def solve(self, graph: sparse.csr_matrix) -> None:
+        self._walk = None
         source = self.grid.nearest_free(self.goal)
         if source is None:
             self.source = -1
@@ -245,6 +259,7 @@ class Route:
         """Back to the route on the map alone."""
         self.extra = None
         self.cost, self.next = self.base
+        self._walk = None
 
     def reachable(self, position: np.ndarray) -> bool:
         node = self.grid.nearest_free(position)
@@ -292,13 +307,27 @@ class Route:
         return target
 
     def path(self, node: int, length: float) -> list[int]:
-        """Route nodes from `node` on, up to `length` metres of path (the goal's node ends it)."""
-        path, travelled = [node], 0.0
-        while travelled < length and self.next[path[-1]] >= 0:
+        """Route nodes from `node` on, up to `length` metres of path (the goal's node ends it).
+
+        The last walk is kept: the carrot and the passage rule ask from the same node each step.
+        """
+        walk = self._walk
+        if walk is None or walk[0] != node or (walk[2][-1] < length and self.next[walk[1][-1]] >= 0):
+            # as far as anyone has asked for: the carrot and the passage rule ask different lengths
+            self._walk_length = max(self._walk_length, length)
+            walk = self._walk = (node, *self._walk_from(node, self._walk_length))
+        _, path, travelled = walk
+        return path[:bisect.bisect_left(travelled, length) + 1]
+
+    def _walk_from(self, node: int, length: float) -> tuple[list[int], list[float]]:
+        """Nodes from `node` until `length` metres are reached (or the goal), and the metres after each."""
+        path, travelled = [node], [0.0]
+        while travelled[-1] < length and self.next[path[-1]] >= 0:
             step = int(self.next[path[-1]])
-            travelled += self.grid.resolution * (1.0 if abs(step - path[-1]) in (1, self.grid.shape[1]) else np.sqrt(2))
+            travelled.append(travelled[-1] + self.grid.resolution * (
+                1.0 if abs(step - path[-1]) in (1, self.grid.shape[1]) else np.sqrt(2)))
             path.append(step)
-        return path
+        return path, travelled
 
 
 def _obstacles_key(obstacles: Obstacles) -> bytes:

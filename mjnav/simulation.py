@@ -258,8 +258,9 @@ class Simulation:
             stages["record"] += recorded - stepped
             for observer in self.observers:
                 observer.on_physics_step(self)
-        self._check_divergence(snap.time)
-        self.reached = self.task.reached(world.poses())
+        poses = world.poses()
+        self._check_divergence(snap.time, poses)
+        self.reached = self.task.reached(poses)
         self.arrival.update(world.time, self.reached)
         state = dataclasses.replace(state, reached=self.reached)
         self.last_state = state
@@ -267,10 +268,10 @@ class Simulation:
             observer.on_step(self, state)
         return state
 
-    def _check_divergence(self, started: float) -> None:
+    def _check_divergence(self, started: float, poses: np.ndarray) -> None:
         world = self.world
         warned = sorted(DIVERGENCE_WARNINGS & set(world.warnings()))
-        if warned or world.time < started or not np.isfinite(world.poses()).all():
+        if warned or world.time < started or not np.isfinite(poses).all():
             what = f"MuJoCo warned {', '.join(warned)} and reset" if warned else "the state is no longer finite"
             raise Divergence(f"the simulation diverged in the control period from t = {started:.3f} s ({what}): "
                              "the scenario's physics is unstable (sizes, masses, speeds or positions)")

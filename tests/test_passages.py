@@ -48,14 +48,14 @@ def test_the_carrot_is_never_so_near_that_the_clf_would_stop():
 
 def test_the_door_is_narrow_and_open_ground_and_a_wide_corridor_are_not():
     r = door_route((-3, 0), (3.5, 0))
-    narrow = passages.narrow_cells(r.grid, RHO)
+    narrow = passages.narrow_stretches(r.grid, RHO)[0] > 0
     rows, cols = np.nonzero(narrow)
     points = r.grid.centre(rows * r.grid.shape[1] + cols)
     assert len(points) and np.all(np.abs(points[:, 0]) <= 0.15) and np.all(np.abs(points[:, 1]) <= 0.2)
     corridor = ('<geom type="box" size="3 0.1 0.25" pos="0 0.7 0.25"/>'
                 '<geom type="box" size="3 0.1 0.25" pos="0 -0.7 0.25"/>')  # 1.2 m between the walls
     wide = routes.Route(footprints(corridor), np.array([-2.0, 0]), np.array([2.0, 0]), CLEARANCE, 0.05, 2.0)
-    assert not passages.narrow_cells(wide.grid, RHO).any()
+    assert not passages.narrow_stretches(wide.grid, RHO)[0].any()
 
 
 def passage(at=(-0.6, -0.15)):

@@ -110,6 +110,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mjnav import kinematics, passages
+from mjnav.constants import MOVING
 from mjnav.controllers.base import (
     FAILED,
     RELAXED,
@@ -195,7 +196,6 @@ HELD_RAMP_S = 1.0  # seconds held back until the tie-break swing is full
 HELD_TOLERANCE = 1e-6  # a row this close to its bound binds
 PROGRESS_STEP = 0.05  # m: getting this much closer to the goal counts as progress
 BLOCKING_COS = 0.5  # tie-breaking: a neighbour within 60 degrees of the heading is "ahead"
-MOVING = 0.05  # m/s: slower than this is standing
 GIVE_WAY_RANGE = 0.5  # m beyond r: a robot on its goal steps aside of one coming at it from closer
 GIVE_WAY_STEP = 0.5  # m: how far aside it aims
 REPLAN_HOLD_S = 30.0  # s a route replanned round blocking robots is kept before the map's own route
@@ -603,7 +603,7 @@ class MaClfQp(Controller):
                 self.first_step = False
                 return self.command(self.brake_input(), RELAXED, 0.0, 0, 0.0, unknown)
         self.first_step = False
-        walls = self.obstacle_rows(obs, geo, p0, jac)
+        walls = self.obstacle_rows(obs, p0, jac)
 
         u_lin: np.ndarray = self.u_prev
         solved: np.ndarray | None = None
@@ -714,16 +714,20 @@ class MaClfQp(Controller):
         allowed = np.where(coop & ~bad_vel, shared, total - np.maximum(other, 0.0))
         allowed = np.where(bad_vel, total - self.unknown_speed, allowed)
         # started (or pushed) inside the points' reach: the points no longer keep the centres apart
+        direction = normal @ jac
         inside = d < reach
         if inside.any():
-            g = kinematics.input_matrix(obs.pose[2], self.geo.wheel_radius, self.geo.track_width)
-            centre_jac = self.period * kinematics.point_jacobian(obs.pose[2], 0.0) @ g
             centre_normal, centre_allowed = centre_guard(obs.pose[:2] - now, vel, clearance + slop, tau, coop, bad_vel,
                                                          self.unknown_speed, obs.velocity_error)
             allowed = np.where(inside, centre_allowed, allowed)
-            return unit_rows(np.where(inside[:, None], centre_normal @ centre_jac, normal @ jac),
-                             -self.period * allowed), unknown, False
-        return unit_rows(normal @ jac, -self.period * allowed), unknown, False
+            direction = np.where(inside[:, None], centre_normal @ self.centre_jacobian(obs), direction)
+        return unit_rows(direction, -self.period * allowed), unknown, False
+
+    def centre_jacobian(self, obs: Observation) -> np.ndarray:
+        """(2, 2) how the paper inputs move the robot's centre over one period."""
+        g = kinematics.input_matrix(obs.pose[2], self.geo.wheel_radius, self.geo.track_width)
+        centre_jac: np.ndarray = self.period * kinematics.point_jacobian(obs.pose[2], 0.0) @ g
+        return centre_jac
 
     def firm_closing(self, closing: np.ndarray | float, vel: np.ndarray, rate: np.ndarray,
                      lookahead: np.ndarray | float, age: np.ndarray | float) -> np.ndarray:
@@ -908,7 +912,7 @@ class MaClfQp(Controller):
         now, vel, clearance = self.nearest_all(obs, p0)[:3]
         return now, now + self.period * vel, clearance
 
-    def obstacle_rows(self, obs: Observation, geo: Geometry, p0: np.ndarray, jac: np.ndarray
+    def obstacle_rows(self, obs: Observation, p0: np.ndarray, jac: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray]:
         """Supporting half-planes of the nearest sensed obstacles, for the centre and for X_p.
 
@@ -922,9 +926,7 @@ class MaClfQp(Controller):
         """
         if obs.obstacles is None or len(obs.obstacles) == 0:
             return np.empty((0, 2)), np.empty(0)
-        g = kinematics.input_matrix(obs.pose[2], geo.wheel_radius, geo.track_width)
-        centre_jac = self.period * kinematics.point_jacobian(obs.pose[2], 0.0) @ g
-        points = [(obs.pose[:2], centre_jac)]
+        points = [(obs.pose[:2], self.centre_jacobian(obs))]
         if self.config["avoid_point"] == "lookahead":
             points.append((p0, jac))
         keep = self.obstacle_capacity // len(points)

@@ -8,7 +8,6 @@ rays (occlusion), and "contacts" are overlaps of those shapes.
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -34,9 +33,7 @@ class UnicycleWorld:
         self._dt = scenario.timestep
         self._steps = 0
         self.tracks = [movers.MoverTrack(m) for m in scenario.movers]
-        data = mujoco.MjData(model)
-        mujoco.mj_kinematics(model, data)
-        self.obstacles = obstacles.from_model(model, data)
+        self.obstacles = obstacles.of_model(model)
 
     @property
     def time(self) -> float:
