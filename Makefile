@@ -23,7 +23,7 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest -n 2 --dist loadgroup -q
 
-# The full stress suite (every family, seeds 0-4, sensor noise off and on; about 7 min on 2 cores).
+# The full stress suite (every family, seeds 0-4, sensor noise off and on; about 8-10 min on 2 cores).
 # `make test` runs its short version (tests/test_safety.py, as `mjnav stress --quick`).
 stress: $(STAMP)
 	$(BIN)/mjnav stress --seeds 0-4 --json videos/stress.json --markdown
