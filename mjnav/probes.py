@@ -14,6 +14,7 @@ import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
 
+from mjnav import jit
 from mjnav.worlds.base import Contacts
 
 if TYPE_CHECKING:
@@ -184,6 +185,28 @@ class ObstacleClearance(PerStep):
         return {"obstacle_clearance": obstacles.distance(state.poses[:, :2]) - self.body}
 
 
+def _closest_squared_loop(positions: np.ndarray, first: np.ndarray, second: np.ndarray, d2: np.ndarray) -> None:
+    for p in range(len(first)):
+        dx = positions[first[p], 0] - positions[second[p], 0]
+        dy = positions[first[p], 1] - positions[second[p], 1]
+        value = dx * dx + dy * dy
+        if value < d2[p] or value != value:  # NaN sticks, as with np.minimum
+            d2[p] = value
+
+
+_closest_squared_compiled = jit.njit(_closest_squared_loop)
+
+
+def closest_squared(positions: np.ndarray, first: np.ndarray, second: np.ndarray, d2: np.ndarray) -> None:
+    """d2 = min(d2, |positions[first] - positions[second]|^2) in place (compiled with numba: a call costs
+    about a third of the numpy version's)."""
+    if jit.AVAILABLE:
+        _closest_squared_compiled(positions, first, second, d2)
+        return
+    offset = positions[first] - positions[second]  # pragma: no cover - without numba
+    np.minimum(d2, np.einsum("ij,ij->i", offset, offset), out=d2)  # pragma: no cover
+
+
 class Separation(Probe):
     """min_gap (T,) per control step; close_pairs (k, 2) with close_pair_gap (k,), the smallest centre
     distance ever of each pair that came within TRACKED_GAP of the largest safety radius; contact_pairs
@@ -214,6 +237,7 @@ class Separation(Probe):
         self.reach = self.cutoff + 2 * 2 * top_speed * sim.scenario.control_period
         self.keys, self.gaps = np.empty(0, dtype=np.int64), np.empty(0)  # i * n + j (i < j), sorted
         self.pairs, self.period_d2 = np.empty((0, 2), dtype=np.int64), np.empty(0)
+        self.first, self.second = np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
 
     def control(self, sim: Simulation, state: StepState) -> None:
         self._merge()
@@ -221,14 +245,13 @@ class Separation(Probe):
         positions = sim.world.positions()
         self.pairs = (cKDTree(positions).query_pairs(self.reach, output_type="ndarray").reshape(-1, 2)
                       if len(positions) > 1 else np.empty((0, 2), dtype=np.int64))
+        self.first, self.second = self.pairs[:, 0].copy(), self.pairs[:, 1].copy()  # contiguous, for np.take
         self.period_d2 = np.full(len(self.pairs), np.inf)
 
     def physics(self, sim: Simulation, contacts: Contacts) -> None:
         # every physics step, so as few operations as can be: squared distances, judged at the period's end
         if len(self.pairs):
-            positions = sim.world.positions()
-            offset = positions[self.pairs[:, 0]] - positions[self.pairs[:, 1]]
-            np.minimum(self.period_d2, np.einsum("ij,ij->i", offset, offset), out=self.period_d2)
+            closest_squared(sim.world.positions(), self.first, self.second, self.period_d2)
         for i, j in contacts.robots:
             self.contacts.setdefault((int(i), int(j)), sim.world.time)
 

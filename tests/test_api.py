@@ -16,6 +16,7 @@ import pytest
 import mjnav
 from mjnav import scenario
 from mjnav.cli import main
+from mjnav.controllers.base import CONTROLLERS
 from mjnav.spec import ScenarioError, ScenarioWarning
 from tests.conftest import scenario_xml
 
@@ -124,6 +125,8 @@ class StraightLine(Controller):
 
 
 def test_a_controller_from_a_users_module_runs_from_the_cli(tmp_path, capsys, monkeypatch):
+    # the plugin's type leaves the registry after the test (or the shipped schema would list its "speed")
+    monkeypatch.setattr(CONTROLLERS, "_types", dict(CONTROLLERS._types))
     (tmp_path / "my_controllers.py").write_text(PLUGIN)
     monkeypatch.syspath_prepend(str(tmp_path))
     scene = tmp_path / "s.xml"

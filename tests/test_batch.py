@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from mjnav import scenario
-from mjnav.controllers import make_controller, smallqp
+from mjnav.controllers import kernels, make_controller, smallqp
 from mjnav.controllers.base import FAILED, RELAXED, Observation, Observations
 from mjnav.controllers.ma_clf_qp_batch import MaClfQpBatch
 from mjnav.controllers.qp import QPWorkspace
@@ -75,6 +75,46 @@ def test_batched_decisions_match_the_osqp_reference_on_10000_random_observations
     assert osqp_gave_up <= SAMPLES // 1000
     assert worst < U_TOLERANCE
     assert 0.05 < np.mean(decided.status == RELAXED) < 0.5  # both the QP and its fallback are exercised
+
+
+@pytest.mark.skipif(not kernels.AVAILABLE, reason="the compiled rows need numba")
+@pytest.mark.parametrize("reciprocity", ["share", "split"])
+def test_the_compiled_loops_match_their_numpy_versions(reciprocity):
+    rng = np.random.default_rng(11)
+    robot = spec()
+    settings = {**robot.controller.settings(), "reciprocity": reciprocity}
+    samples = [random_observation(rng) for _ in range(3000)]
+    for obs, _ in samples[::50]:  # a neighbour at an unknown place: the robot is blind
+        if len(obs.neighbor_positions):
+            obs.neighbor_positions[0] = np.nan
+    batch = MaClfQpBatch([make_controller(robot.body, settings, PERIOD) for _ in samples])
+    batch.u_prev = np.array([u for _, u in samples])
+    obs = Observations.stack([o for o, _ in samples])
+    heading = np.column_stack([np.cos(obs.pose[:, 2]), np.sin(obs.pose[:, 2])])
+    p0 = obs.pose[:, :2] + batch.l_a[:, None] * heading
+    jac = PERIOD * batch.jacobian(obs.pose[:, 2], batch.l_a)
+    compiled = batch.reciprocal_rows(obs, p0, jac, batch.safety + batch.l_a)
+    numpy_rows = batch.reciprocal_rows_numpy(obs, p0, jac)
+    for got, expected in zip(compiled, numpy_rows, strict=True):
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
+    _, rhs, valid, _, blind = numpy_rows
+    guarded = valid & (rhs > -np.inf)
+    assert blind.sum() >= 20 and guarded.mean() > 0.3  # unknown positions and every kind of row are exercised
+    blockers = obs.neighbor_positions + rng.normal(0, 0.3, obs.neighbor_positions.shape)
+    targets = obs.goal + rng.normal(0, 0.5, obs.goal.shape)
+    r_eff = batch.safety + batch.l_aim
+    np.testing.assert_allclose(kernels.blocking_weight(obs.pose[:, :2], targets, blockers, obs.valid, batch.tie_range,
+                                                       r_eff),
+                               batch.blocking_weight_numpy(obs.pose[:, :2], targets, blockers, obs.valid, r_eff),
+                               rtol=1e-12, atol=1e-12)
+    decided, _ = batch.decide(obs)
+    batch.reset()
+    batch.u_prev = np.array([u for _, u in samples])
+    batch.use_kernel = False
+    again, _ = batch.decide(obs)
+    np.testing.assert_allclose(decided.v, again.v, atol=1e-9)
+    np.testing.assert_allclose(decided.omega, again.omega, atol=1e-9)
+    assert np.array_equal(decided.status, again.status)
 
 
 def test_the_exact_solver_matches_osqp_on_random_polygons():

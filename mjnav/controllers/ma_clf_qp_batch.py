@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mjnav import kinematics, passages
-from mjnav.controllers import smallqp
+from mjnav.controllers import kernels, smallqp
 from mjnav.controllers.base import FAILED, RELAXED, SOLVED, Decisions, GroupDecider, Observations
 from mjnav.controllers.ma_clf_qp import (
     BLOCKING_COS,
@@ -116,6 +116,15 @@ class MaClfQpBatch(GroupDecider):
         self.unknown_speed = each(lambda c: c.unknown_speed)
         self.obstacle_clearance = each(lambda c: c.obstacle_clearance)
         self.passage_rho = [c.passage_rho for c in cs]
+        self.use_kernel = True  # the compiled loops (`kernels`), when numba is installed
+        own = np.zeros((self.n, kernels.OWN_COLUMNS))  # the kernel's per-robot inputs; fixed ones set here
+        for column, values in ((kernels.L_A, self.l_a), (kernels.ACCEL, self.accel),
+                               (kernels.UNKNOWN_SPEED, self.unknown_speed), (kernels.TRACK, self.track),
+                               (kernels.HORIZON, self.horizon), (kernels.SPEED_DEPENDENT, self.speed_dependent),
+                               (kernels.LAG, self.lag), (kernels.NEIGHBOR_ACCEL, self.neighbor_accel),
+                               (kernels.SPLIT, self.split), (kernels.HALF_R, self.radius_r / 2)):
+            own[:, column] = values
+        self._own = own
         self.reset()
 
     def reset(self) -> None:
@@ -328,7 +337,28 @@ class MaClfQpBatch(GroupDecider):
         """One row per kept neighbour, coef . u >= rhs; see `MaClfQp.reciprocal_rows` for the rules.
 
         Returns coef (n, k, 2), rhs (n, k), valid (n, k), unknown readings (n,) and blind (n,).
+        Compiled (`kernels`) when numba is installed, else `reciprocal_rows_numpy`.
         """
+        if not (self.use_kernel and kernels.AVAILABLE):
+            return self.reciprocal_rows_numpy(obs, p0, jac)
+        nb = self.nearest(obs, p0)
+        own = self._own
+        own[:, kernels.P0_X], own[:, kernels.P0_Y] = p0[:, 0], p0[:, 1]
+        own[:, kernels.X], own[:, kernels.Y], own[:, kernels.YAW] = obs.pose.T
+        own[:, kernels.POSITION_ERROR] = obs.position_error
+        own[:, kernels.VELOCITY_ERROR] = obs.velocity_error
+        own[:, kernels.OWN_RIM] = self.own_rim_speed(obs)
+        own[:, kernels.OWN_VX:kernels.OWN_VY + 1] = self.own_point_velocity(obs, jac)
+        own[:, kernels.VX:kernels.VY + 1] = obs.velocity
+        own[:, kernels.YAW_RATE] = obs.yaw_rate
+        coef, rhs, unknown, blind = kernels.reciprocal_rows(
+            own, jac, nb["valid"], nb["now"], nb["vel"], nb["clearance"], nb["coop"], nb["heading"], nb["rate"],
+            nb["age"], self.period)
+        return coef, rhs, nb["valid"], unknown, blind
+
+    def reciprocal_rows_numpy(self, obs: Observations, p0: np.ndarray, jac: np.ndarray
+                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """`reciprocal_rows` over (robot, neighbour) arrays: the fallback without numba."""
         nb = self.nearest(obs, p0)
         valid, vel, rate, age = nb["valid"], nb["vel"], nb["rate"], nb["age"]
         known = np.all(np.isfinite(vel), axis=2)
@@ -548,6 +578,20 @@ class MaClfQpBatch(GroupDecider):
                     r_eff: np.ndarray, held: np.ndarray) -> np.ndarray:
         """The target swung right about X_p while something blocks ahead (`ma_clf_qp.detour_goal`)."""
         position = obs.pose[:, :2]
+        if self.use_kernel and kernels.AVAILABLE:
+            weight = kernels.blocking_weight(position, target, blockers, valid, self.tie_range, r_eff)
+        else:
+            weight = self.blocking_weight_numpy(position, target, blockers, valid, r_eff)
+        angle = -self.tie_angle * np.maximum(weight, held)
+        active = self.tie_break & valid.any(axis=1) & (angle != 0.0)
+        point = position + self.lookahead[:, None] * np.column_stack([np.cos(obs.pose[:, 2]), np.sin(obs.pose[:, 2])])
+        swung = point + _rotate(target - point, angle)
+        result: np.ndarray = np.where(active[:, None], swung, target)
+        return result
+
+    def blocking_weight_numpy(self, position: np.ndarray, target: np.ndarray, blockers: np.ndarray,
+                              valid: np.ndarray, r_eff: np.ndarray) -> np.ndarray:
+        """(n,) the largest blocking weight of each robot's blockers (`ma_clf_qp.detour_goal`)."""
         to_goal = target - position
         goal_distance = _norm(to_goal)
         heading = to_goal / np.maximum(goal_distance, 1e-9)[:, None]
@@ -558,13 +602,8 @@ class MaClfQpBatch(GroupDecider):
             near = np.clip((reach - dist) / np.maximum(reach - r_eff[:, None], 1e-9), 0.0, 1.0)
             ahead = np.clip((_dot(offset, heading[:, None]) / dist - BLOCKING_COS) / (1 - BLOCKING_COS), 0.0, 1.0)
             before = np.clip((goal_distance[:, None] - dist) / r_eff[:, None], 0.0, 1.0)
-        weight = np.max(np.where(valid, near * ahead * before, 0.0), axis=1, initial=0.0)
-        angle = -self.tie_angle * np.maximum(weight, held)
-        active = self.tie_break & valid.any(axis=1) & (angle != 0.0)
-        point = position + self.lookahead[:, None] * np.column_stack([np.cos(obs.pose[:, 2]), np.sin(obs.pose[:, 2])])
-        swung = point + _rotate(target - point, angle)
-        result: np.ndarray = np.where(active[:, None], swung, target)
-        return result
+        weight: np.ndarray = np.max(np.where(valid, near * ahead * before, 0.0), axis=1, initial=0.0)
+        return weight
 
     def retreat_point(self, goal: np.ndarray, position: np.ndarray, blockers: np.ndarray, valid: np.ndarray,
                       rows: np.ndarray) -> np.ndarray:

@@ -67,17 +67,31 @@ def in_range(positions: np.ndarray, radii: np.ndarray, agents: np.ndarray, own: 
     shape = (len(positions), len(agents))
     if len(positions) == 0 or len(agents) == 0:
         return rows_to_csr(np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64), shape)
-    near = cKDTree(positions).sparse_distance_matrix(cKDTree(agents), float(radii.max()), output_type="ndarray")
+    tree, reach = cKDTree(positions), float(radii.max())
+    own = np.asarray(own)
+    if positions.shape == agents.shape and np.array_equal(own, np.arange(len(own))) and np.array_equal(
+            positions, agents):  # every robot senses and there are no movers: one tree, each pair once
+        pairs = tree.query_pairs(reach, output_type="ndarray").astype(np.int64).reshape(-1, 2)
+        offset = positions[pairs[:, 0]] - positions[pairs[:, 1]]
+        gap = np.sqrt(np.einsum("ij,ij->i", offset, offset))
+        rows, columns = np.concatenate([pairs[:, 0], pairs[:, 1]]), np.concatenate([pairs[:, 1], pairs[:, 0]])
+        keep = np.concatenate([gap, gap]) <= radii[rows]
+        return rows_to_csr(rows[keep], columns[keep], shape)
+    near = tree.sparse_distance_matrix(cKDTree(agents), reach, output_type="ndarray")
     rows, columns = near["i"].astype(np.int64), near["j"].astype(np.int64)
-    keep = (near["v"] <= radii[rows]) & (columns != np.asarray(own)[rows])
+    keep = (near["v"] <= radii[rows]) & (columns != own[rows])
     return rows_to_csr(rows[keep], columns[keep], shape)
 
 
 def rows_to_csr(rows: np.ndarray, columns: np.ndarray, shape: tuple[int, int]) -> sparse.csr_array:
-    """A sparse bool matrix with True at (rows, columns), columns sorted within each row."""
-    matrix = sparse.csr_array((np.ones(len(rows), dtype=bool), (rows, columns)), shape=shape)
-    matrix.sum_duplicates()
-    matrix.sort_indices()
+    """A sparse bool matrix with True at (rows, columns), each pair given at most once; columns sorted
+    within each row. Built from its index arrays: scipy's (row, column) constructor costs three times more."""
+    order = np.lexsort((columns, rows))
+    indptr = np.zeros(shape[0] + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=shape[0]), out=indptr[1:])
+    matrix = sparse.csr_array((np.ones(len(rows), dtype=bool), np.asarray(columns, dtype=np.int64)[order], indptr),
+                              shape=shape)
+    matrix.has_sorted_indices = True
     return matrix
 
 

@@ -23,10 +23,10 @@ class Contacts:
     movers: np.ndarray
     obstacles: np.ndarray
 
-    @classmethod
-    def none(cls) -> Contacts:
-        empty = np.empty((0, 2), dtype=int)
-        return cls(empty, empty, empty)
+
+_NONE = np.empty((0, 2), dtype=int)
+_NONE.setflags(write=False)
+NO_CONTACTS = Contacts(_NONE, _NONE, _NONE)  # shared: asked for every physics step
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ import numpy as np
 
 from mjnav import movers, obstacles
 from mjnav.compose import CompiledScene
-from mjnav.worlds.base import Contacts, RayHits
+from mjnav.worlds.base import NO_CONTACTS, Contacts, RayHits
 
 RAY_GROUPS = np.array([1, 0, 0, 0, 0, 0], dtype=np.uint8)  # rays see geom group 0 only
 
@@ -102,12 +102,14 @@ class MujocoWorld:
     def contacts(self) -> Contacts:
         ncon = self.data.ncon
         if ncon == 0:
-            return Contacts.none()
+            return NO_CONTACTS
         geoms = self.data.contact.geom[:ncon]
         # most contacts are wheels and casters on the floor: keep those between two agents or an obstacle
-        geoms = geoms[self._tracked[geoms].all(axis=1)]
-        if len(geoms) == 0:
-            return Contacts.none()
+        # (called every physics step: two 1-D lookups and a fast exit are about half the cost of one 2-D)
+        tracked = self._tracked[geoms[:, 0]] & self._tracked[geoms[:, 1]]
+        if not tracked.any():
+            return NO_CONTACTS
+        geoms = geoms[tracked]
         robot = self.index.geom_robot[geoms]
         mover = self.mover_index.geom_mover[geoms]
         static = self._static[geoms]
