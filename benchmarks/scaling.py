@@ -1,6 +1,6 @@
 """Benchmark: cost per robot against the number of robots. Prints a table, writes JSON and a plot; asserts nothing.
 
-    python benchmarks/scaling.py [--sizes 10 100 1000] [--ideal 10000] [--duration 2] [--rate 20]
+    python benchmarks/scaling.py [--sizes 10 100 1000] [--ideal 10000] [--duration 2] [--rate 20] [--repeat 1]
 
 Each size runs an antipodal circle (spacing about 0.65 m along the circle) in a fresh process, so
 peak memory is that run's own: MuJoCo robots for --sizes, the ideal unicycle world (no physics:
@@ -8,7 +8,8 @@ sensing, deciding and recording only) for --ideal. For each: microseconds per ro
 step spent sensing, deciding, in physics and recording, the real-time factor (simulated over wall
 seconds of the loop) and peak resident memory. In the same run, the per-robot OSQP reference path
 (`solver=osqp`) decides a few steps of the same scene, and navground's ORCA (if installed: pip
-install navground) steps the same antipodal layout, for the ratios.
+install navground) steps the same antipodal layout, for the ratios. With --repeat K each size runs K
+times and the fastest run is reported (all real-time factors go to the JSON).
 """
 
 from __future__ import annotations
@@ -137,6 +138,9 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run")
     parser.add_argument("--rate", type=float, default=20.0, help="control rate (Hz)")
     parser.add_argument("--reference-steps", type=int, default=3, help="control steps of the OSQP reference per size")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="runs per size, each in a fresh process; the fastest is reported (a shared machine's "
+                             "speed varies: the fastest run is the best estimate of the cost, as with timeit)")
     parser.add_argument("--json", type=Path, default=Path("videos/scaling.json"))
     parser.add_argument("--plot", type=Path, default=Path("videos/scaling.png"))
     args = parser.parse_args()
@@ -146,8 +150,13 @@ def main() -> None:
     context = multiprocessing.get_context("spawn")
     for job in jobs:
         print(f"N={job[0]} ({job[1]}) ...", flush=True)
-        with context.Pool(1) as pool:  # a fresh process per size: its own peak memory
-            rows.append(pool.apply(_isolated, (job,)))
+        runs = []
+        for _ in range(max(args.repeat, 1)):
+            with context.Pool(1) as pool:  # a fresh process per run: its own peak memory
+                runs.append(pool.apply(_isolated, (job,)))
+        best = max(runs, key=lambda row: row["realtime_factor"])
+        rows.append({**best, "runs": len(runs),
+                     "realtime_factor_all": [row["realtime_factor"] for row in runs]})
     columns = ["n", "world", "sense_us", "decide_us", "physics_us", "record_us", "realtime_factor", "peak_rss_mb",
                "osqp_decide_us", "osqp_over_batched", "orca_us", "batched_over_orca", "mujoco_warnings"]
     print(tabulate([[r.get(c) for c in columns] for r in rows], headers=columns, tablefmt="github"))

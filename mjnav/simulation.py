@@ -197,6 +197,8 @@ class Simulation:
         self.groups = self._groups()
         self.task = NavigationTask(self.scenario)
         self.probes: list[Probe] = self.make_probes()
+        # only the probes that do something every physics step (10-50 calls a control step)
+        self._physics_probes = [p for p in self.probes if type(p).physics is not Probe.physics]
         self.arrival = Arrival()
         for probe in (*self.probes, self.arrival):
             probe.prepare(self)
@@ -246,17 +248,19 @@ class Simulation:
             probe.control(self, state)
         recorded_at = tick()
         stages["record"] += recorded_at - decided_at
+        physics_observers = [o for o in self.observers
+                             if getattr(type(o), "on_physics_step", None) is not Observer.on_physics_step]
         for _ in range(self.scenario.substeps):
             before = tick()
             world.step()
             contacts = world.contacts()
             stepped = tick()
-            for probe in self.probes:
+            for probe in self._physics_probes:
                 probe.physics(self, contacts)
             recorded = tick()
             stages["physics"] += stepped - before
             stages["record"] += recorded - stepped
-            for observer in self.observers:
+            for observer in physics_observers:
                 observer.on_physics_step(self)
         poses = world.poses()
         self._check_divergence(snap.time, poses)

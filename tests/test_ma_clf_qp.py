@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import mjnav
 from mjnav import kinematics, scenario
 from mjnav.controllers import ma_clf_qp as M
 from mjnav.controllers import make_controller
@@ -425,3 +426,30 @@ def test_a_nan_reading_never_removes_a_row_in_either_preset():
     paper = controller()
     blind = paper.decide(observation([0, 0, 0], [5, 0], [[0.6, 0.0]], [[np.nan, np.nan]]))
     assert blind.status != SOLVED and blind.v <= 0.0 + 1e-9  # it does not drive on into the unknown
+
+
+def test_a_robot_held_back_for_long_swings_its_aim_out_of_the_crowd():
+    cfg = controller(preset="default").config
+    obs = observation([0, 0, 0], [4, 0], [[0.0, 0.45]])  # a neighbour beside it: nothing ahead
+    point = kinematics.lookahead_point(obs.pose, cfg["lookahead"])
+
+    def swing(held_s: float) -> float:
+        held, jam = M.held_swing(held_s, cfg["tie_break_angle"], cfg["jam_angle"])
+        aim = M.detour_goal(obs, cfg, cfg["safety_radius"] + cfg["lookahead"], float(held), None, float(jam))
+        to_aim, to_goal = aim - point, obs.goal - point
+        return float(np.arctan2(to_aim[1], to_aim[0]) - np.arctan2(to_goal[1], to_goal[0]))
+
+    assert swing(0.0) == pytest.approx(0.0)
+    assert swing(M.HELD_RAMP_S) == pytest.approx(-cfg["tie_break_angle"])  # clockwise: pass on the right
+    assert swing(M.JAM_RAMP_S) == pytest.approx(-cfg["jam_angle"])
+    assert cfg["jam_angle"] > np.pi / 2  # held for long, it aims away from the goal, out of the crowd
+    assert swing(10.0) == swing(M.JAM_RAMP_S)
+
+
+@pytest.mark.slow
+def test_a_ring_of_robots_jammed_side_by_side_turns_and_clears():
+    # circle_15 (MuJoCo robots): the ring jams at ~1 m radius; without the jam swing it held until
+    # t = 9 s and the makespan was 27.3 s (issue 8's target: 20 s)
+    result = mjnav.load("circle_15").run()
+    assert result.metrics["n_reached"] == 15 and result.metrics["collisions"] == 0
+    assert result.metrics["makespan"] <= 20.0

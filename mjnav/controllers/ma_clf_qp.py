@@ -138,6 +138,9 @@ MAX_ROWS = 1000
 ROWS_LIMIT = "rows of one robot's QP, preallocated"
 MAX_SCP_ITERATIONS = 100
 
+HELD_RAMP_S = 1.0  # seconds held back until the tie-break swing is full
+JAM_RAMP_S = 3.0  # seconds held back until the swing is jam_angle (the held time decays as slowly once free)
+
 PARAMS: dict[str, Param] = {
     "preset": Param("str", "default", "avoidance formulation: stopping-aware reciprocal (default) or the "
                     "paper's literal one", choices=("default", "paper")),
@@ -156,7 +159,9 @@ PARAMS: dict[str, Param] = {
                                        "robot's own max_acceleration", non_negative),
     "lookahead": Param("float", 0.1, "look-ahead distance l of the CLF point (m)", positive),
     "alpha": Param("float", 1.0, "CLF decay rate alpha (1/s)", positive),
-    "finite_time_gain": Param("float", 4.0, "kappa of alpha(h) = alpha h + kappa sqrt(h)", non_negative),
+    "finite_time_gain": Param("float", 16.0, "kappa of alpha(h) = alpha h + kappa sqrt(h): near the goal the CLF "
+                              "asks for about kappa a' / 2 m/s (a' the CLF ellipse's axis: 0.4 m/s for the default "
+                              "goal)", non_negative),
     "scp_iterations": Param("int", 1, "SCP re-linearisations per step", in_range(1, MAX_SCP_ITERATIONS)),
     "scp_tolerance": Param("float", 1e-3, "SCP stops when the input moves less (rad/s)", positive),
     "horizon": Param(
@@ -169,6 +174,10 @@ PARAMS: dict[str, Param] = {
     "tie_break_angle": Param("float", 1.2, "largest right swing of the CLF goal when blocked (rad)",
                              non_negative),
     "tie_break_range": Param("float", 1.5, "a robot ahead closer than this blocks (m)", positive),
+    "jam_angle": Param("float", 2.1, f"largest right swing of the CLF goal (rad) of a robot held back by its "
+                       f"neighbours for {JAM_RAMP_S:g} s (tie_break_angle after {HELD_RAMP_S:g} s): past 90 degrees "
+                       "its aim leads out of the crowd, so a ring of robots jammed side by side widens and turns",
+                       non_negative),
     "slack_weight": Param("float", 1e3, "CLF slack penalty rho (linear)", positive),
     "deadlock_patience": Param("float", 3.0, "seconds stuck before backing off (0: never)", non_negative),
     "retreat_time": Param("float", 1.5, "seconds spent backing off", positive),
@@ -192,7 +201,6 @@ PARAMS: dict[str, Param] = {
 
 IMPOSSIBLE = 1e10  # right-hand side of a row nothing can satisfy
 HELD_SLACK = 0.05  # CLF slack (rad/s of u) above which the robot counts as held back by its safety rows
-HELD_RAMP_S = 1.0  # seconds held back until the tie-break swing is full
 HELD_TOLERANCE = 1e-6  # a row this close to its bound binds
 PROGRESS_STEP = 0.05  # m: getting this much closer to the goal counts as progress
 BLOCKING_COS = 0.5  # tie-breaking: a neighbour within 60 degrees of the heading is "ahead"
@@ -361,8 +369,30 @@ def sensed_points(obs: Observation) -> np.ndarray:
     return np.vstack([obs.neighbor_positions, obs.obstacles.closest(obs.pose[:2])[0]])
 
 
-def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float, held: float = 0.0,
-                target: np.ndarray | None = None) -> np.ndarray:
+def held_swing(held_s: np.ndarray | float, tie_angle: np.ndarray | float, jam_angle: np.ndarray | float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """(floor on the blocking weight, extra swing in rad) of a robot held back for held_s seconds.
+
+    The weight floor ramps to 1 over HELD_RAMP_S (the swing reaches tie_break_angle); then the swing
+    grows on to jam_angle by JAM_RAMP_S. A ring of robots jammed side by side (none ahead of another)
+    cannot turn while each still aims partly inwards: its gaps are too small for the share rule to
+    let a robot follow the one ahead. Aiming past 90 degrees from the goal, outwards, widens the ring
+    until it turns; the held time decays as slowly as it grew, so the turn carries on a while.
+    The extra swing is for jams of cooperative robots in open space only. With a mover (or a robot
+    running another rule) in range, aiming away from the goal led a robot into a mover's way
+    (pedestrians: one contact the robot was to blame for). On a map with obstacles the route,
+    replanned round blocking robots, and the passage rule resolve jams; swinging out there broke
+    the queue at a door (doorway over 5 seeds: 49 +- 3 s without it, 59 +- 11 s with it).
+    """
+    held_s = np.asarray(held_s, dtype=float)
+    floor = np.minimum(held_s / HELD_RAMP_S, 1.0)
+    extra = np.maximum(np.asarray(jam_angle) - np.asarray(tie_angle), 0.0) * np.clip(
+        (held_s - HELD_RAMP_S) / (JAM_RAMP_S - HELD_RAMP_S), 0.0, 1.0)
+    return floor, extra
+
+
+def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float, held: float | np.ndarray = 0.0,
+                target: np.ndarray | None = None, jam: float | np.ndarray = 0.0) -> np.ndarray:
     """The goal the CLF aims at: `target` (default the goal), swung right around X_p while something blocks ahead.
 
     Blockers are the sensed robots and movers, and the nearest points of the sensed obstacles.
@@ -388,7 +418,7 @@ def detour_goal(obs: Observation, cfg: dict[str, Any], r_eff: float, held: float
     ahead = np.clip((offset @ heading / dist - BLOCKING_COS) / (1 - BLOCKING_COS), 0.0, 1.0)
     # a robot beyond the goal is not in the way
     before_goal = np.clip((np.linalg.norm(goal - obs.pose[:2]) - dist) / r_eff, 0.0, 1.0)
-    angle = -cfg["tie_break_angle"] * max(float(np.max(near * ahead * before_goal)), held)
+    angle = -cfg["tie_break_angle"] * max(float(np.max(near * ahead * before_goal)), float(held)) - float(jam)
     if angle == 0.0:
         return goal
     point = kinematics.lookahead_point(obs.pose, cfg["lookahead"])
@@ -634,7 +664,7 @@ class MaClfQp(Controller):
             coef, rhs = fixed
             binding = len(rhs) > 0 and bool(np.any(coef @ x[:2] <= rhs + HELD_TOLERANCE))
             held = binding and slack > HELD_SLACK
-            self.held_s = min(self.held_s + self.period, HELD_RAMP_S) if held else max(self.held_s - self.period, 0.0)
+            self.held_s = min(self.held_s + self.period, JAM_RAMP_S) if held else max(self.held_s - self.period, 0.0)
         return self.command(x[:2], status, total_us, iterations, slack, unknown)
 
     def command(self, u: np.ndarray, status: Status, solve_us: float, iterations: int, slack: float,
@@ -828,7 +858,11 @@ class MaClfQp(Controller):
                     self.best_distance = np.inf
                 return self.retreat_point(obs)
         # at a passage the passage rule breaks the symmetry; a swing would only aim at its walls
-        return detour_goal(obs, cfg, r_eff, 0.0 if at_passage else min(self.held_s / HELD_RAMP_S, 1.0), target)
+        held, jam = (0.0, 0.0) if at_passage else held_swing(self.held_s, cfg["tie_break_angle"], cfg["jam_angle"])
+        movers_near = obs.neighbor_cooperative is not None and not np.all(obs.neighbor_cooperative)
+        if route is not None or movers_near:  # see `held_swing`: open space, cooperative robots only
+            jam = 0.0
+        return detour_goal(obs, cfg, r_eff, held, target, jam)
 
     def give_way(self, obs: Observation) -> np.ndarray | None:
         """A robot on its goal steps aside, off the line of a robot coming at it; None: stay.

@@ -25,15 +25,16 @@ from mjnav.controllers.ma_clf_qp import (
     BLOCKING_COS,
     GIVE_WAY_RANGE,
     GIVE_WAY_STEP,
-    HELD_RAMP_S,
     HELD_SLACK,
     HELD_TOLERANCE,
+    JAM_RAMP_S,
     MOVING,
     PROGRESS_STEP,
     REPLAN_HOLD_S,
     YIELD_PATIENCE_RATE,
     centre_guard,
     give_way_lines,
+    held_swing,
     least_violating,
     unit_rows,
 )
@@ -97,6 +98,7 @@ class MaClfQpBatch(GroupDecider):
         self.tie_break = np.array([c["tie_break"] == "right" for c in cfg])
         self.tie_angle = np.array([c["tie_break_angle"] for c in cfg], dtype=float)
         self.tie_range = np.array([c["tie_break_range"] for c in cfg], dtype=float)
+        self.jam_angle = np.array([c["jam_angle"] for c in cfg], dtype=float)
         self.rho = np.array([c["slack_weight"] for c in cfg], dtype=float)
         self.hard = np.array([c["clf"] == "hard" for c in cfg])
         self.split = np.array([c["reciprocity"] == "split" for c in cfg])
@@ -286,7 +288,7 @@ class MaClfQpBatch(GroupDecider):
         # held back: the CLF is not met because a robot row binds
         binding = np.any(row_valid & (_dot(coef, u[:, None, :]) <= rhs + HELD_TOLERANCE), axis=1)
         held = binding & (slack > HELD_SLACK)
-        held_s = np.where(held, np.minimum(self.held_s + dt, HELD_RAMP_S), np.maximum(self.held_s - dt, 0.0))
+        held_s = np.where(held, np.minimum(self.held_s + dt, JAM_RAMP_S), np.maximum(self.held_s - dt, 0.0))
         self.held_s = np.where(blind, self.held_s, held_s)
         # a neighbour at an unknown place: brake as hard as the wheels allow
         u = np.where(blind[:, None], self.brake_input(), u)
@@ -530,8 +532,11 @@ class MaClfQpBatch(GroupDecider):
             aim[start] = self.retreat_point(obs.goal, position, blockers, blocker_valid, start)
         rest &= ~start
         # at a passage the passage rule breaks the symmetry; a swing would only aim at its walls
-        held = np.where(self.at_passage, 0.0, np.minimum(self.held_s / HELD_RAMP_S, 1.0))
-        swung = self.detour_goal(obs, target, blockers, blocker_valid, r_eff, held)
+        floor, jam = held_swing(self.held_s, self.tie_angle, self.jam_angle)
+        # the jam swing: in open space among cooperative robots only (see `held_swing`)
+        open_jam = ~np.any(obs.valid & ~obs.neighbor_cooperative, axis=1) & ~(self.routed & (obs.map_counts > 0))
+        held, jam = np.where(self.at_passage, 0.0, floor), np.where(open_jam, jam, 0.0)
+        swung = self.detour_goal(obs, target, blockers, blocker_valid, r_eff, held, jam)
         aim[rest] = swung[rest]
         return aim
 
@@ -575,14 +580,14 @@ class MaClfQpBatch(GroupDecider):
         return rule.aim(route, obs.pose[i], obs.neighbor_positions[i, here], obs.neighbor_velocities[i, here])
 
     def detour_goal(self, obs: Observations, target: np.ndarray, blockers: np.ndarray, valid: np.ndarray,
-                    r_eff: np.ndarray, held: np.ndarray) -> np.ndarray:
+                    r_eff: np.ndarray, held: np.ndarray, jam: np.ndarray) -> np.ndarray:
         """The target swung right about X_p while something blocks ahead (`ma_clf_qp.detour_goal`)."""
         position = obs.pose[:, :2]
         if self.use_kernel and kernels.AVAILABLE:
             weight = kernels.blocking_weight(position, target, blockers, valid, self.tie_range, r_eff)
         else:
             weight = self.blocking_weight_numpy(position, target, blockers, valid, r_eff)
-        angle = -self.tie_angle * np.maximum(weight, held)
+        angle = -self.tie_angle * np.maximum(weight, held) - jam
         active = self.tie_break & valid.any(axis=1) & (angle != 0.0)
         point = position + self.lookahead[:, None] * np.column_stack([np.cos(obs.pose[:, 2]), np.sin(obs.pose[:, 2])])
         swung = point + _rotate(target - point, angle)
