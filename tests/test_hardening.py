@@ -444,7 +444,10 @@ def test_fuzz_case_outcomes_are_classified(tmp_path):
     try:
         assert fuzz.run_case(worker, good, tmp_path, 60).kind == "accepted"
         assert fuzz.run_case(worker, bad, tmp_path, 60).kind == "clean"
-        slow = fuzz.Case(2, "slow", good.text, ["--duration", "1000"])
+        # goals 500 m away: the run lasts its whole 1000 s, whatever the machine's speed
+        far = good.text.replace(b'goal="2 0"', b'goal="500 0"').replace(b'goal="-2 0"', b'goal="-500 0"')
+        assert far != good.text
+        slow = fuzz.Case(2, "slow", far, ["--duration", "1000"])
         assert fuzz.run_case(worker, slow, tmp_path, 0.5).kind == "hang"
     finally:
         worker.close()
