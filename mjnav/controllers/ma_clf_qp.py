@@ -139,7 +139,8 @@ ROWS_LIMIT = "rows of one robot's QP, preallocated"
 MAX_SCP_ITERATIONS = 100
 
 HELD_RAMP_S = 1.0  # seconds held back until the tie-break swing is full
-JAM_RAMP_S = 3.0  # seconds held back until the swing is jam_angle (the held time decays as slowly once free)
+JAM_RAMP_S = 3.0  # seconds held back until the swing is jam_angle
+JAM_UNWIND = 1.5  # once free, held time above HELD_RAMP_S runs down this many times faster than it built up
 
 PARAMS: dict[str, Param] = {
     "preset": Param("str", "default", "avoidance formulation: stopping-aware reciprocal (default) or the "
@@ -369,6 +370,15 @@ def sensed_points(obs: Observation) -> np.ndarray:
     return np.vstack([obs.neighbor_positions, obs.obstacles.closest(obs.pose[:2])[0]])
 
 
+def held_time(held_s: np.ndarray | float, held: np.ndarray | bool, period: float) -> Any:
+    """The time a robot counts as held back, after a period held (grows to JAM_RAMP_S) or free (runs
+    down, JAM_UNWIND times faster above HELD_RAMP_S)."""
+    held_s = np.asarray(held_s, dtype=float)
+    down = np.where(held_s > HELD_RAMP_S, JAM_UNWIND * period, period)
+    result = np.where(held, np.minimum(held_s + period, JAM_RAMP_S), np.maximum(held_s - down, 0.0))
+    return float(result) if result.ndim == 0 else result
+
+
 def held_swing(held_s: np.ndarray | float, tie_angle: np.ndarray | float, jam_angle: np.ndarray | float
                ) -> tuple[np.ndarray, np.ndarray]:
     """(floor on the blocking weight, extra swing in rad) of a robot held back for held_s seconds.
@@ -377,7 +387,10 @@ def held_swing(held_s: np.ndarray | float, tie_angle: np.ndarray | float, jam_an
     grows on to jam_angle by JAM_RAMP_S. A ring of robots jammed side by side (none ahead of another)
     cannot turn while each still aims partly inwards: its gaps are too small for the share rule to
     let a robot follow the one ahead. Aiming past 90 degrees from the goal, outwards, widens the ring
-    until it turns; the held time decays as slowly as it grew, so the turn carries on a while.
+    until it turns. Once free, the held time runs down only 1.5 times as fast as it grew, so the
+    turn carries on a while (dropping the extra swing at once made circle_15 slower, 25-32 s;
+    letting it run down as slowly as it grew flung a few robots of larger rings far out: 24-30
+    robots, makespans up by a quarter; 1.5 times: up by 7 %).
     The extra swing is for jams of cooperative robots in open space only. With a mover (or a robot
     running another rule) in range, aiming away from the goal led a robot into a mover's way
     (pedestrians: one contact the robot was to blame for). On a map with obstacles the route,
@@ -664,7 +677,7 @@ class MaClfQp(Controller):
             coef, rhs = fixed
             binding = len(rhs) > 0 and bool(np.any(coef @ x[:2] <= rhs + HELD_TOLERANCE))
             held = binding and slack > HELD_SLACK
-            self.held_s = min(self.held_s + self.period, JAM_RAMP_S) if held else max(self.held_s - self.period, 0.0)
+            self.held_s = held_time(self.held_s, held, self.period)
         return self.command(x[:2], status, total_us, iterations, slack, unknown)
 
     def command(self, u: np.ndarray, status: Status, solve_us: float, iterations: int, slack: float,

@@ -27,7 +27,6 @@ from mjnav.controllers.ma_clf_qp import (
     GIVE_WAY_STEP,
     HELD_SLACK,
     HELD_TOLERANCE,
-    JAM_RAMP_S,
     MOVING,
     PROGRESS_STEP,
     REPLAN_HOLD_S,
@@ -35,6 +34,7 @@ from mjnav.controllers.ma_clf_qp import (
     centre_guard,
     give_way_lines,
     held_swing,
+    held_time,
     least_violating,
     unit_rows,
 )
@@ -288,7 +288,7 @@ class MaClfQpBatch(GroupDecider):
         # held back: the CLF is not met because a robot row binds
         binding = np.any(row_valid & (_dot(coef, u[:, None, :]) <= rhs + HELD_TOLERANCE), axis=1)
         held = binding & (slack > HELD_SLACK)
-        held_s = np.where(held, np.minimum(self.held_s + dt, JAM_RAMP_S), np.maximum(self.held_s - dt, 0.0))
+        held_s = held_time(self.held_s, held, dt)
         self.held_s = np.where(blind, self.held_s, held_s)
         # a neighbour at an unknown place: brake as hard as the wheels allow
         u = np.where(blind[:, None], self.brake_input(), u)
