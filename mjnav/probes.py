@@ -245,7 +245,7 @@ class Separation(Probe):
         positions = sim.world.positions()
         self.pairs = (cKDTree(positions).query_pairs(self.reach, output_type="ndarray").reshape(-1, 2)
                       if len(positions) > 1 else np.empty((0, 2), dtype=np.int64))
-        self.first, self.second = self.pairs[:, 0].copy(), self.pairs[:, 1].copy()  # contiguous, for np.take
+        self.first, self.second = self.pairs[:, 0].copy(), self.pairs[:, 1].copy()  # contiguous index arrays
         self.period_d2 = np.full(len(self.pairs), np.inf)
 
     def physics(self, sim: Simulation, contacts: Contacts) -> None:

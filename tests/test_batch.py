@@ -93,7 +93,7 @@ def test_the_compiled_loops_match_their_numpy_versions(reciprocity):
     heading = np.column_stack([np.cos(obs.pose[:, 2]), np.sin(obs.pose[:, 2])])
     p0 = obs.pose[:, :2] + batch.l_a[:, None] * heading
     jac = PERIOD * batch.jacobian(obs.pose[:, 2], batch.l_a)
-    compiled = batch.reciprocal_rows(obs, p0, jac, batch.safety + batch.l_a)
+    compiled = batch.reciprocal_rows(obs, p0, jac)
     numpy_rows = batch.reciprocal_rows_numpy(obs, p0, jac)
     for got, expected in zip(compiled, numpy_rows, strict=True):
         np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)

@@ -370,13 +370,13 @@ def sensed_points(obs: Observation) -> np.ndarray:
     return np.vstack([obs.neighbor_positions, obs.obstacles.closest(obs.pose[:2])[0]])
 
 
-def held_time(held_s: np.ndarray | float, held: np.ndarray | bool, period: float) -> Any:
+def held_time(held_s: np.ndarray | float, held: np.ndarray | bool, period: float) -> np.ndarray:
     """The time a robot counts as held back, after a period held (grows to JAM_RAMP_S) or free (runs
     down, JAM_UNWIND times faster above HELD_RAMP_S)."""
     held_s = np.asarray(held_s, dtype=float)
     down = np.where(held_s > HELD_RAMP_S, JAM_UNWIND * period, period)
-    result = np.where(held, np.minimum(held_s + period, JAM_RAMP_S), np.maximum(held_s - down, 0.0))
-    return float(result) if result.ndim == 0 else result
+    result: np.ndarray = np.where(held, np.minimum(held_s + period, JAM_RAMP_S), np.maximum(held_s - down, 0.0))
+    return result
 
 
 def held_swing(held_s: np.ndarray | float, tie_angle: np.ndarray | float, jam_angle: np.ndarray | float
@@ -677,7 +677,7 @@ class MaClfQp(Controller):
             coef, rhs = fixed
             binding = len(rhs) > 0 and bool(np.any(coef @ x[:2] <= rhs + HELD_TOLERANCE))
             held = binding and slack > HELD_SLACK
-            self.held_s = held_time(self.held_s, held, self.period)
+            self.held_s = float(held_time(self.held_s, held, self.period))
         return self.command(x[:2], status, total_us, iterations, slack, unknown)
 
     def command(self, u: np.ndarray, status: Status, solve_us: float, iterations: int, slack: float,

@@ -261,7 +261,6 @@ class MaClfQpBatch(GroupDecider):
         heading = np.column_stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])])
         p0 = position + self.l_a[:, None] * heading
         jac = dt * self.jacobian(pose[:, 2], self.l_a)
-        r_eff = self.safety + self.l_a
         walls_near, walls_valid, centre_closest = self.obstacle_points(obs)
         blockers = np.concatenate([obs.neighbor_positions, walls_near], axis=1)
         blocker_valid = np.concatenate([obs.valid, walls_valid], axis=1)
@@ -269,7 +268,7 @@ class MaClfQpBatch(GroupDecider):
         band_lo, band_hi = self.turn_limit(obs, aim)
         axes = obs.goal_axes * (1.0 - self.lookahead / obs.goal_axes.min(axis=1))[:, None]
         lg_h, clf_rhs = self.clf_row(pose, aim, axes)
-        coef, rhs, row_valid, unknown, blind = self.reciprocal_rows(obs, p0, jac, r_eff)
+        coef, rhs, row_valid, unknown, blind = self.reciprocal_rows(obs, p0, jac)
         wall_coef, wall_rhs = self.obstacle_rows(obs, p0, jac, centre_closest)
 
         lo, hi = self.wheel_box()
@@ -334,7 +333,7 @@ class MaClfQpBatch(GroupDecider):
         upper = np.where(behind | (error < 0), np.inf, limit)
         return lower, upper
 
-    def reciprocal_rows(self, obs: Observations, p0: np.ndarray, jac: np.ndarray, r_eff: np.ndarray
+    def reciprocal_rows(self, obs: Observations, p0: np.ndarray, jac: np.ndarray
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """One row per kept neighbour, coef . u >= rhs; see `MaClfQp.reciprocal_rows` for the rules.
 

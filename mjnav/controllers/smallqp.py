@@ -24,14 +24,11 @@ from typing import Any
 
 import numpy as np
 
+from mjnav import jit
+
 FEASIBILITY = 1e-9  # a row violated by less than this holds (rows have unit-norm coefficients)
 PARALLEL = 1e-12  # |g_j . d| below this: row j is parallel to the line being searched
 
-numba: Any
-try:
-    import numba
-except ImportError:  # pragma: no cover - numba is an optional speed-up
-    numba = None
 
 
 def _project_one(p: np.ndarray, G: np.ndarray, h: np.ndarray, x: np.ndarray) -> bool:
@@ -71,14 +68,8 @@ def _project_loop(P: np.ndarray, G: np.ndarray, H: np.ndarray, X: np.ndarray, ok
         ok[k] = _project_one(P[k], G[k], H[k], X[k])
 
 
-if numba is not None:
-    _project_one_nb = numba.njit(cache=True, nogil=True)(_project_one)
-
-    @numba.njit(cache=True, nogil=True)
-    def _project_loop_nb(P: np.ndarray, G: np.ndarray, H: np.ndarray, X: np.ndarray,  # pragma: no cover
-                         ok: np.ndarray) -> None:
-        for k in range(P.shape[0]):
-            ok[k] = _project_one_nb(P[k], G[k], H[k], X[k])
+_project_one = jit.njit(_project_one)  # the loop below calls the compiled one
+_project_loop_compiled = jit.njit(_project_loop)
 
 
 def project_numpy(P: np.ndarray, G: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -121,12 +112,12 @@ def project(P: np.ndarray, G: np.ndarray, H: np.ndarray, *, use_numba: bool | No
     P (n, 2), G (n, m, 2), H (n, m). Rows with H = +inf never bind; numba when installed.
     """
     if use_numba is None:
-        use_numba = numba is not None
+        use_numba = jit.AVAILABLE
     if not use_numba:
         return project_numpy(P, G, H)
     X = np.empty((len(P), 2))
     ok = np.empty(len(P), dtype=np.bool_)
-    _project_loop_nb(np.ascontiguousarray(P, dtype=float), np.ascontiguousarray(G, dtype=float),
+    _project_loop_compiled(np.ascontiguousarray(P, dtype=float), np.ascontiguousarray(G, dtype=float),
                      np.ascontiguousarray(H, dtype=float), X, ok)
     return X, ok
 
