@@ -25,6 +25,7 @@ INTEGRATORS = {
     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
     "rk4": mujoco.mjtIntegrator.mjINT_RK4,
 }
+OPTION_FIELDS = tuple(name for name in dir(mujoco.MjSpec().option) if not name.startswith("_"))
 
 
 @dataclass(frozen=True)
@@ -79,6 +80,7 @@ def compile_scene(scenario: Scenario) -> CompiledScene:
             raise ScenarioError(str(err), path=scenario.path, line=robot.line,
                                 element=f"robot name='{robot.name}'", attribute="model") from None
         frame = spec.worldbody.add_frame(pos=[*robot.start, 0.0], quat=_yaw_quat(robot.yaw))
+        _take_options(child, spec)
         spec.attach(child, frame=frame, prefix=f"{robot.name}/")
     for mover in scenario.movers:
         _add_mover(spec, mover)
@@ -124,12 +126,22 @@ def check_placements(scenario: Scenario, model: mujoco.MjModel) -> None:
                                 line=robots[k].line, element=f"robot name='{robots[k].name}'", attribute=attribute)
 
 
+def _take_options(child: mujoco.MjSpec, parent: mujoco.MjSpec) -> None:
+    """The scene's physics options on the robot spec too: MuJoCo keeps the parent's on attaching either way,
+    but warns of every difference (a robot file's own timestep, under `<physics timestep="0.001"/>`)."""
+    for name in OPTION_FIELDS:
+        setattr(child.option, name, getattr(parent.option, name))
+
+
 def world_spec(scenario: Scenario) -> mujoco.MjSpec:
     """The world of the scenario, with physics options, a floor and a light if it has none."""
     spec = _parse_world(scenario)
     spec.modelname = scenario.name
     spec.option.timestep = scenario.timestep
     spec.option.integrator = INTEGRATORS[scenario.integrator]
+    # Many robots with three floor contacts each: one constraint problem for all of them, not an island each
+    # (the islands' bookkeeping cost 10-20 % of mj_step at N = 10 to 1000; see README "Speed and scale").
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_ISLAND
     if not any(g.type == mujoco.mjtGeom.mjGEOM_PLANE for g in spec.geoms):
         try:
             _add_floor(spec)

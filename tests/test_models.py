@@ -29,8 +29,8 @@ def test_model_files_exist():
     assert {"diffdrive.xml", "scene.xml"} <= names
 
 
-def _compiled(robots: str, controller: str = ""):
-    scn = scenario.loads(scenario_xml(robots, controller=controller))
+def _compiled(robots: str, controller: str = "", world: str = ""):
+    scn = scenario.loads(scenario_xml(robots, controller=controller, world=world))
     return compose.compile_scene(scn)
 
 
@@ -66,3 +66,39 @@ def test_caster_is_frictionless_and_wheels_grip():
     assert set(contact_dim) == {"a/caster", "a/wheel_left", "a/wheel_right"}  # chassis clear of floor
     assert contact_dim["a/caster"][0] == 1  # normal force only: no friction at all
     assert contact_dim["a/wheel_left"] == (3, pytest.approx(1.0))
+
+
+def test_one_constraint_problem_moves_the_robots_as_islands_do():
+    """mjnav solves all contacts as one problem (faster for many robots); MuJoCo's default splits them into
+    islands. The same motion, robots pushing each other and a wall included."""
+    scene = _compiled(
+        '<robot name="a" pos="0 0" yaw="0" goal="3 0"/><robot name="b" pos="0.25 0" yaw="3.14159" goal="-3 0"/>'
+        '<robot name="c" pos="1.5 1" yaw="1.5708" goal="1.5 3"/><robot name="d" pos="-1 -1" yaw="0.5" goal="2 2"/>',
+        world='<geom name="wall" type="box" size="1 0.1 0.2" pos="1.5 1.5 0.2"/>')
+    m = scene.model
+    assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_ISLAND
+    wheels = {"a": (10, 10), "b": (10, 10), "c": (12, 12), "d": (15, 9)}  # a and b head-on, c into the wall
+
+    def positions(disableflags: int) -> np.ndarray:
+        m.opt.disableflags = disableflags
+        d = mujoco.MjData(m)
+        for name, (right, left) in wheels.items():
+            d.actuator(f"{name}/wheel_right").ctrl, d.actuator(f"{name}/wheel_left").ctrl = right, left
+        mujoco.mj_step(m, d, nstep=1000)
+        assert d.nisland == (0 if disableflags else 3)
+        pushing = {tuple(sorted((m.geom(c.geom[0]).name[0], m.geom(c.geom[1]).name[0]))) for c in d.contact[:d.ncon]}
+        assert {("a", "b"), ("c", "w")} <= pushing  # the pairs are still pressed together after 2 s
+        return np.array([d.body(f"{name}/base").xpos for name in wheels])
+
+    ours, islands = positions(int(m.opt.disableflags)), positions(0)
+    assert np.abs(ours - islands).max() < 1e-6  # the Euler integrator instead of implicitfast: 1.1e-4 m
+
+
+def test_the_scenes_physics_options_reach_the_model_without_attach_warnings(capfd):
+    """The robot file sets its own timestep and integrator; the scenario's win, and MuJoCo has nothing to warn of."""
+    scn = scenario.loads(scenario_xml('<robot name="a" pos="0 0" goal="1 0"/><robot name="b" pos="1 1" goal="0 1"/>',
+                                      physics='timestep="0.001" integrator="rk4"'))
+    model = compose.compile_scene(scn).model
+    assert model.opt.timestep == 0.001 and model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+    out, err = capfd.readouterr()
+    assert "conflict" not in (out + err).lower()
