@@ -38,6 +38,11 @@ def one(item: tuple[str, str, int, float]) -> dict[str, Any]:
     return {"run": k, **{key: metrics[key] for key in KEYS}}
 
 
+def closest(rows: list[dict[str, Any]]) -> str:
+    gaps = [row["min_separation"] for row in rows if row["min_separation"] is not None]
+    return f"{min(gaps):.3f} m" if gaps else "- (no pair ever came close)"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("scene")
@@ -55,7 +60,7 @@ def main() -> None:
         spread = statistics.stdev(spans) if len(spans) > 1 else 0.0
         print(f"{args.scene}: all arrived in {arrived} of {len(rows)} runs; makespan "
               f"{statistics.mean(spans):.1f} +- {spread:.1f} s ({min(spans):.1f}-{max(spans):.1f}); "
-              f"closest pair {min(row['min_separation'] for row in rows):.3f} m")
+              f"closest pair {closest(rows)}")
 
 
 if __name__ == "__main__":

@@ -25,7 +25,9 @@ INTEGRATORS = {
     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
     "rk4": mujoco.mjtIntegrator.mjINT_RK4,
 }
-OPTION_FIELDS = tuple(name for name in dir(mujoco.MjSpec().option) if not name.startswith("_"))
+_OPTION = mujoco.MjSpec().option
+OPTION_FIELDS = tuple(name for name in dir(_OPTION)
+                      if not name.startswith("_") and not callable(getattr(_OPTION, name)))
 
 
 @dataclass(frozen=True)
@@ -140,7 +142,8 @@ def world_spec(scenario: Scenario) -> mujoco.MjSpec:
     spec.option.timestep = scenario.timestep
     spec.option.integrator = INTEGRATORS[scenario.integrator]
     # Many robots with three floor contacts each: one constraint problem for all of them, not an island each
-    # (the islands' bookkeeping cost 10-20 % of mj_step at N = 10 to 1000; see README "Speed and scale").
+    # (the islands' bookkeeping cost 10-22 % of mj_step at the start of antipodal runs of N = 10 to 1000, and
+    # 10 % over a 12 s run at N = 100; see README "Speed and scale").
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_ISLAND
     if not any(g.type == mujoco.mjtGeom.mjGEOM_PLANE for g in spec.geoms):
         try:

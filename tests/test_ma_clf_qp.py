@@ -451,7 +451,8 @@ def test_a_ring_of_robots_jammed_side_by_side_turns_and_clears():
     # circle_15 (MuJoCo robots): the ring jams at ~1 m radius; without the jam swing it held until
     # t = 9 s and the makespan was 27.3 s (issue 8's target: 20 s). The run is chaotic: the scene as
     # written took 19.7-19.9 s under three equivalent contact-solver settings, and 19.9-20.2 s with
-    # its starts moved by 1 nm (README "Spread of outcomes"), so the bound leaves that second of chaos.
+    # its starts moved by 1 nm (README "Spread of outcomes"), and over seeds 0-4 19.9-21.6 s. Issue 8's
+    # 20 s is therefore not asserted exactly: the bound leaves a second of chaos and still fails on a jam.
     result = mjnav.load("circle_15").run()
     assert result.metrics["n_reached"] == 15 and result.metrics["collisions"] == 0
     assert result.metrics["makespan"] <= 21.0

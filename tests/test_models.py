@@ -1,5 +1,6 @@
 """Every MJCF model file is loaded and stepped, and must not raise MuJoCo warnings."""
 
+import warnings
 from pathlib import Path
 
 import mujoco
@@ -90,7 +91,8 @@ def test_one_constraint_problem_moves_the_robots_as_islands_do():
         assert {("a", "b"), ("c", "w")} <= pushing  # the pairs are still pressed together after 2 s
         return np.array([d.body(f"{name}/base").xpos for name in wheels])
 
-    ours, islands = positions(int(m.opt.disableflags)), positions(0)
+    flags = int(m.opt.disableflags)
+    ours, islands = positions(flags), positions(flags & ~int(mujoco.mjtDisableBit.mjDSBL_ISLAND))
     assert np.abs(ours - islands).max() < 1e-6  # the Euler integrator instead of implicitfast: 1.1e-4 m
 
 
@@ -98,7 +100,9 @@ def test_the_scenes_physics_options_reach_the_model_without_attach_warnings(capf
     """The robot file sets its own timestep and integrator; the scenario's win, and MuJoCo has nothing to warn of."""
     scn = scenario.loads(scenario_xml('<robot name="a" pos="0 0" goal="1 0"/><robot name="b" pos="1 1" goal="0 1"/>',
                                       physics='timestep="0.001" integrator="rk4"'))
-    model = compose.compile_scene(scn).model
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        model = compose.compile_scene(scn).model
     assert model.opt.timestep == 0.001 and model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
     out, err = capfd.readouterr()
-    assert "conflict" not in (out + err).lower()
+    assert "conflict" not in (out + err + " ".join(str(w.message) for w in caught)).lower()
