@@ -143,7 +143,7 @@ def world_spec(scenario: Scenario) -> mujoco.MjSpec:
     spec.option.integrator = INTEGRATORS[scenario.integrator]
     # Many robots with three floor contacts each: one constraint problem for all of them, not an island each
     # (the islands' bookkeeping cost 10-22 % of mj_step at the start of antipodal runs of N = 10 to 1000, and
-    # 10 % over a 12 s run at N = 100; see README "Speed and scale").
+    # 10-13 % over a 12 s run at N = 100, `benchmarks/contact_solver.py`; see README "Speed and scale").
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_ISLAND
     if not any(g.type == mujoco.mjtGeom.mjGEOM_PLANE for g in spec.geoms):
         try:

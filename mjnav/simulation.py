@@ -198,7 +198,7 @@ class Simulation:
         self.task = NavigationTask(self.scenario)
         self.probes: list[Probe] = self.make_probes()
         # only the probes that do something every physics step (10-50 calls a control step)
-        self._physics_probes = [p for p in self.probes if type(p).physics is not Probe.physics]
+        self._physics_probes = [p for p in self.probes if _overrides(p, Probe, "physics")]
         self.arrival = Arrival()
         for probe in (*self.probes, self.arrival):
             probe.prepare(self)
@@ -248,8 +248,7 @@ class Simulation:
             probe.control(self, state)
         recorded_at = tick()
         stages["record"] += recorded_at - decided_at
-        physics_observers = [o for o in self.observers
-                             if getattr(type(o), "on_physics_step", None) is not Observer.on_physics_step]
+        physics_observers = [o for o in self.observers if _overrides(o, Observer, "on_physics_step")]
         for _ in range(self.scenario.substeps):
             before = tick()
             world.step()
@@ -374,6 +373,11 @@ class Simulation:
             self.close()
             for observer in added:
                 self.observers.remove(observer)
+
+
+def _overrides(obj: object, base: type, method: str) -> bool:
+    """Whether `obj`'s class defines `method` itself instead of `base`'s no-op."""
+    return getattr(type(obj), method, None) is not getattr(base, method)
 
 
 class Stopwatch(Observer):
