@@ -49,7 +49,7 @@ class Projection:
 
     @classmethod
     def of(cls, scene: mujoco.MjvScene, width: int, height: int) -> Projection:
-        cam = scene.camera[0]
+        cam = mujoco.mjv_averageCamera(scene.camera[0], scene.camera[1])  # the two eyes are ipd apart
         return cls(tuple(cam.pos), tuple(cam.forward), tuple(cam.up), float(cam.frustum_center),
                    float(cam.frustum_bottom), float(cam.frustum_top), float(cam.frustum_near),
                    bool(cam.orthographic), width, height)
@@ -83,6 +83,28 @@ class Projection:
         forward = np.array(self.forward)
         depth = -self.pos[2] / forward[2] if forward[2] < 0 else 1.0
         return self.pixels_per_unit * self.near / max(depth, 1e-9)
+
+
+def ortho_fovy(model: mujoco.MjModel, height: float, distance: float) -> float:
+    """The `vis.global_.fovy` with which an orthographic free camera `distance` from its lookat point
+    sees `height` (m) from the bottom to the top of the frame, as the running MuJoCo reads fovy.
+
+    Up to 4.0 MuJoCo takes it as that height; from 4.1 as an angle in degrees, the height being the
+    perspective one at the lookat point, 2 distance tan(fovy / 2). `mjv_cameraFrustum` tells which:
+    only with the angle does the height depend on the distance.
+    """
+    cam = mujoco.MjvCamera()
+    cam.orthographic = 1
+    zver, zhor, zclip = (np.zeros(2, np.float32) for _ in range(3))
+
+    def half_height(at: float) -> float:
+        cam.distance = at
+        mujoco.mjv_cameraFrustum(zver, zhor, zclip, model, cam)
+        return float(zver[0])
+
+    if half_height(1.0) == half_height(2.0):
+        return height
+    return math.degrees(2 * math.atan(height / (2 * distance)))
 
 
 class Overlay:

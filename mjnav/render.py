@@ -30,7 +30,7 @@ import numpy as np
 from mjnav.colors import robot_colors
 from mjnav.compose import CompiledScene
 from mjnav.movers import MoverTrack, states
-from mjnav.overlay import Overlay, Projection
+from mjnav.overlay import Overlay, Projection, ortho_fovy
 from mjnav.probes import sensed_pairs
 from mjnav.simulation import Observer, Simulation, StepState
 from mjnav.worlds import MujocoWorld
@@ -187,8 +187,8 @@ class Playback:
         cam.lookat[:] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0]
         aspect = options.width / options.height
         half_h = max((hi[1] - lo[1]) / 2, (hi[0] - lo[0]) / 2 / aspect)
-        self.model.vis.global_.fovy = 2 * half_h  # orthographic: the vertical extent in metres
         cam.distance = 2 * half_h + 5.0
+        self.model.vis.global_.fovy = ortho_fovy(self.model, 2 * half_h, cam.distance)
         return cam
 
     # -- markers --------------------------------------------------------------------------

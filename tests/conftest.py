@@ -2,6 +2,8 @@ import os
 import textwrap
 from pathlib import Path
 
+import imageio_ffmpeg
+import numpy as np
 import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -33,6 +35,14 @@ def run(scn, duration=None, world="mujoco", observers=()):
     from mjnav.simulation import Simulation
 
     return Simulation(scn, world=world, duration=duration).run(observers=observers)
+
+
+def read_video(path: Path) -> tuple[tuple[int, int], list[np.ndarray]]:
+    """(width, height) and the RGB frames of a video file. imageio-ffmpeg decodes it: mediapy.read_video
+    passes ffmpeg `-vsync`, which current ffmpeg rejects."""
+    reader = imageio_ffmpeg.read_frames(str(path))
+    width, height = next(reader)["size"]
+    return (width, height), [np.frombuffer(f, np.uint8).reshape(height, width, 3) for f in reader]
 
 
 @pytest.fixture

@@ -8,10 +8,9 @@ import sys
 import time
 from pathlib import Path
 
-import imageio_ffmpeg
 import numpy as np
 import pytest
-from conftest import MODEL, scenario_xml
+from conftest import MODEL, read_video, scenario_xml
 
 import mjnav
 from mjnav import constants, fuzz, scenario
@@ -198,9 +197,8 @@ def test_a_signal_writes_partial_results_and_closes_the_video(tmp_path, signum, 
     assert recording.complete is False and signal.Signals(signum).name in recording.reason
     assert 0 < len(recording.time) < 3001
     if video:
-        reader = imageio_ffmpeg.read_frames(str(video_path))
-        next(reader)  # the header: the file was closed cleanly
-        assert sum(1 for _ in reader) > 0
+        _, frames = read_video(video_path)  # the header reads: the file was closed cleanly
+        assert frames
 
 
 # -- 4. and 6. errors instead of tracebacks ------------------------------------------------------

@@ -1,6 +1,5 @@
 """A rendered video decodes with the expected size and frame count, replays exactly and can be read."""
 
-import imageio_ffmpeg
 import numpy as np
 import pytest
 
@@ -10,15 +9,7 @@ from mjnav.cli import main
 from mjnav.colors import robot_colors
 from mjnav.render import Playback, VideoOptions, VideoRecorder
 from mjnav.simulation import Simulation
-from tests.conftest import run
-
-
-def decode(path):
-    reader = imageio_ffmpeg.read_frames(str(path))
-    meta = next(reader)
-    width, height = meta["size"]
-    frames = [np.frombuffer(f, np.uint8).reshape(height, width, 3) for f in reader]
-    return (width, height), frames
+from tests.conftest import read_video, run
 
 
 def test_video_decodes_with_expected_size_and_frames(tmp_path):
@@ -31,7 +22,7 @@ def test_video_decodes_with_expected_size_and_frames(tmp_path):
         Simulation(scn, duration=1.5, scene=scene).run(observers=[video])
     # the renderer works on its own copy of the model
     assert (scene.model.vis.global_.fovy, scene.model.vis.global_.offwidth) == (fovy, offwidth)
-    size, frames = decode(path)
+    size, frames = read_video(path)
     assert size == (320, 240)
     assert len(frames) == video.frames == 30  # t = 0, 0.05, ..., 1.45 (the last recorded state is at 1.48 s)
     first, last = frames[0].astype(int), frames[-1].astype(int)
@@ -45,7 +36,7 @@ def test_follow_camera_renders(tmp_path):
     scene = compose.compile_scene(scn)
     with VideoRecorder(scene, tmp_path / "follow.mp4", options) as video:
         run(scn, duration=0.5, observers=[video])
-    size, frames = decode(tmp_path / "follow.mp4")
+    size, frames = read_video(tmp_path / "follow.mp4")
     assert size == (160, 120) and len(frames) == 5  # t = 0 ... 0.4: the last recorded state is at 0.48 s
 
 
@@ -57,8 +48,8 @@ def test_replay_renders_the_live_frames_exactly(tmp_path):
     recording = result.save(tmp_path)["recording"]
     assert main(["replay", str(recording), "--video", str(tmp_path / "replay.mp4"), "--width", "160",
                  "--height", "120", "--fps", "10", "--sensing-circles", "--sensed-links", "--labels"]) == 0
-    _, live = decode(tmp_path / "live.mp4")
-    _, again = decode(tmp_path / "replay.mp4")
+    _, live = read_video(tmp_path / "live.mp4")
+    _, again = read_video(tmp_path / "replay.mp4")
     assert len(live) == len(again) == 10
     for a, b in zip(live, again, strict=True):
         np.testing.assert_array_equal(a, b)
@@ -83,6 +74,21 @@ def test_goal_dots_in_the_robots_colour_and_movers_in_view():
         np.testing.assert_allclose(frame[round(v), round(u)], color, atol=2)
     movers = view.pixels(np.array([m.path[0] for m in scn.movers]))
     assert np.all((movers >= 0) & (movers < [options.width, options.height]))
+
+
+def test_every_robot_in_view_where_the_overlay_projects_it():
+    options = VideoOptions(width=640, height=480)
+    scn, playback, frame = first_frame("circle_15", options)
+    view = overlay.Projection.of(playback._renderer.scene, options.width, options.height)
+    centres = view.pixels(np.array([r.start for r in scn.robots]))
+    assert np.all((centres >= 0) & (centres < [options.width, options.height])), centres
+    reach = 0.5 * scn.robots[0].body.body_radius * view.metres_to_pixels()  # px: inside the chassis
+    rows, columns = np.mgrid[: options.height, : options.width]
+    floor = np.median(frame.reshape(-1, 3), axis=0)
+    for (u, v), color in zip(centres, np.array(robot_colors(len(scn.robots))) * 255, strict=True):
+        assert np.abs(color - floor).max() > 50  # the check below cannot pass on bare floor
+        patch = frame[np.hypot(columns + 0.5 - u, rows + 0.5 - v) <= reach]
+        assert len(patch) > 10 and np.mean(np.abs(patch - color).max(axis=1) <= 4) > 0.6, (u, v, color)
 
 
 def test_robot_colours_stay_distinct_for_many_robots():
