@@ -1,5 +1,5 @@
 """Command line: `mjnav run | replay | plot | sweep | validate | export | schema | fidelity | list | scenes |
-stress`."""
+stress | doctor`."""
 
 from __future__ import annotations
 
@@ -166,6 +166,10 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco")
     sw.add_argument("--duration", type=_positive_float, help="simulated seconds (overrides the scenario)")
     sw.set_defaults(handler=_sweep)
+
+    doctor = sub.add_parser("doctor", help="versions, platform and GL renderer; render a test frame "
+                                           "(exit status 1 if that fails)")
+    doctor.set_defaults(handler=_doctor)
     return parser
 
 
@@ -484,6 +488,16 @@ def _schema(args: argparse.Namespace) -> int:
 
     print(xsd.generate(), end="")
     return 0
+
+
+def _doctor(args: argparse.Namespace) -> int:
+    from mjnav import doctor
+
+    lines, ok = doctor.report()
+    width = max(len(label) for label, _ in lines)
+    for label, value in lines:
+        print(f"{label:<{width}}  {value}")
+    return 0 if ok else 1
 
 
 def _scenes(args: argparse.Namespace) -> int:

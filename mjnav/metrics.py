@@ -14,6 +14,7 @@ from mjnav.recording import Recording
 
 VIOLATION_TOLERANCE = 0.01  # m: a pair violates safety when closer than r - 1 cm
 WAITING_SPEED = 0.05  # m/s: a robot slower than this before it has arrived is waiting
+PROVENANCE = "provenance"  # the key of what made the run: not a metric, left out of `table`
 
 
 def compute(rec: Recording) -> dict[str, Any]:
@@ -56,6 +57,8 @@ def compute(rec: Recording) -> dict[str, Any]:
         "mujoco_warnings": dict(rec.warnings),
         "complete": rec.complete,  # False: the run stopped early, for `reason`
         "reason": rec.reason or None,
+        # versions, seed, settings, scenario name and text hash, start time (None: a recording assembled by hand)
+        PROVENANCE: rec.run.provenance(rec.scenario) if rec.run is not None else None,
     }
 
 
@@ -104,10 +107,11 @@ def _finite(value: Any) -> Any:
 
 
 def table(metrics: dict[str, Any]) -> str:
-    """The metrics as an aligned two-column text table."""
-    width = max(len(k) for k in metrics)
+    """The metrics as an aligned two-column text table (without the provenance)."""
+    shown = {k: v for k, v in metrics.items() if k != PROVENANCE}
+    width = max(len(k) for k in shown)
     lines = []
-    for key, value in metrics.items():
+    for key, value in shown.items():
         if isinstance(value, float):
             text = f"{value:.4g}"
         elif isinstance(value, dict):

@@ -3,8 +3,8 @@
 Saved as one self-describing HDF5 file (`Recording.save`, read back by `load_recording`):
 
     /                attributes: format, format_version, scenario, control_period, sim_s, wall_s,
-                     render_s, complete, reason, seed, world, duration, versions, overrides,
-                     warnings, metrics (the last four as JSON text)
+                     render_s, complete, reason, seed, world, duration, started, versions,
+                     overrides, warnings, metrics (the last four as JSON text)
     /scenario_xml    the scenario text after overrides (rebuilds the scene: `mjnav replay`)
     /robots/         names, goals (n, 2) m, safety_radius (n,) m
     /movers/         names; one group per mover, by index (/movers/0, ...; names may hold any text):
@@ -14,6 +14,7 @@ Saved as one self-describing HDF5 file (`Recording.save`, read back by `load_rec
 
 from __future__ import annotations
 
+import hashlib
 import json
 import platform
 from collections.abc import Iterator, Mapping
@@ -52,6 +53,14 @@ class RunInfo:
     world: str
     duration: float
     versions: dict[str, str]
+    started: str = ""  # when the run started: UTC, ISO 8601 ("" in recordings made before it was stored)
+
+    def provenance(self, scenario: str) -> dict[str, Any]:
+        """What made the run, for its metrics; `scenario_sha256` hashes `scenario_xml` (UTF-8)."""
+        return {"versions": self.versions, "scenario": scenario,
+                "scenario_sha256": hashlib.sha256(self.scenario_xml.encode()).hexdigest(),
+                "seed": self.seed, "overrides": self.overrides, "world": self.world, "duration": self.duration,
+                "started": self.started}
 
 
 def versions() -> dict[str, str]:
@@ -158,7 +167,7 @@ class Recording:
                       "warnings": _json(self.warnings), "metrics": _json(dict(metrics or {}))})
         if self.run is not None:
             run = self.run
-            attrs.update({"seed": run.seed, "world": run.world, "duration": run.duration,
+            attrs.update({"seed": run.seed, "world": run.world, "duration": run.duration, "started": run.started,
                           "scenario_path": run.scenario_path or "", "versions": _json(run.versions),
                           "overrides": _json(run.overrides)})
             h5["scenario_xml"] = run.scenario_xml
@@ -264,7 +273,8 @@ def _run_info(h5: Any) -> RunInfo | None:
     attrs = h5.attrs
     return RunInfo(scenario_xml=h5["scenario_xml"][()].decode(), scenario_path=str(attrs["scenario_path"]) or None,
                    seed=int(attrs["seed"]), overrides=json.loads(attrs["overrides"]), world=str(attrs["world"]),
-                   duration=float(attrs["duration"]), versions=json.loads(attrs["versions"]))
+                   duration=float(attrs["duration"]), versions=json.loads(attrs["versions"]),
+                   started=str(attrs.get("started", "")))
 
 
 def _movers(group: Any) -> tuple[MoverSpec, ...]:

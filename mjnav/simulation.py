@@ -18,6 +18,7 @@ import signal
 import time as clock
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -183,6 +184,7 @@ class Simulation:
         the layout itself is fixed by the scenario file.
         """
         self.seed = self.scenario.seed if seed is None else seed
+        self.started_at = datetime.now(UTC).isoformat(timespec="seconds")  # the run's provenance (`run_info`)
         needs_models = self.world_kind in NEEDS_ROBOT_MODELS or self._scene is not None
         self.world: World = make_world(self.world_kind, self.scene if needs_models else self.scenario)
         self.sensing = Sensing(self.scenario, self.seed)
@@ -345,7 +347,7 @@ class Simulation:
         scn = self.scenario
         return RunInfo(scenario_xml=scn.source, scenario_path=str(scn.path.resolve()) if scn.path else None,
                        seed=self.seed, overrides=dict(scn.overrides), world=self.world_kind,
-                       duration=self.duration, versions=versions())
+                       duration=self.duration, versions=versions(), started=self.started_at)
 
     def result(self, reason: str | None = None) -> Result:
         """Metrics and recording of the run so far (the run need not be done); `reason`: why it stopped early."""

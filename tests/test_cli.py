@@ -1,7 +1,13 @@
 """The command line end to end on a short run."""
 
+import hashlib
 import json
+import platform
+from datetime import UTC, datetime, timedelta
+from importlib.metadata import version
+from pathlib import Path
 
+import h5py
 import mujoco
 import numpy as np
 
@@ -57,3 +63,47 @@ def test_fidelity_writes_table_json_and_plot(tmp_path, capsys):
 def test_fidelity_rejects_wheels_wider_than_the_body(capsys):
     assert main(["fidelity", "--track-width", "0.5"]) == 2
     assert "fit inside" in capsys.readouterr().err
+
+
+def test_metrics_json_says_what_made_the_run(tmp_path, capsys):
+    """Versions, seed, --set overrides, world, scenario and the hash of the text the recording stores."""
+    metrics_path = tmp_path / "m.json"
+    before = datetime.now(UTC).replace(microsecond=0)
+    assert main(["run", SWAP, "--world", "unicycle", "--seed", "7", "--set", "horizon=0.4", "--set",
+                 "sensor.radius=2", "--duration", "0.2", "--quiet", "--out", str(tmp_path),
+                 "--metrics", str(metrics_path)]) == 0
+    after = datetime.now(UTC)
+    assert "provenance" not in capsys.readouterr().out  # the printed table holds metrics only
+    provenance = json.loads(metrics_path.read_text())["provenance"]
+    assert provenance["versions"] == {"mjnav": mjnav.__version__, "mujoco": mujoco.__version__,
+                                      "numpy": np.__version__, "python": platform.python_version()}
+    assert provenance["seed"] == 7 and provenance["world"] == "unicycle" and provenance["duration"] == 0.2
+    assert provenance["overrides"] == {"horizon": "0.4", "sensor.radius": "2"}
+    assert provenance["scenario"] == "swap_2"
+    with h5py.File(tmp_path / "swap_2.h5") as h5:
+        stored = h5["scenario_xml"][()]
+        assert h5.attrs["started"] == provenance["started"]
+    assert provenance["scenario_sha256"] == hashlib.sha256(stored).hexdigest()
+    assert provenance["scenario_sha256"] != hashlib.sha256(Path(SWAP).read_bytes()).hexdigest()  # after --set
+    started = datetime.fromisoformat(provenance["started"])
+    assert started.utcoffset() == timedelta(0) and before <= started <= after
+
+
+def test_doctor_reports_versions_and_renders(capsys):
+    assert main(["doctor"]) == 0
+    out = capsys.readouterr().out
+    for label, value in [("mjnav", mjnav.__version__), ("mujoco", mujoco.__version__), ("numpy", np.__version__),
+                         ("numba", version("numba")), ("osqp", version("osqp")),
+                         ("python", platform.python_version()), ("MUJOCO_GL", "egl")]:
+        assert any(line.split() == [label, value] for line in out.splitlines()), (label, value, out)
+    assert "\nplatform   Linux" in out and "\nOpenGL " in out
+    assert "\nrendering  ok (32x32 frame in " in out
+
+
+def test_doctor_fails_when_rendering_does(capsys, monkeypatch):
+    def broken(*args, **kwargs):
+        raise RuntimeError("no GL here")
+
+    monkeypatch.setattr(mujoco, "Renderer", broken)
+    assert main(["doctor"]) == 1
+    assert "rendering  FAILED: RuntimeError: no GL here" in capsys.readouterr().out

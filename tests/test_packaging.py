@@ -9,19 +9,23 @@ editable install's import hook stays off, and every test checks that mjnav comes
 
 from __future__ import annotations
 
-import importlib
 import os
+import platform
 import re
 import shutil
 import subprocess
 import sys
 import sysconfig
+import tomllib
 import zipfile
 from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, metadata, version
 from pathlib import Path
 from typing import Any
 
 import pytest
+from packaging.requirements import Requirement
+from packaging.specifiers import SpecifierSet
 
 from mjnav import resources
 
@@ -41,17 +45,14 @@ def _version() -> str:
     return match.group(1)
 
 
-def _pyproject() -> dict[str, Any] | None:
-    """pyproject.toml parsed, or None on a Python without a TOML parser (3.10 without tomli)."""
-    for name in ("tomllib", "tomli"):
-        try:
-            toml = importlib.import_module(name)
-        except ImportError:
-            continue
-        with PYPROJECT.open("rb") as f:
-            config: dict[str, Any] = toml.load(f)
-        return config
-    return None
+def _pyproject() -> dict[str, Any]:
+    with PYPROJECT.open("rb") as f:
+        return tomllib.load(f)
+
+
+def _pythons_outside(ours: SpecifierSet, theirs: SpecifierSet) -> list[str]:
+    """The Python versions 3.0-3.39 that `ours` admits and `theirs` does not."""
+    return [v for v in (f"3.{minor}" for minor in range(40)) if ours.contains(v) and not theirs.contains(v)]
 
 
 # ---- data lookup in this install (a checkout or an editable install) -------------------------
@@ -90,8 +91,6 @@ def test_resolve_scene_by_name_path_and_missing(tmp_path: Path, monkeypatch: pyt
 def test_every_subpackage_is_in_pyproject() -> None:
     """pyproject lists packages explicitly (the data packages are renamed): a new one must be added."""
     config = _pyproject()
-    if config is None:
-        pytest.skip("no TOML parser on this Python")
     listed = set(config["tool"]["setuptools"]["packages"])
     code = {".".join(p.relative_to(ROOT).parts[:-1]) for p in (ROOT / "mjnav").rglob("__init__.py")}
     data = {"mjnav.data.models", "mjnav.data.scenes"} | {
@@ -99,6 +98,15 @@ def test_every_subpackage_is_in_pyproject() -> None:
         for p in (ROOT / "models").rglob("*") if p.is_dir() and p.name != "__pycache__"
     }
     assert code | data == listed
+
+
+def test_requires_python_admits_no_python_mujoco_does_not() -> None:
+    """requires-python may not start below the Requires-Python of the MuJoCo installed (4.x: 3.11)."""
+    ours = SpecifierSet(_pyproject()["project"]["requires-python"])
+    theirs = SpecifierSet(metadata("mujoco")["Requires-Python"])
+    assert _pythons_outside(ours, theirs) == [], f"requires-python {ours}, but mujoco {version('mujoco')}: {theirs}"
+    assert _pythons_outside(SpecifierSet(">=3.0"), theirs)  # the check can fail: mujoco has a floor
+    assert ours.contains(platform.python_version())  # and the floor is not above the Python that runs this
 
 
 # ---- the wheel in a fresh venv ---------------------------------------------------------------
@@ -122,20 +130,11 @@ class FreshInstall:
 
 def _floor_met() -> bool:
     """Whether this environment's setuptools satisfies the build floor (then no isolation needed)."""
-    config = _pyproject()
-    try:
-        from importlib.metadata import PackageNotFoundError, version
-
-        from packaging.requirements import Requirement
-    except ImportError:
-        return False
-    if config is None:
-        return False
     try:
         installed = version("setuptools")
     except PackageNotFoundError:
         return False
-    reqs = [Requirement(r) for r in config["build-system"]["requires"]]
+    reqs = [Requirement(r) for r in _pyproject()["build-system"]["requires"]]
     return all(r.name != "setuptools" or r.specifier.contains(installed, prereleases=True) for r in reqs)
 
 

@@ -1,5 +1,7 @@
 """Recordings say what made them, carry units and descriptions, and load back exactly."""
 
+import hashlib
+import json
 from dataclasses import replace
 
 import h5py
@@ -43,6 +45,16 @@ def test_the_file_says_what_made_it(pedestrians):
     assert [replace(r, line=None) for r in again.robots] == [replace(r, line=None) for r in original.robots]
     assert loaded.complete and loaded.reason == ""
     assert load_metrics(path) == result.metrics
+    assert loaded.run.started == result.recording.run.started != ""
+
+
+def test_the_saved_metrics_json_holds_the_provenance(pedestrians):
+    """`result.save` writes <scenario>.json next to the recording, with what made the run."""
+    result, path, loaded = pedestrians
+    provenance = json.loads(path.with_suffix(".json").read_text())["provenance"]
+    assert provenance == loaded.run.provenance("pedestrians") == result.metrics["provenance"]
+    assert provenance["seed"] == 5 and provenance["overrides"] == {"horizon": "0.4"}
+    assert provenance["scenario_sha256"] == hashlib.sha256(loaded.run.scenario_xml.encode()).hexdigest()
 
 
 def test_every_array_has_a_unit_and_description(pedestrians):

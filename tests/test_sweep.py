@@ -6,6 +6,7 @@ import pytest
 import mjnav
 from mjnav import sweep
 from mjnav.cli import main
+from mjnav.recording import load_metrics
 
 SETTINGS = [("horizon", "0.3,0.8"), ("safety_radius", "0.3,0.05")]  # r = 0.05 m is rejected: a failed run
 SEEDS = [0, 1]
@@ -42,6 +43,7 @@ def test_sweep_on_two_workers_equals_sequential_runs_and_reports_failures(tmp_pa
     pd.testing.assert_frame_equal(table[DETERMINED], sequential[DETERMINED], check_dtype=False)
     recorded = mjnav.load_recording(table["recording"][0])
     assert recorded.run.overrides == {"horizon": "0.3", "safety_radius": "0.3"} and recorded.run.seed == 0
+    assert load_metrics(table["recording"][0])["provenance"]["overrides"] == recorded.run.overrides
     summary = pd.read_csv(tmp_path / "summary.csv")
     assert list(summary["runs"]) == [2] * 4 and list(summary["failed"]) == [0, 2, 0, 2]
     ok = summary[summary["failed"] == 0]
