@@ -118,19 +118,21 @@ class Decisions(PerStep):
         "decide_us": Field("us", "wall time of each whole decision [step, robot]"),
         "clf_slack": Field("", "slack of the soft CLF row (0: the CLF held) [step, robot]"),
         "unknown_readings": Field("", "sensed neighbours with a NaN position or velocity [step, robot]"),
+        "aim_rule": Field("", "which rule set the robot's aim (the controller's codes, e.g. ma-clf-qp: 0 goal, "
+                          "1 route, 2 give way) [step, robot]"),
     }
 
     def layout(self, sim: Simulation) -> dict[str, tuple[tuple[int, ...], Any]]:
         n = sim.n_robots
         return {"command": ((n, 2), float), "wheel_command": ((n, 2), float), "status": ((n,), np.int8),
                 "solve_us": ((n,), float), "decide_us": ((n,), float), "clf_slack": ((n,), float),
-                "unknown_readings": ((n,), np.int16)}
+                "unknown_readings": ((n,), np.int16), "aim_rule": ((n,), np.int8)}
 
     def values(self, sim: Simulation, state: StepState) -> dict[str, Any]:
         d = state.decisions
         return {"command": state.commands, "wheel_command": state.wheel_commands, "status": d.status,
                 "solve_us": d.solve_us, "decide_us": state.decide_us, "clf_slack": d.clf_slack,
-                "unknown_readings": d.unknown_readings}
+                "unknown_readings": d.unknown_readings, "aim_rule": d.column("aim_rule")}
 
 
 class SensedAgents(Probe):

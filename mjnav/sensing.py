@@ -50,6 +50,7 @@ class Sensing:
             self.sensors.append(SENSORS.get(kind)(members, specs, seed=seed * 1_000_003 + k))
         self._order = np.argsort(np.concatenate([s.robots for s in self.sensors])) if self.sensors else None
         self.specs = [r.sensor for r in robots]
+        self.bounds = scenario.fleet if robots else None
         self.period = scenario.control_period
         self.rngs = [np.random.default_rng([seed, i]) for i in range(self.n)]
         self.history: deque[Snapshot] = deque(maxlen=max((s.latency for s in self.specs), default=0) + 1)
@@ -137,7 +138,7 @@ class Sensing:
             neighbor_cooperative=valid & self.cooperative(robot_of, safe_ids),
             neighbor_headings=out["headings"], neighbor_yaw_rates=out["yaw_rates"], neighbor_age=age,
             position_error=self.position_error, velocity_error=self.velocity_error,
-            obstacles=tuple(seen), static_map=(static,) * self.n)
+            obstacles=tuple(seen), static_map=(static,) * self.n, robot_ids=np.arange(self.n), bounds=self.bounds)
 
     def _readings(self, i: int, snap: Snapshot, ids: np.ndarray) -> tuple[
             np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:

@@ -191,6 +191,10 @@ class Scenario:
         return round(self.control_period / self.timestep)
 
     @property
+    def fleet(self) -> FleetBounds:
+        return fleet_bounds(self.robots, self.movers)
+
+    @property
     def names(self) -> tuple[str, ...]:
         return tuple(r.name for r in self.robots)
 
@@ -199,6 +203,39 @@ class Scenario:
             if spec.name == name:
                 return spec
         raise KeyError(name)
+
+
+@dataclass(frozen=True)
+class FleetBounds:
+    """What every robot may assume of the agents it senses: declared by the scenario, never a robot's own.
+
+    `max_speed` and `max_acceleration` bound every robot (the fleet's fastest and most agile),
+    `min_braking` is the weakest robot's braking (its max_acceleration), `max_turn_acceleration`
+    bounds the centripetal acceleration |v omega| of a differential drive (v_max^2 / (2 L) over the
+    fleet), and `mover_speed` the fastest mover's speed.
+    """
+
+    max_speed: float
+    max_acceleration: float
+    min_braking: float
+    max_turn_acceleration: float
+    mover_speed: float = 0.0
+
+    @property
+    def centre_acceleration(self) -> float:
+        """Bound on |d^2 c / dt^2| of any robot's centre: along its heading plus across it."""
+        return self.max_acceleration + self.max_turn_acceleration
+
+
+def fleet_bounds(robots: Sequence[RobotSpec], movers: Sequence[MoverSpec] = ()) -> FleetBounds:
+    """The declared bounds of a scenario's robots and movers."""
+    bodies = [r.body for r in robots]
+    return FleetBounds(
+        max_speed=max(b.max_speed for b in bodies),
+        max_acceleration=max(b.max_acceleration for b in bodies),
+        min_braking=min(b.max_acceleration for b in bodies),
+        max_turn_acceleration=max(b.max_speed**2 / (2 * b.track_width) for b in bodies),
+        mover_speed=max((m.speed for m in movers), default=0.0))
 
 
 def heading(start: Point, goal: Point) -> float:

@@ -21,7 +21,7 @@ import numpy as np
 from mjnav.obstacles import Obstacles
 from mjnav.params import Param
 from mjnav.registry import Registry
-from mjnav.spec import RobotBody, RobotSpec
+from mjnav.spec import FleetBounds, RobotBody, RobotSpec
 
 
 class Status(IntEnum):
@@ -59,6 +59,8 @@ class Observation:
     # the static map the robot is given in advance (every obstacle footprint of its world, sensed
     # or not), for planning routes; None: no map
     static_map: Obstacles | None = None
+    robot_id: int = 0  # this robot's index among the robots: its priority (lower goes first)
+    bounds: FleetBounds | None = None  # declared bounds of the sensed agents; None: unknown
 
 
 @dataclass(frozen=True)
@@ -87,6 +89,8 @@ class Observations:
     velocity_error: np.ndarray  # (n,)
     obstacles: tuple[Obstacles | None, ...]  # per robot: its sensed obstacles
     static_map: tuple[Obstacles | None, ...]  # per robot: its static map
+    robot_ids: np.ndarray  # (n,) each robot's index among the robots (its priority: lower goes first)
+    bounds: FleetBounds | None = None  # declared bounds of the sensed agents (the scenario's); None: unknown
 
     @property
     def valid(self) -> np.ndarray:
@@ -121,7 +125,8 @@ class Observations:
             neighbor_cooperative=self.neighbor_cooperative[i, keep], neighbor_headings=self.neighbor_headings[i, keep],
             neighbor_yaw_rates=self.neighbor_yaw_rates[i, keep], yaw_rate=float(self.yaw_rate[i]),
             neighbor_age=self.neighbor_age[i, keep], position_error=float(self.position_error[i]),
-            velocity_error=float(self.velocity_error[i]), static_map=self.static_map[i])
+            velocity_error=float(self.velocity_error[i]), static_map=self.static_map[i],
+            robot_id=int(self.robot_ids[i]), bounds=self.bounds)
 
     def select(self, rows: np.ndarray) -> Observations:
         """The observations of robots `rows` only (a group sharing a controller type)."""
@@ -129,8 +134,9 @@ class Observations:
             return tuple(items[i] for i in rows)
 
         arrays = {f.name: getattr(self, f.name)[rows] for f in dataclasses.fields(self)
-                  if f.name not in ("time", "obstacles", "static_map")}
-        return Observations(time=self.time, obstacles=pick(self.obstacles), static_map=pick(self.static_map), **arrays)
+                  if f.name not in ("time", "obstacles", "static_map", "bounds")}
+        return Observations(time=self.time, obstacles=pick(self.obstacles), static_map=pick(self.static_map),
+                            bounds=self.bounds, **arrays)
 
     @classmethod
     def stack(cls, observations: Sequence[Observation]) -> Observations:
@@ -168,6 +174,8 @@ class Observations:
             velocity_error=np.array([o.velocity_error for o in observations], dtype=float),
             obstacles=tuple(o.obstacles for o in observations),
             static_map=tuple(o.static_map for o in observations),
+            robot_ids=np.array([o.robot_id for o in observations], dtype=int),
+            bounds=observations[0].bounds if n else None,
         )
 
 
@@ -180,6 +188,7 @@ class Decision:
     iterations: int = 1
     clf_slack: float = 0.0
     unknown_readings: int = 0  # sensed neighbours with a NaN position or velocity (worst case assumed)
+    aim_rule: int = 0  # which rule set the aim (the controller's own codes; 0: the goal)
 
 
 @dataclass(frozen=True)
@@ -193,6 +202,7 @@ class Decisions:
     iterations: np.ndarray  # (n,) int
     clf_slack: np.ndarray  # (n,)
     unknown_readings: np.ndarray  # (n,) int
+    aim_rule: np.ndarray | None = None  # (n,) int8: which rule set each aim; None: 0 (the goal)
 
     def __len__(self) -> int:
         return len(self.v)
@@ -203,21 +213,29 @@ class Decisions:
             return np.array([getattr(d, name) for d in decisions], dtype=dtype)
 
         return cls(column("v", float), column("omega", float), column("status", np.int8), column("solve_us", float),
-                   column("iterations", int), column("clf_slack", float), column("unknown_readings", int))
+                   column("iterations", int), column("clf_slack", float), column("unknown_readings", int),
+                   column("aim_rule", np.int8))
 
     @classmethod
     def concatenate(cls, parts: Sequence[tuple[np.ndarray, Decisions]], n: int) -> Decisions:
         """Group decisions put back in robot order: parts of (robot indices, their decisions)."""
         fields = [f.name for f in dataclasses.fields(cls)]
-        out = {name: np.zeros(n, dtype=getattr(parts[0][1], name).dtype if parts else float) for name in fields}
+        first = parts[0][1] if parts else None
+        out = {name: np.zeros(n, dtype=first.column(name).dtype if first else float) for name in fields}
         for rows, part in parts:
             for name in fields:
-                out[name][rows] = getattr(part, name)
+                out[name][rows] = part.column(name)
         return cls(**out)
+
+    def column(self, name: str) -> np.ndarray:
+        """A field as an array (`aim_rule` left unset reads as zeros)."""
+        value = getattr(self, name)
+        return np.zeros(len(self.v), dtype=np.int8) if value is None else np.asarray(value)
 
     def robot(self, i: int) -> Decision:
         return Decision(float(self.v[i]), float(self.omega[i]), Status(int(self.status[i])), float(self.solve_us[i]),
-                        int(self.iterations[i]), float(self.clf_slack[i]), int(self.unknown_readings[i]))
+                        int(self.iterations[i]), float(self.clf_slack[i]), int(self.unknown_readings[i]),
+                        int(self.column("aim_rule")[i]))
 
 
 class Controller(abc.ABC):

@@ -1,0 +1,166 @@
+"""Where each robot's CLF aims: the goal, moved by the aim rules in one declared order.
+
+`AIM_RULES` is the order: each rule sees the aim the rules before it set and may replace it;
+the last rule that did is recorded per robot and step (`Decisions.aim_rule`, the codes below).
+The safety rows never depend on the aim: a rule can only change where a robot wants to go.
+
+- `route` (the static-map planner): on a map with obstacles, the carrot of a cost-to-go field
+  round them (`mjnav.routes`).
+- `give_way` (the liveness rule): the right-hand rule with a deterministic priority. As the slack
+  to an agent ahead (what both robots of a pair compute alike: `filter.agents`) falls below what
+  a robot needs to turn a quarter turn while both close at top speed, its aim swings right, up to a
+  quarter turn, as far as the map leaves room for. When the braking discs of a pair touch, the
+  robot of lower priority (higher index) backs away from the other, right and back first, as the
+  map allows. A deadlock is an equilibrium of attraction to the goal and the rows (Grover et al.);
+  the priority breaks its symmetry, the right turn makes the passing side the same for everyone (as
+  the right-hand rule of Zhou et al.'s buffered Voronoi cells does), and a robot parked on its goal
+  makes way by the same rule.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjnav.controllers.base import Observations
+from mjnav.controllers.ma_clf_qp_next.filter import Agents
+from mjnav.controllers.ma_clf_qp_next.settings import Settings
+from mjnav.routes import Route
+from mjnav.spec import FleetBounds
+
+GOAL, ROUTE, GIVE_WAY = 0, 1, 2
+RULE_NAMES = {GOAL: "goal", ROUTE: "route", GIVE_WAY: "give_way"}
+
+
+@dataclass
+class Aim:
+    """The aim of every robot of a group as the rules build it, and who set it."""
+
+    target: np.ndarray  # (n, 2)
+    rule: np.ndarray  # (n,) int8
+
+
+@dataclass
+class Memory:
+    """What the aim rules remember of each robot between steps."""
+
+    routes: list[Route | None]  # planned once per goal
+
+    @classmethod
+    def empty(cls, n: int) -> Memory:
+        return cls([None] * n)
+
+
+@dataclass
+class Context:
+    settings: Settings
+    obs: Observations
+    agents: Agents
+    bounds: FleetBounds
+    state: Memory
+
+
+def route(ctx: Context, aim: Aim) -> None:
+    """The carrot along the route on the static map, for robots with one."""
+    obs, s = ctx.obs, ctx.settings
+    for i in np.flatnonzero(s.route & (obs.map_counts > 0)):
+        static = obs.static_map[i]
+        assert static is not None
+        planned = ctx.state.routes[i]
+        if planned is None or not np.array_equal(planned.goal, obs.goal[i]):
+            planned = ctx.state.routes[i] = Route(
+                static, obs.pose[i, :2], obs.goal[i], s.clearance[i] + s.body_radius[i] / 2,
+                float(s.route_resolution()[i]), 20 * float(s.body_radius[i]))
+        if planned.reachable(obs.pose[i, :2]):
+            target = planned.target(obs.pose[i, :2])
+            if not np.array_equal(target, obs.goal[i]):
+                aim.target[i], aim.rule[i] = target, ROUTE
+
+
+def give_way(ctx: Context, aim: Aim) -> None:
+    """The right-hand rule: the aim swings right, up to a quarter turn, as the slack to agents ahead runs out.
+
+    An agent is ahead when it lies in the half-plane towards the aim and nearer than the aim. The
+    swing is (pi / 2) (1 - s / W) for the tightest of them, s the pair's slack and W the slack at
+    which a robot closing on it at both top speeds still has time to turn a quarter turn before
+    their stopping discs meet (`Settings.swing_slack`). A robot on its goal has no way to go, so
+    the way it faces is towards a robot coming at it (one whose front half-plane it is in): it
+    swings right of that one and makes way; its CLF brings it back.
+    """
+    obs, a, s = ctx.obs, ctx.agents, ctx.settings
+    position = obs.pose[:, :2]
+    to_aim = aim.target - position
+    dist = np.linalg.norm(to_aim, axis=1)
+    toward = to_aim / np.maximum(dist, 1e-9)[:, None]
+    reach = s.swing_slack(ctx.bounds)
+    closeness = np.where(a.valid, np.clip(1.0 - a.slack / reach[:, None], 0.0, 1.0), 0.0)
+    theirs = np.stack([np.cos(obs.neighbor_headings), np.sin(obs.neighbor_headings)], axis=-1)
+    facing_me = np.einsum("nkj,nkj->nk", a.normal, theirs) > 0  # NaN heading (movers): False
+    parked = dist < obs.goal_axes.min(axis=1)
+    coming = np.where(parked[:, None] & facing_me, closeness, 0.0)
+    if coming.any():
+        k = np.argmax(coming, axis=1)
+        rows = np.flatnonzero(coming.max(axis=1) > 0)
+        toward[rows] = -a.normal[rows, k[rows]]
+        dist[rows] = np.inf
+    ahead = (np.einsum("nkj,nj->nk", a.normal, toward) < 0) & (
+        np.linalg.norm(a.centre - position[:, None], axis=2) < dist[:, None])
+    weight = np.where(ahead, closeness, 0.0).max(axis=1, initial=0.0)
+    rows = np.flatnonzero(weight > 0)
+    if len(rows) == 0:
+        return
+    span = np.where(np.isfinite(dist[rows]), dist[rows], s.safety_radius[rows])
+    for i, turn, length in zip(rows, -np.pi / 2 * weight[rows], span, strict=True):
+        # as far right as the map leaves room for: the full swing, half of it, or none
+        for fraction in (1.0, 0.5, 0.0):
+            target = position[i] + length * rotate(toward[i], fraction * turn)
+            if fraction == 0.0 or free(ctx, int(i), target):
+                break
+        aim.target[i], aim.rule[i] = target, GIVE_WAY
+    # braking discs touching: the robot of lower priority backs away, as straight away from the other
+    # as the map leaves room for, right and back first
+    held = (s.braking * s.period**2)[:, None]  # within what one period of the wheel box changes
+    touching = ahead & a.shares & (a.slack <= held) & (obs.neighbor_ids < obs.robot_ids[:, None])
+    rows = np.flatnonzero(touching.any(axis=1))
+    k = np.argmin(np.where(touching[rows], a.slack[rows], np.inf), axis=1)
+    for i, away in zip(rows, a.normal[rows, k], strict=True):
+        for turn in BACK_AWAY:
+            target = position[i] + s.safety_radius[i] * rotate(away, turn)
+            if free(ctx, int(i), target):
+                aim.target[i] = target
+                break
+
+
+BACK_AWAY = np.radians([45.0, 0.0, -45.0, 80.0, -80.0])  # from straight away; positive: to the robot's right
+
+
+def rotate(vector: np.ndarray, angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([c * vector[0] - s * vector[1], s * vector[0] + c * vector[1]])
+
+
+def free(ctx: Context, i: int, target: np.ndarray) -> bool:
+    """Whether robot i fits everywhere on the segment to `target` (at most its stopping reach at top
+    speed plus r, sampled every half clearance) on its static map and among its sensed obstacles."""
+    start, clearance = ctx.obs.pose[i, :2], ctx.settings.clearance[i]
+    offset = target - start
+    length = min(float(np.linalg.norm(offset)), float(ctx.settings.swing_reach[i]))
+    steps = np.arange(1, int(np.ceil(2 * length / clearance)) + 1) * (clearance / 2)
+    points = start + np.minimum(steps, length)[:, None] * offset / max(float(np.linalg.norm(offset)), 1e-9)
+    for known in (ctx.obs.static_map[i], ctx.obs.obstacles[i]):
+        if known is not None and len(known) and known.distance(points).min() < clearance:
+            return False
+    return True
+
+
+AIM_RULES: tuple[Callable[[Context, Aim], None], ...] = (route, give_way)
+
+
+def aim(ctx: Context) -> Aim:
+    """Every robot's aim after the rules, in their order."""
+    result = Aim(np.array(ctx.obs.goal, dtype=float), np.zeros(len(ctx.obs), dtype=np.int8))
+    for rule in AIM_RULES:
+        rule(ctx, result)
+    return result

@@ -1,0 +1,164 @@
+"""MA-CLF-QP's declared parameters and the one typed object every derived quantity comes from.
+
+A scenario reaches the controller only through `PARAMS` (and the settings every controller has:
+`rate`, `safety_radius`, `obstacle_margin`); everything else the controller uses is computed
+here from those and from the robot's body, so no behaviour constant hides in a module.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mjnav.params import Param, in_range, positive
+from mjnav.spec import FleetBounds, RobotBody
+
+MAX_ROWS = 1000
+ROWS_LIMIT = "rows of one robot's QP, preallocated"
+
+PARAMS: dict[str, Param] = {
+    "lookahead": Param("float", 0.1, "look-ahead distance l of the CLF point", positive, unit="m"),
+    "alpha": Param("float", 1.0, "CLF decay rate alpha", positive, unit="1/s"),
+    "finite_time_gain": Param("float", 16.0, "kappa of alpha(h) = alpha h + kappa sqrt(h): the look-ahead point "
+                              "reaches its ellipse in finite time (0: the paper's alpha h, which only approaches "
+                              "it); near the goal the CLF asks for about kappa a' / 2 m/s", in_range(0.0, 1e3)),
+    "route": Param("str", "grid", "plan a route on the static map around its obstacles (grid) or head straight for "
+                   "the goal (none)", choices=("grid", "none")),
+    "solver": Param("str", "exact", "every robot's QP solved exactly, vectorised over the group (exact), or each "
+                    "with OSQP (osqp, the reference)", choices=("exact", "osqp")),
+    "max_neighbors": Param("int", 32, "sensed agents constrained; the nearest are kept",
+                           in_range(1, MAX_ROWS, ROWS_LIMIT)),
+    "max_obstacles": Param("int", 12, "sensed obstacles constrained; the nearest are kept",
+                           in_range(1, MAX_ROWS, ROWS_LIMIT)),
+}
+
+SLACK_WEIGHT_PER_WHEEL_SPEED = 50.0  # rho / w_max: well above the CLF row's largest multiplier, 2 |u|max
+
+
+def stopping_radius(speed: np.ndarray | float, braking: np.ndarray | float) -> np.ndarray:
+    """b(v) = v^2 / (2 a): how far from where it is a robot that ran at v for the period just ended
+    can still move while it brakes (both wheels by a dt / R a period: v falls by a dt, omega kept,
+    the path Sum (v - k a dt)+ dt <= v^2 / (2 a) - |v| dt / 2 long).
+
+    The discs of braking nest with room to spare: b(v - a dt) + (|v| - a dt) dt = b(v) - a dt^2 / 2
+    for |v| >= a dt (below it braking stops the robot in place), which pays for the rows'
+    linearisation (`filter.rows`).
+    """
+    speed = np.abs(np.asarray(speed, dtype=float))
+    result: np.ndarray = speed**2 / (2 * np.asarray(braking))
+    return result
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything a group of MA-CLF-QP robots decides with, as arrays over its robots (row i: robot i)."""
+
+    period: float
+    lookahead: np.ndarray
+    alpha: np.ndarray
+    kappa: np.ndarray
+    route: np.ndarray  # bool
+    osqp: np.ndarray  # bool: solved with OSQP instead of the exact solver
+    max_neighbors: int
+    max_obstacles: int
+    wheel_radius: np.ndarray
+    track: np.ndarray
+    max_wheel_speed: np.ndarray
+    braking: np.ndarray  # a: the torque cap's linear acceleration, also the braking used (m/s^2)
+    body_radius: np.ndarray
+    safety_radius: np.ndarray
+    clearance: np.ndarray  # kept from obstacles beyond the centre: body radius + obstacle margin
+
+    @classmethod
+    def of(cls, bodies: Sequence[RobotBody], configs: Sequence[dict[str, Any]], period: float) -> Settings:
+        def column(get: Any) -> np.ndarray:
+            return np.array([get(b, c) for b, c in zip(bodies, configs, strict=True)], dtype=float)
+
+        return cls(
+            period=period,
+            lookahead=column(lambda b, c: c["lookahead"]),
+            alpha=column(lambda b, c: c["alpha"]),
+            kappa=column(lambda b, c: c["finite_time_gain"]),
+            route=np.array([c["route"] == "grid" for c in configs], dtype=bool),
+            osqp=np.array([c["solver"] == "osqp" for c in configs], dtype=bool),
+            max_neighbors=max((int(c["max_neighbors"]) for c in configs), default=1),
+            max_obstacles=max((int(c["max_obstacles"]) for c in configs), default=1),
+            wheel_radius=column(lambda b, c: b.wheel_radius),
+            track=column(lambda b, c: b.track_width),
+            max_wheel_speed=column(lambda b, c: b.max_wheel_speed),
+            braking=column(lambda b, c: b.max_acceleration),
+            body_radius=column(lambda b, c: b.body_radius),
+            safety_radius=column(lambda b, c: c["safety_radius"]),
+            clearance=column(lambda b, c: b.body_radius + c["obstacle_margin"]),
+        )
+
+    def __len__(self) -> int:
+        return len(self.lookahead)
+
+    @property
+    def max_speed(self) -> np.ndarray:
+        result: np.ndarray = self.wheel_radius * self.max_wheel_speed
+        return result
+
+    @property
+    def wheel_step(self) -> np.ndarray:
+        """Largest change of a wheel speed in one control period (rad/s): a dt / R."""
+        result: np.ndarray = self.braking * self.period / self.wheel_radius
+        return result
+
+    @property
+    def slack_weight(self) -> np.ndarray:
+        result: np.ndarray = SLACK_WEIGHT_PER_WHEEL_SPEED * self.max_wheel_speed
+        return result
+
+    def clf_axes(self, goal_axes: np.ndarray) -> np.ndarray:
+        """(n, 2) semi-axes of the CLF ellipse of the look-ahead point: the goal's, shrunk by l, so that
+        the centre is inside the goal when the look-ahead point is inside its ellipse."""
+        scale = 1.0 - self.lookahead / goal_axes.min(axis=1)
+        result: np.ndarray = goal_axes * scale[:, None]
+        return result
+
+    def swing_slack(self, bounds: FleetBounds) -> np.ndarray:
+        """The slack W below which the right-hand rule swings the aim: both stopping discs at top speed,
+        and what the pair closes at both top speeds while this robot turns a quarter turn from rest
+        (yaw acceleration 2 a / L: in sqrt(pi L / (2 a)))."""
+        discs = stopping_radius(self.max_speed, self.braking) + stopping_radius(
+            bounds.max_speed, bounds.min_braking)
+        turn = np.sqrt(np.pi * self.track / (2 * self.braking))
+        result: np.ndarray = discs + (self.max_speed + bounds.max_speed) * turn
+        return result
+
+    @property
+    def swing_reach(self) -> np.ndarray:
+        """How far ahead a swung aim must be free: the robot's braking distance at top speed plus r."""
+        result: np.ndarray = stopping_radius(self.max_speed, self.braking) + self.safety_radius
+        return result
+
+    def route_resolution(self) -> np.ndarray:
+        """Cell size of the route grid: half a body radius."""
+        result: np.ndarray = self.body_radius / 2
+        return result
+
+
+def own_bounds(body: RobotBody) -> FleetBounds:
+    """A fleet of one robot: what a controller used outside a scenario may assume of itself alone."""
+    return FleetBounds(body.max_speed, body.max_acceleration, body.max_acceleration,
+                       body.max_speed**2 / (2 * body.track_width))
+
+
+def least_sensing_radius(body: RobotBody, safety_radius: float, period: float, bounds: FleetBounds,
+                         position_error: float = 0.0, velocity_error: float = 0.0, age: float = 0.0) -> float:
+    """The smallest sensor radius for which the filter's guarantee holds (README, "Safety").
+
+    A neighbour must be sensed while the pair still has room for both stopping discs: at its
+    first sighting the pair may have closed by both top speeds over a period (and the reading's
+    age) since it was out of range.
+    """
+    own = float(stopping_radius(body.max_speed, body.max_acceleration))
+    theirs = float(stopping_radius(bounds.max_speed + velocity_error + bounds.max_acceleration * age,
+                                   bounds.min_braking))
+    closing = (body.max_speed + bounds.max_speed) * (period + age)
+    return safety_radius + own + theirs + closing + 2 * position_error
