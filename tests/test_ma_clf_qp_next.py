@@ -95,3 +95,14 @@ def test_antipodal_circles_arrive_in_the_ideal_world(count, radius):
 
 def test_at_most_twelve_declared_parameters():
     assert len(controller_params("ma-clf-qp-next")) <= 12
+
+
+def test_a_thin_feasible_slab_is_solved_not_braked():
+    """Found by the property test: a spinning robot whose rows leave u1 in [-7.5e-6, 3.2e-3] with
+    coefficients of 1e-7; both solvers missed it until the rows were scaled to unit norm."""
+    robots = (('r0', '0.4 0', '-0.4 0', 8.0, 3.897, 0.142), ('r1', '0 0.9119', '0 -0.9119', 8.0, 1.156, 0.125),
+              ('r2', '0 0', '0 0', 20.0, 2.215, 0.106), ('r3', '0 1.5', '0 -1.5', 8.0, 2.0, 0.125))
+    text = ('<scenario duration="1"><controller type="ma-clf-qp-next" rate="50" safety_radius="0.3"/><robots>'
+            + "".join(f'<robot name="{n}" pos="{p}" goal="{g}" max_wheel_speed="{w}" max_acceleration="{a}" '
+                      f'body_radius="{b}"/>' for n, p, g, w, a, b in robots) + "</robots></scenario>")
+    assert run(scenario.loads(text), world="unicycle").metrics["infeasible_steps"] == 0

@@ -30,8 +30,8 @@ from mjnav.controllers.ma_clf_qp_next.settings import Settings
 from mjnav.routes import Route
 from mjnav.spec import FleetBounds
 
-GOAL, ROUTE, GIVE_WAY = 0, 1, 2
-RULE_NAMES = {GOAL: "goal", ROUTE: "route", GIVE_WAY: "give_way"}
+GOAL, ROUTE, GIVE_WAY, SLIDE = 0, 1, 2, 3
+RULE_NAMES = {GOAL: "goal", ROUTE: "route", GIVE_WAY: "give_way", SLIDE: "slide"}
 
 
 @dataclass
@@ -119,21 +119,64 @@ def give_way(ctx: Context, aim: Aim) -> None:
             if fraction == 0.0 or free(ctx, int(i), target):
                 break
         aim.target[i], aim.rule[i] = target, GIVE_WAY
-    # braking discs touching: the robot of lower priority backs away, as straight away from the other
-    # as the map leaves room for, right and back first
+    # braking discs touching: the robot of lower priority backs away from the other, in the direction
+    # that loosens its tightest touching constraint fastest (robots and obstacles alike), right first
     held = (s.braking * s.period**2)[:, None]  # within what one period of the wheel box changes
-    touching = ahead & a.shares & (a.slack <= held) & (obs.neighbor_ids < obs.robot_ids[:, None])
-    rows = np.flatnonzero(touching.any(axis=1))
-    k = np.argmin(np.where(touching[rows], a.slack[rows], np.inf), axis=1)
-    for i, away in zip(rows, a.normal[rows, k], strict=True):
-        for turn in BACK_AWAY:
-            target = position[i] + s.safety_radius[i] * rotate(away, turn)
-            if free(ctx, int(i), target):
-                aim.target[i] = target
-                break
+    touching = a.valid & (a.slack <= held)
+    yields = ahead & a.shares & touching & (obs.neighbor_ids < obs.robot_ids[:, None])
+    for i in np.flatnonzero(yields.any(axis=1)):
+        normals = [a.normal[i, touching[i]], *held_obstacles(ctx, int(i))]
+        away = a.normal[i, np.argmin(np.where(yields[i], a.slack[i], np.inf))]
+        directions = np.array([rotate(away, turn) for turn in ESCAPES])
+        score = (directions @ np.vstack(normals).T).min(axis=1)
+        best = int(np.argmax(score))  # the first of equals: the ESCAPES order
+        if score[best] > 0:
+            aim.target[i] = position[i] + s.safety_radius[i] * directions[best]
 
 
-BACK_AWAY = np.radians([45.0, 0.0, -45.0, 80.0, -80.0])  # from straight away; positive: to the robot's right
+# from straight away from the robot given way to, positive to the right: right and back first
+ESCAPES = np.radians([0.0, 22.5, -22.5, 45.0, -45.0, 67.5, -67.5, 90.0, -90.0])
+
+
+def held_obstacles(ctx: Context, i: int) -> list[np.ndarray]:
+    """Unit normals (1, 2) out of each known obstacle that robot i's braking disc touches."""
+    s, position = ctx.settings, ctx.obs.pose[i, :2]
+    normals = []
+    for known in (ctx.obs.static_map[i], ctx.obs.obstacles[i]):
+        if known is None or not len(known):
+            continue
+        surface, distance = known.nearest(position[None])
+        if distance[0] - s.clearance[i] <= s.braking[i] * s.period**2:
+            out = position - surface[0]
+            normals.append(out[None] / max(float(np.linalg.norm(out)), 1e-9))
+    return normals
+
+
+def slide_along_obstacles(ctx: Context, aim: Aim) -> None:
+    """A robot whose braking disc touches an obstacle while its aim pulls into it slides along the
+    obstacle instead: it aims along the tangent of the closest point, on the aim's side, one swing
+    reach on and out by the clearance plus its braking distance at top speed (where it can drive
+    at full speed again). The same equilibrium as with robots, broken the same way (Grover et al.)."""
+    obs, s = ctx.obs, ctx.settings
+    for i in range(len(obs)):
+        position = obs.pose[i, :2]
+        for known in (obs.static_map[i], obs.obstacles[i]):
+            if known is None or not len(known):
+                continue
+            surface, distance = known.nearest(position[None])
+            if distance[0] - s.clearance[i] > s.braking[i] * s.period**2:
+                continue
+            out = position - surface[0]
+            out /= max(float(np.linalg.norm(out)), 1e-9)
+            toward = aim.target[i] - position
+            if toward @ out >= 0:
+                continue
+            tangent = np.array([-out[1], out[0]])
+            tangent *= 1.0 if toward @ tangent >= 0 else -1.0
+            standoff = s.clearance[i] + float(s.swing_reach[i] - s.safety_radius[i])
+            aim.target[i] = surface[0] + standoff * out + s.swing_reach[i] * tangent
+            aim.rule[i] = SLIDE
+            break
 
 
 def rotate(vector: np.ndarray, angle: float) -> np.ndarray:
@@ -142,20 +185,23 @@ def rotate(vector: np.ndarray, angle: float) -> np.ndarray:
 
 
 def free(ctx: Context, i: int, target: np.ndarray) -> bool:
-    """Whether robot i fits everywhere on the segment to `target` (at most its stopping reach at top
-    speed plus r, sampled every half clearance) on its static map and among its sensed obstacles."""
+    """Whether the segment to `target` (its first swing reach, sampled every half clearance) keeps
+    robot i's clearance from its static map and sensed obstacles, or at least never comes nearer
+    to them than the robot already is (a robot held against a wall may still slide along it)."""
     start, clearance = ctx.obs.pose[i, :2], ctx.settings.clearance[i]
     offset = target - start
     length = min(float(np.linalg.norm(offset)), float(ctx.settings.swing_reach[i]))
     steps = np.arange(1, int(np.ceil(2 * length / clearance)) + 1) * (clearance / 2)
     points = start + np.minimum(steps, length)[:, None] * offset / max(float(np.linalg.norm(offset)), 1e-9)
     for known in (ctx.obs.static_map[i], ctx.obs.obstacles[i]):
-        if known is not None and len(known) and known.distance(points).min() < clearance:
-            return False
+        if known is not None and len(known):
+            here = float(known.distance(start[None])[0])
+            if known.distance(points).min() < min(clearance, here):
+                return False
     return True
 
 
-AIM_RULES: tuple[Callable[[Context, Aim], None], ...] = (route, give_way)
+AIM_RULES: tuple[Callable[[Context, Aim], None], ...] = (route, give_way, slide_along_obstacles)
 
 
 def aim(ctx: Context) -> Aim:

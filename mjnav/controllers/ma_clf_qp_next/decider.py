@@ -56,6 +56,12 @@ class Decider(GroupDecider):
         at_brake = np.einsum("nkj,nj->nk", rows_G, m.brake)
         broken = np.any(at_brake > rows_H + BROKEN_TOLERANCE, axis=1)
         rows_H = np.maximum(rows_H, at_brake)
+        # unit rows: the solvers' tolerances are absolute, and a row's coefficients can be tiny
+        # (a zero row, already eased to hold at braking, is dropped)
+        norm = np.linalg.norm(rows_G, axis=2)
+        live = norm > 1e-12
+        rows_G = np.where(live[..., None], rows_G / np.where(live, norm, 1.0)[..., None], 0.0)
+        rows_H = np.divide(rows_H, norm, out=np.full_like(rows_H, np.inf), where=live)
         started = time.perf_counter()
         u, slack, ok = solve(s, rows_G, rows_H, c, b)
         solve_us = (time.perf_counter() - started) * 1e6 / max(len(u), 1)
@@ -75,12 +81,16 @@ class Decider(GroupDecider):
 
 def solve(s: Settings, G: np.ndarray, H: np.ndarray, c: np.ndarray, b: np.ndarray
           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Each robot's QP with its solver: exact for the batch, OSQP where asked."""
+    """Each robot's QP with its solver: exact for the batch, OSQP where asked and where the exact
+    solver's tolerances fail on a (feasible by construction) problem."""
     u, slack, ok = np.zeros((len(H), 2)), np.zeros(len(H)), np.zeros(len(H), dtype=bool)
-    for use_osqp, method in ((False, exact), (True, osqp)):
-        which = np.flatnonzero(s.osqp == use_osqp)
-        if len(which):
-            u[which], slack[which], ok[which] = method(G[which], H[which], c[which], b[which], s.slack_weight[which])
+    exact_rows = np.flatnonzero(~s.osqp)
+    if len(exact_rows):
+        u[exact_rows], slack[exact_rows], ok[exact_rows] = exact(
+            G[exact_rows], H[exact_rows], c[exact_rows], b[exact_rows], s.slack_weight[exact_rows])
+    which = np.flatnonzero(~ok)
+    if len(which):
+        u[which], slack[which], ok[which] = osqp(G[which], H[which], c[which], b[which], s.slack_weight[which])
     return u, slack, ok
 
 
