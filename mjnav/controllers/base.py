@@ -313,3 +313,14 @@ class EachAlone(GroupDecider):
 
 CONTROLLERS: Registry[Controller] = Registry("controller", "mjnav.controllers")
 register = CONTROLLERS.register
+
+
+def goal_wider_than_lookahead(robot: RobotSpec) -> tuple[str, str] | None:
+    """`Controller.check_robot` of a controller steering a look-ahead point (`lookahead`, m) into the goal:
+    the goal ellipse must be wider than the look-ahead distance."""
+    lookahead = robot.controller.params["lookahead"]
+    if min(robot.goal.axes) <= lookahead:
+        return "goal_axes", (f"the goal ellipse ({robot.goal.axes[0]:g} x {robot.goal.axes[1]:g} m) must be "
+                             f"wider than the look-ahead distance {lookahead:g} m: the CLF steers the "
+                             "look-ahead point, and the centre must be inside the goal when it is")
+    return None

@@ -123,6 +123,7 @@ from mjnav.controllers.base import (
     Observations,
     Split,
     Status,
+    goal_wider_than_lookahead,
     register,
 )
 from mjnav.controllers.qp import QPWorkspace
@@ -504,12 +505,7 @@ class MaClfQp(Controller):
 
     @classmethod
     def check_robot(cls, robot: RobotSpec) -> tuple[str, str] | None:
-        lookahead = robot.controller.params["lookahead"]
-        if min(robot.goal.axes) <= lookahead:
-            return "goal_axes", (f"the goal ellipse ({robot.goal.axes[0]:g} x {robot.goal.axes[1]:g} m) must be "
-                                 f"wider than the look-ahead distance {lookahead:g} m: the CLF steers the "
-                                 "look-ahead point, and the centre must be inside the goal when it is")
-        return None
+        return goal_wider_than_lookahead(robot)
 
     def at_goal(self, obs: Observation) -> bool:
         """Whether the CLF is satisfied (the look-ahead point inside its ellipse)."""

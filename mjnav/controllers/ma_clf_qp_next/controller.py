@@ -5,7 +5,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from mjnav.controllers.base import Controller, Decision, GroupDecider, Observation, Observations, register
+from mjnav.controllers.base import (
+    Controller,
+    Decision,
+    GroupDecider,
+    Observation,
+    Observations,
+    goal_wider_than_lookahead,
+    register,
+)
 from mjnav.controllers.ma_clf_qp_next.decider import Decider
 from mjnav.controllers.ma_clf_qp_next.settings import PARAMS, Settings, own_bounds
 from mjnav.spec import RobotBody, RobotSpec
@@ -28,12 +36,7 @@ class MaClfQpNext(Controller):
 
     @classmethod
     def check_robot(cls, robot: RobotSpec) -> tuple[str, str] | None:
-        lookahead = robot.controller.params["lookahead"]
-        if min(robot.goal.axes) <= lookahead:
-            return "goal_axes", (f"the goal ellipse ({robot.goal.axes[0]:g} x {robot.goal.axes[1]:g} m) must be "
-                                 f"wider than the look-ahead distance {lookahead:g} m: the CLF steers the "
-                                 "look-ahead point, and the centre must be inside the goal when it is")
-        return None
+        return goal_wider_than_lookahead(robot)
 
     @classmethod
     def group(cls, controllers: Sequence[Controller]) -> GroupDecider:
