@@ -75,7 +75,7 @@ def test_the_rows_never_charge_turning():
     still = np.zeros((1, 2))
     m = safety.Motion(position=still, rho=np.zeros(1), lo=np.full((1, 2), -1.0), hi=np.full((1, 2), 1.0),
                       brake=still, omega_b=np.zeros(1), mean_heading=np.array([[1.0, 0.0]]),
-                      v_lo=np.array([-0.03]), v_hi=np.array([0.03]), v_bar=np.array([0.03]), arc=np.array([1e-4]))
+                      v_lo=np.array([-0.03]), v_hi=np.array([0.03]), arc=np.array([1e-4]))
     G, H = safety.rows(s, m, np.array([[[-1.0, 0.0]]]), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)),
                        np.ones((1, 1), dtype=bool))
     assert np.all(G[..., 1] == 0) and np.all(H == 0)

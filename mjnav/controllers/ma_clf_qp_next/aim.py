@@ -30,8 +30,7 @@ from mjnav.controllers.ma_clf_qp_next.settings import Settings
 from mjnav.routes import Route
 from mjnav.spec import FleetBounds
 
-GOAL, ROUTE, GIVE_WAY, SLIDE = 0, 1, 2, 3
-RULE_NAMES = {GOAL: "goal", ROUTE: "route", GIVE_WAY: "give_way", SLIDE: "slide"}
+GOAL, ROUTE, GIVE_WAY, SLIDE = 0, 1, 2, 3  # `Decisions.aim_rule` codes
 
 
 @dataclass

@@ -66,7 +66,6 @@ class Motion:
     mean_heading: np.ndarray  # (n, 2) f(omega_b): mean heading over the period at omega_b (norm <= 1)
     v_lo: np.ndarray  # (n,) speed range of the wheel box
     v_hi: np.ndarray
-    v_bar: np.ndarray  # (n,) largest |v| in the box
     arc: np.ndarray  # (n,) per unit |v|: the arc's departure from v dt f(omega_b) and its sagitta
 
 
@@ -91,7 +90,7 @@ def motion(settings: Settings, obs: Observations, u_prev: np.ndarray) -> Motion:
     speed_now = np.where(np.isfinite(measured), measured, v_prev)
     v_lo, v_hi = R * (lo[:, 0] + lo[:, 1]) / 2, R * (hi[:, 0] + hi[:, 1]) / 2
     return Motion(obs.pose[:, :2], stopping_radius(speed_now, settings.braking), lo, hi, brake, omega_b,
-                  mean_heading, v_lo, v_hi, np.maximum(np.abs(v_lo), np.abs(v_hi)),
+                  mean_heading, v_lo, v_hi,
                   settings.braking * dt**3 / L + dt**2 * (np.abs(omega_b) + 2 * settings.braking * dt / L) / 8)
 
 

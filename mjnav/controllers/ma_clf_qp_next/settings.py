@@ -147,18 +147,3 @@ def own_bounds(body: RobotBody) -> FleetBounds:
     """A fleet of one robot: what a controller used outside a scenario may assume of itself alone."""
     return FleetBounds(body.max_speed, body.max_acceleration, body.max_acceleration,
                        body.max_speed**2 / (2 * body.track_width))
-
-
-def least_sensing_radius(body: RobotBody, safety_radius: float, period: float, bounds: FleetBounds,
-                         position_error: float = 0.0, velocity_error: float = 0.0, age: float = 0.0) -> float:
-    """The smallest sensor radius for which the filter's guarantee holds (README, "Safety").
-
-    A neighbour must be sensed while the pair still has room for both stopping discs: at its
-    first sighting the pair may have closed by both top speeds over a period (and the reading's
-    age) since it was out of range.
-    """
-    own = float(stopping_radius(body.max_speed, body.max_acceleration))
-    theirs = float(stopping_radius(bounds.max_speed + velocity_error + bounds.max_acceleration * age,
-                                   bounds.min_braking))
-    closing = (body.max_speed + bounds.max_speed) * (period + age)
-    return safety_radius + own + theirs + closing + 2 * position_error
