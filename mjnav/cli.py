@@ -143,6 +143,9 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--noise", choices=("off", "on", "both"), default="both",
                     help="declared sensor noise (position, velocity, latency, dropout): off, on or both")
     st.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco")
+    st.add_argument("--controllers", type=_controller_list, default=[None], metavar="TYPE[,TYPE...]",
+                    help="run every family with each of these controller types, side by side (default: each "
+                         "family's own, the default controller)")
     st.add_argument("--workers", type=_positive_int, default=parallel.default_workers(), help="parallel processes")
     st.add_argument("--quick", action="store_true",
                     help="the short suite of `make test`: the quick families, one seed, noise off and on")
@@ -216,6 +219,17 @@ def _positive_int(text: str) -> int:
     if value <= 0:
         raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
     return value
+
+
+def _controller_list(text: str) -> list[str | None]:
+    from mjnav.controllers import CONTROLLERS
+
+    names = [name.strip() for name in text.split(",") if name.strip()]
+    unknown = [name for name in names if name not in CONTROLLERS.names()]
+    if not names or unknown:
+        raise argparse.ArgumentTypeError(f"unknown controller type(s) {', '.join(unknown) or repr(text)}; "
+                                         f"registered: {', '.join(CONTROLLERS.names())}")
+    return list(names)
 
 
 def _setting(text: str) -> tuple[str, str]:
@@ -441,13 +455,14 @@ def _stress(args: argparse.Namespace) -> int:
     families = args.families or [f.name for f in stress.FAMILIES.values() if f.quick or not args.quick]
     seeds = [0] if args.quick else args.seeds
     noise = {"off": [False], "on": [True], "both": [False, True]}[args.noise]
-    total = len(families) * len(seeds) * len(noise)
+    total = len(families) * len(seeds) * len(noise) * len(args.controllers)
     with tqdm(total=total, unit="run", leave=False) as bar:
         def advance(row: dict[str, Any]) -> None:
             bar.set_description(f"{row['family']} seed {row['seed']}")
             bar.update()
 
-        rows = stress.run_suite(families, seeds, noise, world=args.world, workers=args.workers, progress=advance)
+        rows = stress.run_suite(families, seeds, noise, world=args.world, workers=args.workers, progress=advance,
+                                controllers=args.controllers)
     summary = stress.summarise(rows)
     print(stress.table(summary, "github" if args.markdown else "simple"))
     if args.json is not None:

@@ -212,7 +212,7 @@ class FleetBounds:
     `max_speed` and `max_acceleration` bound every robot (the fleet's fastest and most agile),
     `min_braking` is the weakest robot's braking (its max_acceleration), `max_turn_acceleration`
     bounds the centripetal acceleration |v omega| of a differential drive (v_max^2 / (2 L) over the
-    fleet), and `mover_speed` the fastest mover's speed.
+    fleet), `mover_speed` the fastest mover's speed and `mover_radius` the largest mover's radius.
     """
 
     max_speed: float
@@ -220,6 +220,7 @@ class FleetBounds:
     min_braking: float
     max_turn_acceleration: float
     mover_speed: float = 0.0
+    mover_radius: float = 0.0  # the largest mover's
 
     @property
     def centre_acceleration(self) -> float:
@@ -235,7 +236,8 @@ def fleet_bounds(robots: Sequence[RobotSpec], movers: Sequence[MoverSpec] = ()) 
         max_acceleration=max(b.max_acceleration for b in bodies),
         min_braking=min(b.max_acceleration for b in bodies),
         max_turn_acceleration=max(b.max_speed**2 / (2 * b.track_width) for b in bodies),
-        mover_speed=max((m.speed for m in movers), default=0.0))
+        mover_speed=max((m.speed for m in movers), default=0.0),
+        mover_radius=max((m.radius for m in movers), default=0.0))
 
 
 def heading(start: Point, goal: Point) -> float:

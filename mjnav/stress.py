@@ -85,6 +85,27 @@ def heterogeneous(rng: np.random.Generator, sensor: str) -> str:
     return _document("heterogeneous", 60, small + big, sensor, 'safety_radius="0.3"')
 
 
+def rate_10(rng: np.random.Generator, sensor: str) -> str:
+    """The 15-robot circle swap at a 10 Hz control rate."""
+    phase = rng.uniform(0, 2 * math.pi / 15)
+    robots = f'<circle count="15" radius="{3.0 + rng.uniform(-0.1, 0.1):.3f}" phase="{phase:.4f}"/>'
+    return _document("rate_10", 60, robots, sensor, 'rate="10"')
+
+
+def corridor_movers(rng: np.random.Generator, sensor: str) -> str:
+    """Three robots each way along a 1.8 m corridor while two movers walk up and down it, reversing at its ends."""
+    walls = "".join(f'<geom name="wall_{side}" type="box" size="3 0.1 0.25" pos="0 {y} 0.25"/>'
+                    for side, y in (("n", 1.0), ("s", -1.0)))
+    dy = rng.uniform(-0.1, 0.1)
+    robots = (f'<line count="3" from="-4.5 {-0.5 + dy:.3f}" to="-4.5 {0.5 + dy:.3f}" shift="9 0" prefix="e"/>'
+              f'<line count="3" from="4.5 {-0.5 - dy:.3f}" to="4.5 {0.5 - dy:.3f}" shift="-9 0" prefix="w"/>')
+    movers = "".join(
+        f'<mover name="m{k}" radius="0.2" speed="{rng.uniform(0.25, 0.4):.2f}" loop="true" '
+        f'path="{start:.2f} {y:.2f}; {end:.2f} {y:.2f}"/>'
+        for k, (start, end, y) in enumerate(((-2.5, 2.5, 0.45), (2.5, -2.5, -0.45))))
+    return _document("corridor_movers", 90, robots, sensor, world=walls, movers=movers)
+
+
 def pillars_movers(rng: np.random.Generator, sensor: str) -> str:
     seed = int(rng.integers(0, 2**31))
     robots = f'<pillars count="20" pillars="14" seed="{seed}"/>'
@@ -103,6 +124,9 @@ FAMILIES: dict[str, Family] = {f.name: f for f in (
     Family("dense_24", "24 robots swap across a 2.5 m circle (0.65 m apart)", dense_circle, True),
     Family("heterogeneous", "6 small fast and 6 big slow robots swap on one circle", heterogeneous),
     Family("pillars_movers", "20 robots among 14 pillars while 3 movers walk through", pillars_movers),
+    Family("rate_10", "15 robots swap across a 3 m circle at a 10 Hz control rate", rate_10),
+    Family("corridor_movers", "3 robots each way along a 1.8 m corridor, 2 movers reversing in it",
+           corridor_movers),
 )}
 
 
@@ -112,13 +136,15 @@ class Run:
     seed: int
     noise: bool
     world: str
+    controller: str | None = None  # a registered controller type for every robot; None: the default
 
 
 def scenario_of(run: Run) -> Scenario:
     family = FAMILIES[run.family]
     rng = np.random.default_rng([run.seed, sum(map(ord, run.family))])
     text = family.build(rng, NOISE if run.noise else "")
-    return loads(text, base_dir=resources.scenes_dir(), name=f"{run.family}[seed={run.seed}]")
+    overrides = {"controller.type": run.controller} if run.controller else None
+    return loads(text, base_dir=resources.scenes_dir(), name=f"{run.family}[seed={run.seed}]", overrides=overrides)
 
 
 def execute(run: Run) -> dict[str, Any]:
@@ -139,16 +165,16 @@ def execute(run: Run) -> dict[str, Any]:
 
 
 def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One line per (family, noise): totals over seeds."""
-    groups: dict[tuple[str, bool], list[dict[str, Any]]] = {}
+    """One line per (family, noise, controller): totals over seeds."""
+    groups: dict[tuple[str, bool, str], list[dict[str, Any]]] = {}
     for row in rows:
-        groups.setdefault((row["family"], row["noise"]), []).append(row)
+        groups.setdefault((row["family"], row["noise"], row.get("controller") or "default"), []).append(row)
     summary = []
-    for (family, noise), members in sorted(groups.items()):
+    for (family, noise, controller), members in sorted(groups.items()):
         makespans = [m["makespan"] for m in members if m["makespan"] is not None]
         deepest = [m["deepest_violation"] for m in members if m["deepest_violation"] is not None]
         summary.append({
-            "family": family, "noise": "on" if noise else "off", "runs": len(members),
+            "family": family, "noise": "on" if noise else "off", "controller": controller, "runs": len(members),
             "success": round(sum(m["n_reached"] for m in members) / sum(m["n_robots"] for m in members), 4),
             "contacts": sum(m["collisions"] for m in members),
             "obstacle_contacts": sum(m["obstacle_collisions"] for m in members),
@@ -163,9 +189,10 @@ def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def run_suite(families: Iterable[str], seeds: Iterable[int], noise: Iterable[bool], world: str = "mujoco",
-              workers: int = 2, progress: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
-    """Every (family, seed, noise) run, in parallel processes; rows in a fixed order."""
-    runs = [Run(f, s, n, world) for f in families for n in noise for s in seeds]
+              workers: int = 2, progress: Callable[[dict[str, Any]], None] | None = None,
+              controllers: Sequence[str | None] = (None,)) -> list[dict[str, Any]]:
+    """Every (family, seed, noise, controller) run, in parallel processes; rows in a fixed order."""
+    runs = [Run(f, s, n, world, c) for f in families for c in controllers for n in noise for s in seeds]
     return parallel.run_all(execute, runs, workers=workers, progress=progress)
 
 

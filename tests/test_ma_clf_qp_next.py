@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from mjnav import scenario
 from mjnav.controllers import controller_params
 from mjnav.controllers.ma_clf_qp_next import filter as safety
-from mjnav.controllers.ma_clf_qp_next.settings import Settings, stopping_radius
+from mjnav.controllers.ma_clf_qp_next.settings import Settings, least_sensing_radius, stopping_radius
 from tests.conftest import run
 
 SAFETY_RADIUS = 0.3
@@ -25,9 +25,10 @@ def _apart(q: tuple[float, float], others: list[tuple[float, float]]) -> bool:
 
 @st.composite
 def fleets(draw: st.DrawFn) -> str:
-    """2-8 robots of different speeds, accelerations and sizes in a 3.5 x 3.5 m square at 10-50 Hz;
-    goals random or near the antipode of the start (head-on meetings)."""
-    count = draw(st.integers(2, 8))
+    """2-12 robots of different speeds, accelerations and sizes in a 3.5 x 3.5 m square at 10-50 Hz;
+    goals random or near the antipode of the start (head-on meetings); the sensor's range the
+    default or the least the guarantee admits (`least_sensing_radius`)."""
+    count = draw(st.integers(2, 12))
     rate = draw(st.sampled_from([10, 20, 50]))
     swap = draw(st.booleans())
     coordinate = st.floats(-1.75, 1.75, allow_nan=False)
@@ -45,8 +46,15 @@ def fleets(draw: st.DrawFn) -> str:
         body = draw(st.floats(0.1, 0.15))
         robots.append(f'<robot name="r{k}" pos="{start[0]:.4f} {start[1]:.4f}" goal="{goal[0]:.4f} {goal[1]:.4f}" '
                       f'max_wheel_speed="{speed:.3f}" max_acceleration="{accel:.3f}" body_radius="{body:.3f}"/>')
-    return (f'<scenario duration="10"><controller type="ma-clf-qp-next" rate="{rate}" '
-            f'safety_radius="{SAFETY_RADIUS}"/><robots>{"".join(robots)}</robots></scenario>')
+    text = (f'<scenario duration="10"><controller type="ma-clf-qp-next" rate="{rate}" '
+            f'safety_radius="{SAFETY_RADIUS}"/><sensor radius="{{radius}}"/><robots>{"".join(robots)}</robots>'
+            '</scenario>')
+    if not draw(st.booleans()):
+        return text.format(radius=1.5)
+    drafted = scenario.loads(text.format(radius=1.5))
+    least = max(least_sensing_radius(r.body, r.controller.safety_radius, r.controller.obstacle_margin, r.sensor,
+                                     drafted.control_period, drafted.fleet) for r in drafted.robots)
+    return text.format(radius=f"{least + 1e-6:.6f}")
 
 
 @settings(max_examples=30, deadline=None, derandomize=True,
@@ -97,6 +105,22 @@ def test_at_most_twelve_declared_parameters():
     assert len(controller_params("ma-clf-qp-next")) <= 12
 
 
+SWAP = ('<scenario duration="10"><controller type="ma-clf-qp-next" {extra}/><sensor radius="{radius}"/><robots>'
+        '<robot name="a" pos="-1 0" goal="1 0"/><robot name="b" pos="1 0" goal="-1 0"/></robots></scenario>')
+
+
+def test_a_sensor_radius_too_short_for_the_guarantee_is_an_error_naming_the_least():
+    ok = scenario.loads(SWAP.format(extra="", radius=1.5))
+    robot = ok.robots[0]
+    least = least_sensing_radius(robot.body, robot.controller.safety_radius, robot.controller.obstacle_margin,
+                                 robot.sensor, ok.control_period, ok.fleet)
+    assert robot.controller.safety_radius < least < 1.5
+    with pytest.raises(scenario.ScenarioError, match=f"below the {least:.3f} m"):
+        scenario.loads(SWAP.format(extra="", radius=round(least - 0.01, 3)))
+    allowed = scenario.loads(SWAP.format(extra='short_range="allow"', radius=round(least - 0.01, 3)))
+    assert allowed.robots[0].sensor.radius < least
+
+
 def test_a_thin_feasible_slab_is_solved_not_braked():
     """Found by the property test: a spinning robot whose rows leave u1 in [-7.5e-6, 3.2e-3] with
     coefficients of 1e-7; both solvers missed it until the rows were scaled to unit norm."""
@@ -106,3 +130,71 @@ def test_a_thin_feasible_slab_is_solved_not_braked():
             + "".join(f'<robot name="{n}" pos="{p}" goal="{g}" max_wheel_speed="{w}" max_acceleration="{a}" '
                       f'body_radius="{b}"/>' for n, p, g, w, a, b in robots) + "</robots></scenario>")
     assert run(scenario.loads(text), world="unicycle").metrics["infeasible_steps"] == 0
+
+
+PAPER = ('<scenario duration="1"><controller type="ma-clf-qp-next" preset="paper" rate="50"/><robots>'
+         '<robot name="a" pos="0 0" yaw="0.3" goal="4 1"/><robot name="b" pos="0.6 0.2" yaw="3" goal="-4 0"/>'
+         '</robots></scenario>')
+
+
+def _paper_decider():
+    from mjnav.controllers.ma_clf_qp_next.paper import PaperDecider
+
+    s = scenario.loads(PAPER)
+    bodies = [r.body for r in s.robots]
+    configs = [r.controller.settings() for r in s.robots]
+    defaults = {name: p.default for name, p in controller_params("ma-clf-qp-next").items()}
+    settings = Settings.of(bodies, [{**defaults, **c} for c in configs], s.control_period)
+    return s, settings, PaperDecider(settings)
+
+
+def _observations(s, velocities):
+    from mjnav.controllers.base import Observation, Observations
+
+    poses = [(*r.start, r.yaw) for r in s.robots]
+    rows = []
+    for i, r in enumerate(s.robots):
+        j = 1 - i
+        rows.append(Observation(
+            time=0.0, pose=np.array(poses[i]), velocity=np.array(velocities[i]), goal=np.array(r.goal.center),
+            goal_axes=r.goal.axes, neighbor_ids=np.array([j]),
+            neighbor_positions=np.array([poses[j][:2]]), neighbor_velocities=np.array([velocities[j]]),
+            neighbor_clearance=np.array([0.3]), neighbor_cooperative=np.array([True]), robot_id=i))
+    return Observations.stack(rows)
+
+
+def test_paper_preset_first_step_is_the_minimum_norm_hard_clf_solution():
+    """Algorithm 1, line 3: no (5c) on the first step; min |u|^2 s.t. c . u <= b has u = b c (b < 0)."""
+    from mjnav.controllers.ma_clf_qp_next.decider import clf_row
+
+    s, settings, decider = _paper_decider()
+    obs = _observations(s, [(0.0, 0.0), (0.0, 0.0)])
+    decisions, _ = decider.decide(obs)
+    c, b = clf_row(settings, obs, obs.goal, obs.goal_axes, np.zeros(2))
+    expected = b[:, None] * c
+    np.testing.assert_allclose(decisions.v, settings.wheel_radius * expected[:, 0] / 2, rtol=1e-6)
+    np.testing.assert_allclose(decisions.omega, settings.wheel_radius * expected[:, 1] / settings.track, rtol=1e-6,
+                               atol=1e-9)
+
+
+def test_paper_rows_are_the_first_order_expansion_of_the_propagated_distance():
+    """(4): |x~_i(u) - x~_j| = |x~_i(u_prev) - x~_j| + grad . (u - u_prev) + O(|u - u_prev|^2)."""
+    from mjnav.controllers.ma_clf_qp_next.paper import propagated_rows
+
+    s, settings, _ = _paper_decider()
+    velocities = [(0.1, 0.0), (-0.2, 0.05)]
+    obs = _observations(s, velocities)
+    u_prev = np.array([[10.0, 1.0], [5.0, -2.0]])
+    G, H = propagated_rows(settings, obs, u_prev)
+    dt, yaw = settings.period, obs.pose[:, 2]
+
+    def distance(i, u):
+        mine = obs.pose[i, :2] + dt * settings.wheel_radius[i] / 2 * u[0] * np.array([np.cos(yaw[i]), np.sin(yaw[i])])
+        return np.linalg.norm(mine - (obs.neighbor_positions[i, 0] + obs.neighbor_velocities[i, 0] * dt))
+
+    for i in range(2):
+        step = np.array([1e-3, 0.0])
+        slope = (distance(i, u_prev[i] + step) - distance(i, u_prev[i] - step)) / 2e-3
+        assert -G[i, 0, 0] == pytest.approx(slope, rel=1e-6)
+        # the row's bound: G u <= H at u_prev is |delta| - r >= 0 measured exactly
+        assert H[i, 0] - G[i, 0] @ u_prev[i] == pytest.approx(distance(i, u_prev[i]) - 0.3, rel=1e-9)

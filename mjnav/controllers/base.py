@@ -254,6 +254,12 @@ class Controller(abc.ABC):
         """A problem with a robot this controller would drive, as (attribute, message); None if fine."""
         return None
 
+    @classmethod
+    def check_in_fleet(cls, robot: RobotSpec, fleet: FleetBounds, period: float) -> tuple[str, str] | None:
+        """A problem with a robot given the scenario's declared fleet bounds and its control period,
+        as (attribute, message); None if fine."""
+        return None
+
     def reset(self) -> None:  # noqa: B027 - optional hook, empty by default
         """Forget any memory of earlier steps."""
 

@@ -38,6 +38,7 @@ from mjnav.spec import (
     ScenarioErrors,
     ScenarioWarning,
     SensorSpec,
+    fleet_bounds,
     heading,
     option_source,
 )
@@ -235,6 +236,8 @@ class _Parser:
         elif defaults is not None:  # robots are judged against the scenario's settings, so those come first
             robots, extra_geoms = self.robots_checked(sections["robots"], defaults)
         movers = tuple(self.movers(sections.get("movers"), robots))
+        if robots and defaults is not None:
+            self.check_fleet(robots, movers, defaults.controller["rate"])
         world_el = sections.get("world")
         world_xml = self.attempt("", self.world_xml, world_el)
         if self.errors:
@@ -653,6 +656,15 @@ class _Parser:
         errors.extend(e for i, j in self.close_pairs(robots) for e in self.check_pair(robots[i], robots[j]))
         if errors:
             raise ScenarioErrors.of(errors)
+
+    def check_fleet(self, robots: tuple[RobotSpec, ...], movers: tuple[MoverSpec, ...], rate: float) -> None:
+        """Each controller's checks against the scenario's declared bounds (one error per robot element)."""
+        fleet, seen = fleet_bounds(robots, movers), set()
+        for spec in robots:
+            problem = CONTROLLERS.get(spec.controller.type).check_in_fleet(spec, fleet, 1.0 / rate)
+            if problem is not None and (spec.line, problem) not in seen:
+                seen.add((spec.line, problem))
+                self.errors.append(self.error(problem[1], _Line(spec.line, "robot"), problem[0]))
 
     @staticmethod
     def close_pairs(robots: tuple[RobotSpec, ...]) -> list[tuple[int, int]]:

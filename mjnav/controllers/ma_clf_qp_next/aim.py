@@ -97,19 +97,17 @@ def give_way(ctx: Context, aim: Aim) -> None:
     closeness = np.where(a.valid, np.clip(1.0 - a.slack / reach[:, None], 0.0, 1.0), 0.0)
     theirs = np.stack([np.cos(obs.neighbor_headings), np.sin(obs.neighbor_headings)], axis=-1)
     facing_me = np.einsum("nkj,nkj->nk", a.normal, theirs) > 0  # NaN heading (movers): False
-    parked = dist < obs.goal_axes.min(axis=1)
+    parked = on_goal(s, obs)
     coming = np.where(parked[:, None] & facing_me, closeness, 0.0)
     if coming.any():
         k = np.argmax(coming, axis=1)
         rows = np.flatnonzero(coming.max(axis=1) > 0)
         toward[rows] = -a.normal[rows, k[rows]]
         dist[rows] = np.inf
-    ahead = (np.einsum("nkj,nj->nk", a.normal, toward) < 0) & (
-        np.linalg.norm(a.centre - position[:, None], axis=2) < dist[:, None])
+    in_front = np.einsum("nkj,nj->nk", a.normal, toward) < 0
+    ahead = in_front & (np.linalg.norm(a.centre - position[:, None], axis=2) < dist[:, None])
     weight = np.where(ahead, closeness, 0.0).max(axis=1, initial=0.0)
     rows = np.flatnonzero(weight > 0)
-    if len(rows) == 0:
-        return
     span = np.where(np.isfinite(dist[rows]), dist[rows], s.safety_radius[rows])
     for i, turn, length in zip(rows, -np.pi / 2 * weight[rows], span, strict=True):
         # as far right as the map leaves room for: the full swing, half of it, or none
@@ -122,7 +120,11 @@ def give_way(ctx: Context, aim: Aim) -> None:
     # that loosens its tightest touching constraint fastest (robots and obstacles alike), right first
     held = (s.braking * s.period**2)[:, None]  # within what one period of the wheel box changes
     touching = a.valid & (a.slack <= held)
-    yields = ahead & a.shares & touching & (obs.neighbor_ids < obs.robot_ids[:, None])
+    # priority: the one in front of a queue goes first (this robot is behind the other's heading);
+    # face to face, the lower id
+    behind = np.einsum("nkj,nkj->nk", a.normal, theirs) < 0
+    # (touching, an agent in front is in the way however near the aim is)
+    yields = in_front & a.shares & touching & (behind | (obs.neighbor_ids < obs.robot_ids[:, None]))
     for i in np.flatnonzero(yields.any(axis=1)):
         normals = [a.normal[i, touching[i]], *held_obstacles(ctx, int(i))]
         away = a.normal[i, np.argmin(np.where(yields[i], a.slack[i], np.inf))]
@@ -130,7 +132,7 @@ def give_way(ctx: Context, aim: Aim) -> None:
         score = (directions @ np.vstack(normals).T).min(axis=1)
         best = int(np.argmax(score))  # the first of equals: the ESCAPES order
         if score[best] > 0:
-            aim.target[i] = position[i] + s.safety_radius[i] * directions[best]
+            aim.target[i], aim.rule[i] = position[i] + s.safety_radius[i] * directions[best], GIVE_WAY
 
 
 # from straight away from the robot given way to, positive to the right: right and back first
@@ -176,6 +178,14 @@ def slide_along_obstacles(ctx: Context, aim: Aim) -> None:
             aim.target[i] = surface[0] + standoff * out + s.swing_reach[i] * tangent
             aim.rule[i] = SLIDE
             break
+
+
+def on_goal(s: Settings, obs: Observations) -> np.ndarray:
+    """(n,) whether the look-ahead point is inside its CLF ellipse (h <= 0): the robot has arrived."""
+    yaw = obs.pose[:, 2]
+    point = obs.pose[:, :2] + s.lookahead[:, None] * np.column_stack([np.cos(yaw), np.sin(yaw)])
+    result: np.ndarray = np.sum(np.square((point - obs.goal) / s.clf_axes(obs.goal_axes)), axis=1) <= 1.0
+    return result
 
 
 def rotate(vector: np.ndarray, angle: float) -> np.ndarray:

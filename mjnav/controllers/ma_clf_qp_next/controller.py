@@ -5,18 +5,22 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 from mjnav.controllers.base import (
     Controller,
     Decision,
     GroupDecider,
     Observation,
     Observations,
+    Split,
     goal_wider_than_lookahead,
     register,
 )
 from mjnav.controllers.ma_clf_qp_next.decider import Decider
-from mjnav.controllers.ma_clf_qp_next.settings import PARAMS, Settings, own_bounds
-from mjnav.spec import RobotBody, RobotSpec
+from mjnav.controllers.ma_clf_qp_next.paper import PaperDecider
+from mjnav.controllers.ma_clf_qp_next.settings import PARAMS, Settings, least_sensing_radius, own_bounds
+from mjnav.spec import FleetBounds, RobotBody, RobotSpec
 
 
 @register("ma-clf-qp-next")
@@ -39,13 +43,34 @@ class MaClfQpNext(Controller):
         return goal_wider_than_lookahead(robot)
 
     @classmethod
+    def check_in_fleet(cls, robot: RobotSpec, fleet: FleetBounds, period: float) -> tuple[str, str] | None:
+        params = {name: robot.controller.params.get(name, p.default) for name, p in PARAMS.items()}
+        if params["short_range"] == "allow" or params["preset"] == "paper":
+            return None
+        least = least_sensing_radius(robot.body, robot.controller.safety_radius, robot.controller.obstacle_margin,
+                                     robot.sensor, period, fleet)
+        if robot.sensor.radius >= least:
+            return None
+        return "radius", (f"sensor radius {robot.sensor.radius:g} m is below the {least:.3f} m the safety guarantee "
+                          f"needs at this robot's speed and braking, the fleet's and the control rate (both stopping "
+                          f"distances, r and what a period and the sensor's latency and errors close); raise it, or "
+                          f"set the controller's short_range=\"allow\" to run without the guarantee")
+
+    @classmethod
     def group(cls, controllers: Sequence[Controller]) -> GroupDecider:
         ours = [c for c in controllers if isinstance(c, MaClfQpNext)]
         if len(ours) != len(controllers):
             raise TypeError("a group of ma-clf-qp-next robots holds only ma-clf-qp-next controllers")
-        settings = Settings.of([c.body for c in ours], [c.config for c in ours], ours[0].period)
-        # outside a scenario (no declared bounds in the observations) a robot knows only itself
-        return Decider(settings, own_bounds(ours[0].body))
+        paper = np.array([c.config["preset"] == "paper" for c in ours])
+        parts: list[tuple[np.ndarray, GroupDecider]] = []
+        for rows, decider in ((np.flatnonzero(~paper), Decider), (np.flatnonzero(paper), PaperDecider)):
+            if len(rows):
+                chosen = [ours[i] for i in rows]
+                settings = Settings.of([c.body for c in chosen], [c.config for c in chosen], ours[0].period)
+                # outside a scenario (no declared bounds in the observations) a robot knows only itself
+                parts.append((rows, Decider(settings, own_bounds(chosen[0].body)) if decider is Decider
+                              else PaperDecider(settings)))
+        return parts[0][1] if len(parts) == 1 else Split(parts)
 
     def decide(self, obs: Observation) -> Decision:
         """This robot alone: a group of one."""

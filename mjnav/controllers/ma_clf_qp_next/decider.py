@@ -43,7 +43,7 @@ class Decider(GroupDecider):
         m = motion(s, obs, self.u_prev)
         sensed = agents(s, m, obs, bounds)
         target = aim(Context(s, obs, sensed, bounds, self.memory))
-        c, b = clf_row(s, obs, target.target)
+        c, b = clf_row(s, obs, target.target, s.clf_axes(obs.goal_axes), s.kappa)
         wall_normal, wall_budget, wall_valid = walls(s, m, obs)
         zeros = np.zeros(wall_budget.shape)
         parts = [wheel_rows(s, m),
@@ -94,22 +94,24 @@ def solve(s: Settings, G: np.ndarray, H: np.ndarray, c: np.ndarray, b: np.ndarra
     return u, slack, ok
 
 
-def clf_row(s: Settings, obs: Observations, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def clf_row(s: Settings, obs: Observations, target: np.ndarray, axes: np.ndarray, kappa: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
     """The CLF condition L_g h . u <= -alpha(h) as a unit row c . u <= b (5b).
 
-    h is the ellipse of the look-ahead point X_p = X_r + l (cos phi, sin phi) round the target.
+    h is the ellipse of semi-axes `axes` (n, 2) of the look-ahead point X_p = X_r + l (cos phi, sin phi)
+    round the target; alpha(h) = alpha h + kappa sqrt(h).
     """
     yaw = obs.pose[:, 2]
     heading = np.column_stack([np.cos(yaw), np.sin(yaw)])
     across = np.column_stack([-heading[:, 1], heading[:, 0]])
     error = obs.pose[:, :2] + s.lookahead[:, None] * heading - target
-    inv_sq = 1.0 / np.square(s.clf_axes(obs.goal_axes))
+    inv_sq = 1.0 / np.square(axes)
     h = np.einsum("nj,nj->n", error, inv_sq * error) - 1.0
     grad = 2.0 * inv_sq * error
     # d X_p / d u: v = R u1 / 2 along the heading, omega = R u2 / L turning the point l ahead
     lg_h = np.column_stack([np.einsum("nj,nj->n", grad, heading) * s.wheel_radius / 2,
                             np.einsum("nj,nj->n", grad, across) * s.lookahead * s.wheel_radius / s.track])
-    alpha_h = s.alpha * h + s.kappa * np.copysign(np.sqrt(np.abs(h)), h)
+    alpha_h = s.alpha * h + kappa * np.copysign(np.sqrt(np.abs(h)), h)
     scale = np.maximum(np.linalg.norm(lg_h, axis=1), 1e-12)
     return lg_h / scale[:, None], -alpha_h / scale
 

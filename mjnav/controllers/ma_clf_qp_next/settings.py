@@ -14,12 +14,15 @@ from typing import Any
 import numpy as np
 
 from mjnav.params import Param, in_range, positive
-from mjnav.spec import FleetBounds, RobotBody
+from mjnav.spec import FleetBounds, RobotBody, SensorSpec
 
 MAX_ROWS = 1000
 ROWS_LIMIT = "rows of one robot's QP, preallocated"
 
 PARAMS: dict[str, Param] = {
+    "preset": Param("str", "default", "the braking-aware safety filter with the give-way rule (default), or the "
+                    "paper's MA-CLF-QP literally: hard CLF, SCP-linearised avoidance of the states propagated one "
+                    "period, the goal's own ellipse, nothing else (paper; no guarantee)", choices=("default", "paper")),
     "lookahead": Param("float", 0.1, "look-ahead distance l of the CLF point", positive, unit="m"),
     "alpha": Param("float", 1.0, "CLF decay rate alpha", positive, unit="1/s"),
     "finite_time_gain": Param("float", 16.0, "kappa of alpha(h) = alpha h + kappa sqrt(h): the look-ahead point "
@@ -33,6 +36,9 @@ PARAMS: dict[str, Param] = {
                            in_range(1, MAX_ROWS, ROWS_LIMIT)),
     "max_obstacles": Param("int", 12, "sensed obstacles constrained; the nearest are kept",
                            in_range(1, MAX_ROWS, ROWS_LIMIT)),
+    "short_range": Param("str", "error", "a sensor radius below the least the safety guarantee needs "
+                         "(`least_sensing_radius`) is an error in validate (error) or accepted without the "
+                         "guarantee (allow)", choices=("error", "allow")),
 }
 
 SLACK_WEIGHT_PER_WHEEL_SPEED = 50.0  # rho / w_max: well above the CLF row's largest multiplier, 2 |u|max
@@ -141,6 +147,30 @@ class Settings:
         """Cell size of the route grid: half a body radius."""
         result: np.ndarray = self.body_radius / 2
         return result
+
+
+def least_sensing_radius(body: RobotBody, safety_radius: float, obstacle_margin: float, sensor: SensorSpec,
+                         period: float, fleet: FleetBounds) -> float:
+    """The smallest sensor radius for which the filter's guarantee holds (README, "Safety").
+
+    An agent must first be sensed while the invariant still holds: a robot, while the pair has
+    room for both stopping discs; a mover, while the robot can still stop clear of where it can go
+    (`filter.agents`). Since its last unsensed instant the pair may have closed at both top speeds
+    for a period plus the reading's age, and the reading is off by the sensor's declared errors.
+    """
+    age = sensor.latency * period
+    speed, braking = body.max_speed, body.max_acceleration
+    error = (sensor.position_noise + sensor.velocity_noise * age
+             + fleet.centre_acceleration * age * (age + 2 * period) / 2)
+    robots = (safety_radius + error + float(stopping_radius(speed, braking))
+              + float(stopping_radius(fleet.max_speed, fleet.min_braking)) + (speed + fleet.max_speed) * (period + age))
+    if fleet.mover_speed <= 0:
+        return robots
+    mover = fleet.mover_speed
+    movers = (body.body_radius + obstacle_margin + fleet.mover_radius + sensor.position_noise + mover * age
+              + float(stopping_radius(speed, braking)) + mover * speed / braking + mover * period
+              + (speed + mover) * (period + age))
+    return max(robots, movers)
 
 
 def own_bounds(body: RobotBody) -> FleetBounds:
