@@ -94,7 +94,9 @@ def _resize(spec: mujoco.MjSpec, body: RobotBody) -> None:
         wheel = spec.geom(geom_name)
         wheel.size = [R, R, C.WHEEL_HALF_WIDTH]
         wheel.mass = wheel_mass
-    kv, torque = wheel_kv(body), max_wheel_torque(body)
+    wheel_spin = 2 * wheel_mass * R**2 / 5  # the ellipsoid (R, R, w) about its axle
+    armature = max(float(spec.joint(name).armature) for name in C.WHEEL_JOINTS)
+    kv, torque = wheel_kv(body), max_wheel_torque(body, wheel_spin + armature)
     for name in C.WHEEL_ACTUATORS:
         act = spec.actuator(name)
         act.set_to_velocity(kv=kv)
@@ -114,6 +116,8 @@ def wheel_kv(body: RobotBody) -> float:
     return body.mass * body.wheel_radius**2 / (2 * C.WHEEL_TIME_CONSTANT)
 
 
-def max_wheel_torque(body: RobotBody) -> float:
-    """Torque per wheel that accelerates the robot at max_acceleration."""
-    return body.max_acceleration * body.mass * body.wheel_radius / 2
+def max_wheel_torque(body: RobotBody, wheel_inertia: float = 0.0) -> float:
+    """Torque per wheel that accelerates the robot at max_acceleration: half the robot's mass at the
+    rim, and the wheel's own spin inertia plus the joint's armature (kg m^2) turned at a / R."""
+    R = body.wheel_radius
+    return body.max_acceleration * (body.mass * R / 2 + wheel_inertia / R)

@@ -106,3 +106,24 @@ def test_the_scenes_physics_options_reach_the_model_without_attach_warnings(capf
     assert model.opt.timestep == 0.001 and model.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
     out, err = capfd.readouterr()
     assert "conflict" not in (out + err + " ".join(str(w.message) for w in caught)).lower()
+
+
+@pytest.mark.parametrize("robot", ['', 'wheel_radius="0.05" track_width="0.3" body_radius="0.2" mass="2.5" '
+                                   'max_acceleration="1.5" safety_radius="0.45"'])
+def test_a_full_speed_step_accelerates_at_the_declared_max_acceleration(robot):
+    """The torque cap accounts for everything the wheels turn (the robot's mass, the wheels' own spin
+    inertia and the joints' armature): braking and starting take what the safety filter assumes."""
+    scene = _compiled(f'<robot name="a" pos="0 0" goal="1 0" {robot}/>')
+    m, d = scene.model, mujoco.MjData(scene.model)
+    body = scene.scenario.robots[0].body
+    d.ctrl[:] = body.max_wheel_speed
+    base = m.body("a/base").id
+    speeds = []
+    for _ in range(int(0.6 * body.max_speed / body.max_acceleration / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+        speeds.append(float(d.cvel[base][3:5] @ d.xmat[base].reshape(3, 3)[:2, 0]))
+    # the middle of the ramp, away from the servo's start and the speed limit
+    speeds = np.array(speeds)
+    steps = slice(len(speeds) // 3, 2 * len(speeds) // 3)
+    slope = np.polyfit(np.arange(len(speeds))[steps] * m.opt.timestep, speeds[steps], 1)[0]
+    assert slope == pytest.approx(body.max_acceleration, rel=0.05)
