@@ -1,11 +1,14 @@
 """Figures for the README's scene tables: every shipped scene run headless, one row each.
 
-    python benchmarks/scenes_table.py [names...]
+    python benchmarks/scenes_table.py [--controllers TYPE,TYPE...] [--world mujoco|unicycle] [names...]
+
+With several controller types every scene runs once with each (`controller.type` overridden), one
+row per pair, so a before/after table comes from one command.
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
 
 import numpy as np
 
@@ -24,15 +27,22 @@ def lower_bound(sim: mjnav.Simulation) -> float:
 
 
 def main() -> None:
-    names = sys.argv[1:] or list(resources.scene_names())
-    print("| scene | " + " | ".join(KEYS) + " |")
-    print("|---" * (1 + len(KEYS)) + "|")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("names", nargs="*", help="shipped scene names (default: all)")
+    parser.add_argument("--controllers", default="", help="comma-separated controller types (default: the scenes' own)")
+    parser.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco")
+    args = parser.parse_args()
+    names = args.names or list(resources.scene_names())
+    controllers = [c for c in args.controllers.split(",") if c] or [None]
+    print("| scene | controller | " + " | ".join(KEYS) + " |")
+    print("|---" * (2 + len(KEYS)) + "|")
     for name in names:
-        sim = mjnav.load(name)
-        result = {**sim.run().metrics, "lower_bound_s": lower_bound(sim)}
-        cells = ["-" if result[k] is None else f"{result[k]:.3g}" if isinstance(result[k], float) else str(result[k])
-                 for k in KEYS]
-        print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+        for controller in controllers:
+            sim = mjnav.load(name, {"controller.type": controller} if controller else None, world=args.world)
+            result = {**sim.run().metrics, "lower_bound_s": lower_bound(sim)}
+            cells = ["-" if result[k] is None else f"{result[k]:.3g}" if isinstance(result[k], float)
+                     else str(result[k]) for k in KEYS]
+            print(f"| {name} | {controller or 'default'} | " + " | ".join(cells) + " |", flush=True)
 
 
 if __name__ == "__main__":

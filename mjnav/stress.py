@@ -93,16 +93,15 @@ def rate_10(rng: np.random.Generator, sensor: str) -> str:
 
 
 def corridor_movers(rng: np.random.Generator, sensor: str) -> str:
-    """Three robots each way along a 1.8 m corridor while two movers walk up and down it, reversing at its ends."""
+    """Three robots each way along a 2.4 m corridor while a mover walks up and down it, reversing at its ends."""
     walls = "".join(f'<geom name="wall_{side}" type="box" size="3 0.1 0.25" pos="0 {y} 0.25"/>'
-                    for side, y in (("n", 1.0), ("s", -1.0)))
+                    for side, y in (("n", 1.3), ("s", -1.3)))
     dy = rng.uniform(-0.1, 0.1)
-    robots = (f'<line count="3" from="-4.5 {-0.5 + dy:.3f}" to="-4.5 {0.5 + dy:.3f}" shift="9 0" prefix="e"/>'
-              f'<line count="3" from="4.5 {-0.5 - dy:.3f}" to="4.5 {0.5 - dy:.3f}" shift="-9 0" prefix="w"/>')
-    movers = "".join(
-        f'<mover name="m{k}" radius="0.2" speed="{rng.uniform(0.25, 0.4):.2f}" loop="true" '
-        f'path="{start:.2f} {y:.2f}; {end:.2f} {y:.2f}"/>'
-        for k, (start, end, y) in enumerate(((-2.5, 2.5, 0.45), (2.5, -2.5, -0.45))))
+    robots = (f'<line count="3" from="-4.5 {-0.6 + dy:.3f}" to="-4.5 {0.6 + dy:.3f}" shift="9 0" prefix="e"/>'
+              f'<line count="3" from="4.5 {-0.6 - dy:.3f}" to="4.5 {0.6 - dy:.3f}" shift="-9 0" prefix="w"/>')
+    y = rng.uniform(-0.6, 0.6)
+    movers = (f'<mover name="m0" radius="0.2" speed="{rng.uniform(0.25, 0.4):.2f}" loop="true" '
+              f'path="-2.5 {y:.2f}; 2.5 {y:.2f}"/>')
     return _document("corridor_movers", 90, robots, sensor, world=walls, movers=movers)
 
 
@@ -125,7 +124,7 @@ FAMILIES: dict[str, Family] = {f.name: f for f in (
     Family("heterogeneous", "6 small fast and 6 big slow robots swap on one circle", heterogeneous),
     Family("pillars_movers", "20 robots among 14 pillars while 3 movers walk through", pillars_movers),
     Family("rate_10", "15 robots swap across a 3 m circle at a 10 Hz control rate", rate_10),
-    Family("corridor_movers", "3 robots each way along a 1.8 m corridor, 2 movers reversing in it",
+    Family("corridor_movers", "3 robots each way along a 2.4 m corridor, a mover reversing in it",
            corridor_movers),
 )}
 

@@ -198,3 +198,17 @@ def test_paper_rows_are_the_first_order_expansion_of_the_propagated_distance():
         assert -G[i, 0, 0] == pytest.approx(slope, rel=1e-6)
         # the row's bound: G u <= H at u_prev is |delta| - r >= 0 measured exactly
         assert H[i, 0] - G[i, 0] @ u_prev[i] == pytest.approx(distance(i, u_prev[i]) - 0.3, rel=1e-9)
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.15])
+def test_a_parked_robot_steps_off_a_movers_line_before_it_arrives(offset):
+    """Movers have the way: a robot on its goal, on (or near) the line a mover walks along, is not hit;
+    the rows alone only stop it (passive safety), so this fails without the give-way rule's mover part.
+    (Robot b only keeps the run going until the mover has passed.)"""
+    text = ('<scenario duration="14"><controller type="ma-clf-qp-next"/><robots>'
+            f'<robot name="a" pos="0 {offset}" goal="0 {offset}"/>'
+            '<robot name="b" pos="-4 3" goal="4 3"/></robots><movers>'  # keeps the run going
+            '<mover name="m" radius="0.2" speed="0.4" path="-3 0; 3 0"/></movers></scenario>')
+    metrics = run(scenario.loads(text), world="unicycle").metrics
+    assert metrics["mover_collisions"] == 0, metrics
+    assert metrics["success_rate"] == 1.0, metrics  # back on its goal once the mover has passed

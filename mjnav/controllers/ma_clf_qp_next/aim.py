@@ -26,7 +26,7 @@ import numpy as np
 
 from mjnav.controllers.base import Observations
 from mjnav.controllers.ma_clf_qp_next.filter import Agents
-from mjnav.controllers.ma_clf_qp_next.settings import Settings
+from mjnav.controllers.ma_clf_qp_next.settings import Settings, stopping_radius
 from mjnav.routes import Route
 from mjnav.spec import FleetBounds
 
@@ -133,6 +133,40 @@ def give_way(ctx: Context, aim: Aim) -> None:
         best = int(np.argmax(score))  # the first of equals: the ESCAPES order
         if score[best] > 0:
             aim.target[i], aim.rule[i] = position[i] + s.safety_radius[i] * directions[best], GIVE_WAY
+    off_movers_lines(ctx, aim)
+
+
+def off_movers_lines(ctx: Context, aim: Aim) -> None:
+    """Movers have the way: a robot on the line a mover walks along, within what it needs to get off it in
+    time, aims at the nearer side of that line (the mover's right when on it), a swing reach beyond the
+    mover's clearance plus its braking distance at top speed; the other side if the map leaves no room, else
+    ahead of the mover along its line. The rows cannot make a robot flee (a mover may walk into a
+    stopped robot); this aim keeps robots off movers' ways before it comes to that."""
+    obs, a, s = ctx.obs, ctx.agents, ctx.settings
+    velocity = np.where(np.isfinite(obs.neighbor_velocities), obs.neighbor_velocities, 0.0)
+    speed = np.linalg.norm(velocity, axis=2)
+    movers = a.valid & ~a.shares & np.isnan(obs.neighbor_headings) & (speed > 1e-6)
+    if not movers.any():
+        return
+    along_unit = velocity / np.maximum(speed, 1e-12)[..., None]
+    relative = obs.pose[:, None, :2] - a.centre
+    along = np.einsum("nkj,nkj->nk", relative, along_unit)
+    side = along_unit[..., 0] * relative[..., 1] - along_unit[..., 1] * relative[..., 0]  # > 0: on its left
+    clearance = np.where(np.isfinite(obs.neighbor_clearance), obs.neighbor_clearance, s.safety_radius[:, None])
+    need = clearance + stopping_radius(s.max_speed, s.braking)[:, None]
+    reach = need + s.swing_reach[:, None] + speed * need / s.max_speed[:, None]
+    threat = movers & (np.abs(side) < need) & (along > 0) & (along < reach)
+    for i in np.flatnonzero(threat.any(axis=1)):
+        k = int(np.argmin(np.where(threat[i], along[i], np.inf)))
+        unit, left = along_unit[i, k], np.array([-along_unit[i, k, 1], along_unit[i, k, 0]])
+        foot = a.centre[i, k] + along[i, k] * unit
+        first = 1.0 if side[i, k] > 1e-3 else -1.0
+        # aimed a swing reach beyond the line it must keep off, so the CLF does not settle short of it
+        off = need[i, k] + s.swing_reach[i]
+        candidates = [foot + first * off * left, foot - first * off * left,
+                      obs.pose[i, :2] + s.swing_reach[i] * unit]
+        target = next((c for c in candidates if free(ctx, int(i), c)), candidates[-1])
+        aim.target[i], aim.rule[i] = target, GIVE_WAY
 
 
 # from straight away from the robot given way to, positive to the right: right and back first

@@ -176,14 +176,20 @@ def agents(settings: Settings, m: Motion, obs: Observations, bounds: FleetBounds
                      np.nan)
     robot_speed = np.where(known, np.minimum(speed + e_v + bounds.max_acceleration * age, bounds.max_speed),
                            bounds.max_speed)
-    # anything else: held where it was read, moving at most at its speed (movers keep theirs)
+    # a mover keeps its velocity between waypoints (`MoverSpec`): carried forward over the reading's
+    # age, it closes at its speed towards the robot; a turn at a waypoint breaks that (eased, counted).
+    # Anything else of unknown motion: held where it was read, moving at most at the fastest speed.
     is_robot = np.isfinite(obs.neighbor_headings)
-    other_speed = np.where(known & ~is_robot, speed + e_v, max(bounds.mover_speed, bounds.max_speed))
+    mover = known & ~is_robot & ~shares
+    centre = np.where(mover[..., None], pos + vel * age[..., None], centre)
+    other_speed = np.full(valid.shape, max(bounds.mover_speed, bounds.max_speed))
     error = np.where(shares & ~known, e_p + bounds.max_speed * age, error)
-    error = np.where(shares, error, e_p + other_speed * age)
+    error = np.where(mover, e_p + e_v * age, np.where(shares, error, e_p + other_speed * age))
     offset = m.position[:, None, :] - np.where(np.isfinite(centre), centre, 0.0)
     distance = np.linalg.norm(offset, axis=2)
     normal = offset / np.maximum(distance, TINY)[..., None]
+    closing = np.maximum(np.einsum("nkj,nkj->nk", normal, np.where(known[..., None], vel, 0.0)), 0.0) + e_v
+    other_speed = np.where(mover, closing, other_speed)
     clearance = np.where(np.isfinite(obs.neighbor_clearance), obs.neighbor_clearance,
                          settings.safety_radius[:, None])
     margin = distance - error - clearance
