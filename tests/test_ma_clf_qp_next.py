@@ -26,8 +26,9 @@ def _apart(q: tuple[float, float], others: list[tuple[float, float]]) -> bool:
 @st.composite
 def fleets(draw: st.DrawFn) -> str:
     """2-12 robots of different speeds, accelerations and sizes in a 3.5 x 3.5 m square at 10-50 Hz;
-    goals random or near the antipode of the start (head-on meetings); the sensor's range the
-    default or the least the guarantee admits (`least_sensing_radius`)."""
+    goals random or near the antipode of the start (head-on meetings); the sensor exact or with
+    noise and latency at the stress suite's declared bounds, its range the default or the least the
+    guarantee admits (`least_sensing_radius`), or 1.5 m if that is more."""
     count = draw(st.integers(2, 12))
     rate = draw(st.sampled_from([10, 20, 50]))
     swap = draw(st.booleans())
@@ -46,15 +47,14 @@ def fleets(draw: st.DrawFn) -> str:
         body = draw(st.floats(0.1, 0.15))
         robots.append(f'<robot name="r{k}" pos="{start[0]:.4f} {start[1]:.4f}" goal="{goal[0]:.4f} {goal[1]:.4f}" '
                       f'max_wheel_speed="{speed:.3f}" max_acceleration="{accel:.3f}" body_radius="{body:.3f}"/>')
+    noise = draw(st.sampled_from(['', 'position_noise="0.02" velocity_noise="0.05" latency="1"']))
     text = (f'<scenario duration="10"><controller type="ma-clf-qp-next" rate="{rate}" '
-            f'safety_radius="{SAFETY_RADIUS}"/><sensor radius="{{radius}}"/><robots>{"".join(robots)}</robots>'
-            '</scenario>')
-    if not draw(st.booleans()):
-        return text.format(radius=1.5)
-    drafted = scenario.loads(text.format(radius=1.5))
+            f'safety_radius="{SAFETY_RADIUS}"/><sensor radius="{{radius}}" {noise}/><robots>{"".join(robots)}'
+            '</robots></scenario>')
+    drafted = scenario.loads(text.format(radius=100))
     least = max(least_sensing_radius(r.body, r.controller.safety_radius, r.controller.obstacle_margin, r.sensor,
                                      drafted.control_period, drafted.fleet) for r in drafted.robots)
-    return text.format(radius=f"{least + 1e-6:.6f}")
+    return text.format(radius=f"{max(least, 1.5) if draw(st.booleans()) else least + 1e-6:.6f}")
 
 
 @settings(max_examples=30, deadline=None, derandomize=True,
