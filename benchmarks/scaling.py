@@ -1,6 +1,7 @@
 """Benchmark: cost per robot against the number of robots. Prints a table, writes JSON and a plot; asserts nothing.
 
     python benchmarks/scaling.py [--sizes 10 100 1000] [--ideal 10000] [--duration 2] [--rate 20] [--repeat 1]
+                                 [--controller TYPE]
 
 Each size runs an antipodal circle (spacing about 0.65 m along the circle) in a fresh process, so
 peak memory is that run's own: MuJoCo robots for --sizes, the ideal unicycle world (no physics:
@@ -33,18 +34,19 @@ def circle_radius(n: int) -> float:
     return max(3.0, n * SPACING / (2 * math.pi))
 
 
-def scene(n: int, rate: float, duration: float, solver: str = "exact") -> str:
+def scene(n: int, rate: float, duration: float, solver: str = "exact", controller: str = "ma-clf-qp") -> str:
     return (f'<scenario name="scaling_{n}" duration="{duration:g}"><physics timestep="0.002"/>'
-            f'<controller rate="{rate:g}" solver="{solver}"/><sensor radius="{SENSING}"/>'
+            f'<controller type="{controller}" rate="{rate:g}" solver="{solver}"/><sensor radius="{SENSING}"/>'
             f'<robots><circle count="{n}" radius="{circle_radius(n):.3f}"/></robots></scenario>')
 
 
-def measure(n: int, world: str, rate: float, duration: float, reference_steps: int) -> dict[str, Any]:
+def measure(n: int, world: str, rate: float, duration: float, reference_steps: int,
+            controller: str = "ma-clf-qp") -> dict[str, Any]:
     """One size in this (fresh) process."""
     from mjnav.scenario.parser import loads
     from mjnav.simulation import Simulation
 
-    sim = Simulation(loads(scene(n, rate, duration)), world=world)
+    sim = Simulation(loads(scene(n, rate, duration, controller=controller)), world=world)
     sim.reset()
     sim.step()  # warm-up: the first decision loads the compiled solver
     sim.stage_s = dict.fromkeys(sim.stage_s, 0.0)
@@ -56,14 +58,15 @@ def measure(n: int, world: str, rate: float, duration: float, reference_steps: i
         steps += 1
     loop_s = time.perf_counter() - started
     per = {stage: seconds / (steps * n) * 1e6 for stage, seconds in sim.stage_s.items()}
-    row: dict[str, Any] = {"n": n, "world": world, "rate_hz": rate, "sim_s": round(sim.time, 3), "control_steps": steps,
+    row: dict[str, Any] = {"n": n, "world": world, "controller": controller, "rate_hz": rate,
+                           "sim_s": round(sim.time, 3), "control_steps": steps,
                            **{f"{stage}_us": round(value, 3) for stage, value in per.items()},
                            "realtime_factor": round((sim.time - begin) / loop_s, 3),
                            "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)}
     row["reached"] = int(sim.reached.sum())
     row["mujoco_warnings"] = sum(sim.world.warnings().values())
     if reference_steps:
-        reference = Simulation(loads(scene(n, rate, duration, solver="osqp")), world=world)
+        reference = Simulation(loads(scene(n, rate, duration, solver="osqp", controller=controller)), world=world)
         reference.reset()
         reference.step()  # warm-up: each robot sets up its OSQP workspace
         reference.stage_s["decide"] = 0.0
@@ -100,7 +103,7 @@ groups:
     return (time.perf_counter() - started) / (steps * n) * 1e6
 
 
-def _isolated(args: tuple[int, str, float, float, int]) -> dict[str, Any]:
+def _isolated(args: tuple[int, str, float, float, int, str]) -> dict[str, Any]:
     row = measure(*args)
     orca = orca_us(args[0], args[2])
     row["orca_us"] = None if orca is None else round(orca, 2)
@@ -141,11 +144,12 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=1,
                         help="runs per size, each in a fresh process; the fastest is reported (a shared machine's "
                              "speed varies: the fastest run is the best estimate of the cost, as with timeit)")
+    parser.add_argument("--controller", default="ma-clf-qp", help="controller type of every robot")
     parser.add_argument("--json", type=Path, default=Path("videos/scaling.json"))
     parser.add_argument("--plot", type=Path, default=Path("videos/scaling.png"))
     args = parser.parse_args()
-    jobs = [(n, "mujoco", args.rate, args.duration, args.reference_steps) for n in args.sizes]
-    jobs += [(n, "unicycle", args.rate, args.duration, args.reference_steps) for n in args.ideal]
+    jobs = [(n, "mujoco", args.rate, args.duration, args.reference_steps, args.controller) for n in args.sizes]
+    jobs += [(n, "unicycle", args.rate, args.duration, args.reference_steps, args.controller) for n in args.ideal]
     rows = []
     context = multiprocessing.get_context("spawn")
     for job in jobs:
@@ -157,8 +161,8 @@ def main() -> None:
         best = max(runs, key=lambda row: row["realtime_factor"])
         rows.append({**best, "runs": len(runs),
                      "realtime_factor_all": [row["realtime_factor"] for row in runs]})
-    columns = ["n", "world", "sense_us", "decide_us", "physics_us", "record_us", "realtime_factor", "peak_rss_mb",
-               "osqp_decide_us", "osqp_over_batched", "orca_us", "batched_over_orca", "mujoco_warnings"]
+    columns = ["n", "world", "controller", "sense_us", "decide_us", "physics_us", "record_us", "realtime_factor",
+               "peak_rss_mb", "osqp_decide_us", "osqp_over_batched", "orca_us", "batched_over_orca", "mujoco_warnings"]
     print(tabulate([[r.get(c) for c in columns] for r in rows], headers=columns, tablefmt="github"))
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(rows, indent=2) + "\n")

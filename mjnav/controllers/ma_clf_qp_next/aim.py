@@ -109,13 +109,17 @@ def give_way(ctx: Context, aim: Aim) -> None:
     weight = np.where(ahead, closeness, 0.0).max(axis=1, initial=0.0)
     rows = np.flatnonzero(weight > 0)
     span = np.where(np.isfinite(dist[rows]), dist[rows], s.safety_radius[rows])
-    for i, turn, length in zip(rows, -np.pi / 2 * weight[rows], span, strict=True):
+    turn = -np.pi / 2 * weight[rows]
+    aim.target[rows] = position[rows] + span[:, None] * rotated(toward[rows], turn)
+    aim.rule[rows] = GIVE_WAY
+    for row in np.flatnonzero(knows_obstacles(ctx.obs)[rows]):
         # as far right as the map leaves room for: the full swing, half of it, or none
+        i = int(rows[row])
         for fraction in (1.0, 0.5, 0.0):
-            target = position[i] + length * rotate(toward[i], fraction * turn)
-            if fraction == 0.0 or free(ctx, int(i), target):
+            target = position[i] + span[row] * rotate(toward[i], fraction * turn[row])
+            if fraction == 0.0 or free(ctx, i, target):
                 break
-        aim.target[i], aim.rule[i] = target, GIVE_WAY
+        aim.target[i] = target
     # braking discs touching: the robot of lower priority backs away from the other, in the direction
     # that loosens its tightest touching constraint fastest (robots and obstacles alike), right first
     held = (s.braking * s.period**2)[:, None]  # within what one period of the wheel box changes
@@ -193,7 +197,7 @@ def slide_along_obstacles(ctx: Context, aim: Aim) -> None:
     reach on and out by the clearance plus its braking distance at top speed (where it can drive
     at full speed again). The same equilibrium as with robots, broken the same way (Grover et al.)."""
     obs, s = ctx.obs, ctx.settings
-    for i in range(len(obs)):
+    for i in np.flatnonzero(knows_obstacles(obs)):
         position = obs.pose[i, :2]
         for known in (obs.static_map[i], obs.obstacles[i]):
             if known is None or not len(known):
@@ -220,6 +224,18 @@ def on_goal(s: Settings, obs: Observations) -> np.ndarray:
     point = obs.pose[:, :2] + s.lookahead[:, None] * np.column_stack([np.cos(yaw), np.sin(yaw)])
     result: np.ndarray = np.sum(np.square((point - obs.goal) / s.clf_axes(obs.goal_axes)), axis=1) <= 1.0
     return result
+
+
+def knows_obstacles(obs: Observations) -> np.ndarray:
+    """(n,) whether a robot has a static map or senses an obstacle (only then can the map say no)."""
+    result: np.ndarray = (obs.map_counts > 0) | (obs.obstacle_counts > 0)
+    return result
+
+
+def rotated(vectors: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """(n, 2) each vector turned by its angle (counter-clockwise)."""
+    c, s = np.cos(angles), np.sin(angles)
+    return np.column_stack([c * vectors[:, 0] - s * vectors[:, 1], s * vectors[:, 0] + c * vectors[:, 1]])
 
 
 def rotate(vector: np.ndarray, angle: float) -> np.ndarray:
