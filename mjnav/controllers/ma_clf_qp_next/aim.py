@@ -114,12 +114,12 @@ def give_way(ctx: Context, aim: Aim) -> None:
     aim.rule[rows] = GIVE_WAY
     for row in np.flatnonzero(knows_obstacles(ctx.obs)[rows]):
         # as far right as the map leaves room for: the full swing, half of it, or none
-        i = int(rows[row])
+        robot = int(rows[row])
         for fraction in (1.0, 0.5, 0.0):
-            target = position[i] + span[row] * rotate(toward[i], fraction * turn[row])
-            if fraction == 0.0 or free(ctx, i, target):
+            target = position[robot] + span[row] * rotate(toward[robot], fraction * turn[row])
+            if fraction == 0.0 or free(ctx, robot, target):
                 break
-        aim.target[i] = target
+        aim.target[robot] = target
     # braking discs touching: the robot of lower priority backs away from the other, in the direction
     # that loosens its tightest touching constraint fastest (robots and obstacles alike), right first
     held = (s.braking * s.period**2)[:, None]  # within what one period of the wheel box changes
