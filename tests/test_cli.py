@@ -10,6 +10,7 @@ from pathlib import Path
 import h5py
 import mujoco
 import numpy as np
+import pytest
 
 import mjnav
 from mjnav import constants
@@ -107,3 +108,11 @@ def test_doctor_fails_when_rendering_does(capsys, monkeypatch):
     monkeypatch.setattr(mujoco, "Renderer", broken)
     assert main(["doctor"]) == 1
     assert "rendering  FAILED: RuntimeError: no GL here" in capsys.readouterr().out
+
+
+def test_stress_refuses_an_unknown_controller_naming_the_registered_ones(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["stress", "--controllers", "ma-clf-qp,orcaa", "--families", "parked"])
+    assert exit_info.value.code == 2
+    error = capsys.readouterr().err
+    assert "orcaa" in error and "ma-clf-qp-next" in error

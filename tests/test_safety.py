@@ -82,3 +82,19 @@ def test_a_pair_starting_inside_the_points_reach_keeps_its_centres_apart():
     result = run(scenario.loads(text), world="unicycle")
     assert result.metrics["min_separation"] >= SAFETY_RADIUS - 1e-6
     assert result.metrics["n_reached"] == 3
+
+
+@pytest.mark.parametrize("controller", [None, "ma-clf-qp", "ma-clf-qp-next"])
+@pytest.mark.parametrize("family", sorted(stress.FAMILIES))
+def test_every_stress_family_builds_a_valid_scenario_for_each_controller(family, controller):
+    for noise in (False, True):
+        scn = stress.scenario_of(stress.Run(family, 3, noise, "unicycle", controller))
+        assert {r.controller.type for r in scn.robots} == {controller or "ma-clf-qp"}
+
+
+def test_the_stress_summary_keeps_controllers_apart():
+    row = {"family": "f", "seed": 0, "noise": False, "world": "unicycle", "n_robots": 2, "n_reached": 2,
+           "collisions": 0, "obstacle_collisions": 0, "mover_collisions_blamed": 0, "safety_violations": 0,
+           "makespan": 5.0, "mean_wait_s": 0.0, "infeasible_steps": 0, "deepest_violation": 0.1}
+    summary = stress.summarise([{**row, "controller": "a"}, {**row, "controller": "b", "n_reached": 1}])
+    assert [(s["controller"], s["success"]) for s in summary] == [("a", 1.0), ("b", 0.5)]
