@@ -224,7 +224,7 @@ def _positive_int(text: str) -> int:
 def _controller_list(text: str) -> list[str | None]:
     from mjnav.controllers import CONTROLLERS
 
-    names = [name.strip() for name in text.split(",") if name.strip()]
+    names = list(dict.fromkeys(name.strip() for name in text.split(",") if name.strip()))
     unknown = [name for name in names if name not in CONTROLLERS.names()]
     if not names or unknown:
         raise argparse.ArgumentTypeError(f"unknown controller type(s) {', '.join(unknown) or repr(text)}; "

@@ -212,7 +212,8 @@ class FleetBounds:
     `max_speed` and `max_acceleration` bound every robot (the fleet's fastest and most agile),
     `min_braking` is the weakest robot's braking (its max_acceleration), `max_turn_acceleration`
     bounds the centripetal acceleration |v omega| of a differential drive (v_max^2 / (2 L) over the
-    fleet), `mover_speed` the fastest mover's speed and `mover_radius` the largest mover's radius.
+    fleet), `mover_speed` the fastest mover's speed and `mover_radius` the largest mover's radius;
+    `robots` and `kinds` count the robots and the avoidance rules they run.
     """
 
     max_speed: float
@@ -221,6 +222,8 @@ class FleetBounds:
     max_turn_acceleration: float
     mover_speed: float = 0.0
     mover_radius: float = 0.0  # the largest mover's
+    robots: int = 1  # how many robots the scenario has
+    kinds: int = 1  # how many avoidance rules its robots run (controller type and preset)
 
     @property
     def centre_acceleration(self) -> float:
@@ -237,7 +240,9 @@ def fleet_bounds(robots: Sequence[RobotSpec], movers: Sequence[MoverSpec] = ()) 
         min_braking=min(b.max_acceleration for b in bodies),
         max_turn_acceleration=max(b.max_speed**2 / (2 * b.track_width) for b in bodies),
         mover_speed=max((m.speed for m in movers), default=0.0),
-        mover_radius=max((m.radius for m in movers), default=0.0))
+        mover_radius=max((m.radius for m in movers), default=0.0),
+        robots=len(robots),
+        kinds=len({(r.controller.type, r.controller.params.get("preset")) for r in robots}))
 
 
 def heading(start: Point, goal: Point) -> float:

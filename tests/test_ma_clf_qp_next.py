@@ -115,7 +115,7 @@ def test_a_sensor_radius_too_short_for_the_guarantee_is_an_error_naming_the_leas
     least = least_sensing_radius(robot.body, robot.controller.safety_radius, robot.controller.obstacle_margin,
                                  robot.sensor, ok.control_period, ok.fleet)
     assert robot.controller.safety_radius < least < 1.5
-    with pytest.raises(scenario.ScenarioError, match=f"below the {least:.3f} m"):
+    with pytest.raises(scenario.ScenarioError, match=f"below the {least:.3f} m the safety guarantee needs for robots"):
         scenario.loads(SWAP.format(extra="", radius=round(least - 0.01, 3)))
     allowed = scenario.loads(SWAP.format(extra='short_range="allow"', radius=round(least - 0.01, 3)))
     assert allowed.robots[0].sensor.radius < least
@@ -212,3 +212,17 @@ def test_a_parked_robot_steps_off_a_movers_line_before_it_arrives(offset):
     metrics = run(scenario.loads(text), world="unicycle").metrics
     assert metrics["mover_collisions"] == 0, metrics
     assert metrics["success_rate"] == 1.0, metrics  # back on its goal once the mover has passed
+
+
+def test_the_least_radius_counts_only_the_agents_the_scenario_has():
+    """A robot alone needs range only for obstacles; a robot running another controller is passive
+    for the filter (it does not share the rows) and so needs more range than one of the same kind."""
+    alone = ('<scenario duration="1"><controller type="ma-clf-qp-next" rate="20"/><sensor radius="0.45"/><robots>'
+             '<robot name="a" pos="0 0" goal="1 0"/></robots></scenario>')
+    assert scenario.loads(alone).robots[0].sensor.radius == 0.45
+    mixed = SWAP.replace('<robot name="b"', '<robot name="b" type="ma-clf-qp"')
+    same, other = (scenario.loads(text.format(extra="", radius=1.5)) for text in (SWAP, mixed))
+    robot = same.robots[0]
+    needs = [least_sensing_radius(robot.body, robot.controller.safety_radius, robot.controller.obstacle_margin,
+                                  robot.sensor, s.control_period, s.fleet) for s in (same, other)]
+    assert needs[1] > needs[0]

@@ -19,7 +19,7 @@ from mjnav.controllers.base import (
 )
 from mjnav.controllers.ma_clf_qp_next.decider import Decider
 from mjnav.controllers.ma_clf_qp_next.paper import PaperDecider
-from mjnav.controllers.ma_clf_qp_next.settings import PARAMS, Settings, least_sensing_radius, own_bounds
+from mjnav.controllers.ma_clf_qp_next.settings import PARAMS, Settings, own_bounds, sensing_needs
 from mjnav.spec import FleetBounds, RobotBody, RobotSpec
 
 
@@ -47,14 +47,15 @@ class MaClfQpNext(Controller):
         params = {name: robot.controller.params.get(name, p.default) for name, p in PARAMS.items()}
         if params["short_range"] == "allow" or params["preset"] == "paper":
             return None
-        least = least_sensing_radius(robot.body, robot.controller.safety_radius, robot.controller.obstacle_margin,
-                                     robot.sensor, period, fleet)
-        if robot.sensor.radius >= least:
+        needs = sensing_needs(robot.body, robot.controller.safety_radius, robot.controller.obstacle_margin,
+                              robot.sensor, period, fleet)
+        binding = max(needs, key=lambda kind: needs[kind])
+        if robot.sensor.radius >= needs[binding]:
             return None
-        return "radius", (f"sensor radius {robot.sensor.radius:g} m is below the {least:.3f} m the safety guarantee "
-                          f"needs at this robot's speed and braking, the fleet's and the control rate (both stopping "
-                          f"distances, r and what a period and the sensor's latency and errors close); raise it, or "
-                          f"set the controller's short_range=\"allow\" to run without the guarantee")
+        return "radius", (f"<sensor radius=\"{robot.sensor.radius:g}\"> is below the {needs[binding]:.3f} m the safety "
+                          f"guarantee needs for {binding} (r or the clearance, both stopping distances at top speed "
+                          f"and what a period plus the sensor's latency and errors close); raise it, or set "
+                          f"<controller short_range=\"allow\"> to run without the guarantee")
 
     @classmethod
     def group(cls, controllers: Sequence[Controller]) -> GroupDecider:

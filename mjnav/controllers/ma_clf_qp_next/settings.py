@@ -149,28 +149,46 @@ class Settings:
         return result
 
 
-def least_sensing_radius(body: RobotBody, safety_radius: float, obstacle_margin: float, sensor: SensorSpec,
-                         period: float, fleet: FleetBounds) -> float:
-    """The smallest sensor radius for which the filter's guarantee holds (README, "Safety").
+def sensing_needs(body: RobotBody, safety_radius: float, obstacle_margin: float, sensor: SensorSpec,
+                  period: float, fleet: FleetBounds) -> dict[str, float]:
+    """The sensor radius the filter's guarantee needs for each kind of agent the scenario has.
 
-    An agent must first be sensed while the invariant still holds: a robot, while the pair has
-    room for both stopping discs; a mover, while the robot can still stop clear of where it can go
-    (`filter.agents`). Since its last unsensed instant the pair may have closed at both top speeds
-    for a period plus the reading's age, and the reading is off by the sensor's declared errors.
+    An agent must first be sensed while the invariant still holds (`filter.agents`): an obstacle,
+    while the robot can still stop clear of it; a robot of the same kind, while the pair has room
+    for both stopping discs; a mover, or a robot running another controller (neither shares the
+    rows), while the robot can still stop clear of where it can go. Since the last unsensed instant
+    the two may have closed at both top speeds for a period plus the reading's age, and the reading
+    is off by the sensor's declared errors. A reading lost to dropout at first sight is not covered.
     """
     age = sensor.latency * period
     speed, braking = body.max_speed, body.max_acceleration
-    error = (sensor.position_noise + sensor.velocity_noise * age
-             + fleet.centre_acceleration * age * (age + 2 * period) / 2)
-    robots = (safety_radius + error + float(stopping_radius(speed, braking))
-              + float(stopping_radius(fleet.max_speed, fleet.min_braking)) + (speed + fleet.max_speed) * (period + age))
-    if fleet.mover_speed <= 0:
-        return robots
-    mover = fleet.mover_speed
-    movers = (body.body_radius + obstacle_margin + fleet.mover_radius + sensor.position_noise + mover * age
-              + float(stopping_radius(speed, braking)) + mover * speed / braking + mover * period
-              + (speed + mover) * (period + age))
-    return max(robots, movers)
+    own = float(stopping_radius(speed, braking))
+    needs = {"obstacles": body.body_radius + obstacle_margin + sensor.position_noise + own + speed * (period + age)}
+    if fleet.robots > 1:
+        error = (sensor.position_noise + sensor.velocity_noise * age
+                 + fleet.centre_acceleration * age * (age + 2 * period) / 2)
+        needs["robots"] = (safety_radius + error + own + float(stopping_radius(fleet.max_speed, fleet.min_braking))
+                           + (speed + fleet.max_speed) * (period + age))
+
+    def passive(clearance: float, other: float, known_error: float) -> float:
+        # the agent closes at `other` while the robot stops (`filter.rows`: V |v'| / a and V dt)
+        return (clearance + sensor.position_noise + known_error * age + own + other * speed / braking + other * period
+                + (speed + other) * (period + age))
+
+    if fleet.mover_speed > 0:
+        mover = fleet.mover_speed + sensor.velocity_noise
+        needs["movers"] = passive(body.body_radius + obstacle_margin + fleet.mover_radius, mover,
+                                  sensor.velocity_noise)
+    if fleet.kinds > 1:
+        needs["robots of another controller"] = passive(safety_radius, max(fleet.mover_speed, fleet.max_speed),
+                                                        max(fleet.mover_speed, fleet.max_speed))
+    return needs
+
+
+def least_sensing_radius(body: RobotBody, safety_radius: float, obstacle_margin: float, sensor: SensorSpec,
+                         period: float, fleet: FleetBounds) -> float:
+    """The smallest sensor radius for which the filter's guarantee holds (README, "Safety")."""
+    return max(sensing_needs(body, safety_radius, obstacle_margin, sensor, period, fleet).values())
 
 
 def own_bounds(body: RobotBody) -> FleetBounds:
