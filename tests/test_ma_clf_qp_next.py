@@ -1,8 +1,9 @@
 """ma-clf-qp-next (issue 21, in progress): its guarantee, tested in the ideal world.
 
 The filter's claim (`mjnav.controllers.ma_clf_qp_next.filter`): in the ideal unicycle world, with
-the sensing assumptions met, braking always satisfies every row, so no step is infeasible and no
-pair gets closer than r, for any mix of robot bodies and control rates.
+the sensing assumptions and `Settings.premise` met, braking always satisfies every row, so no step
+is infeasible and no pair gets closer than r. The property test also draws bodies and rates
+beyond the premise (10 Hz, fast robots with weak brakes), where the same is measured, not proven.
 """
 
 import numpy as np
@@ -226,3 +227,14 @@ def test_the_least_radius_counts_only_the_agents_the_scenario_has():
     needs = [least_sensing_radius(robot.body, robot.controller.safety_radius, robot.controller.obstacle_margin,
                                   robot.sensor, s.control_period, s.fleet) for s in (same, other)]
     assert needs[1] > needs[0]
+
+
+@pytest.mark.parametrize(("rate", "holds"), [(50, True), (20, True), (12.5, True), (10, False)])
+def test_the_default_robot_meets_the_filters_premise_from_12_5_hz(rate, holds):
+    """The README's statement: braking satisfies every row by construction while `Settings.premise` <= 1/2."""
+    s = scenario.loads(f'<scenario><controller type="ma-clf-qp-next" rate="{rate}"/><robots>'
+                       '<robot name="a" pos="0 0" goal="1 0"/></robots></scenario>')
+    robot = s.robots[0]
+    defaults = {name: p.default for name, p in controller_params("ma-clf-qp-next").items()}
+    settings = Settings.of([robot.body], [{**defaults, **robot.controller.settings()}], s.control_period)
+    assert (settings.premise()[0] <= 0.5) == holds

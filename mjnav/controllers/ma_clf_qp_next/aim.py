@@ -10,11 +10,14 @@ The safety rows never depend on the aim: a rule can only change where a robot wa
   to an agent ahead (what both robots of a pair compute alike: `filter.agents`) falls below what
   a robot needs to turn a quarter turn while both close at top speed, its aim swings right, up to a
   quarter turn, as far as the map leaves room for. When the braking discs of a pair touch, the
-  robot of lower priority (higher index) backs away from the other, right and back first, as the
-  map allows. A deadlock is an equilibrium of attraction to the goal and the rows (Grover et al.);
-  the priority breaks its symmetry, the right turn makes the passing side the same for everyone (as
-  the right-hand rule of Zhou et al.'s buffered Voronoi cells does), and a robot parked on its goal
-  makes way by the same rule.
+  robot of lower priority backs away from the other, in the direction that loosens its tightest
+  touching constraints (right and back first), as the map allows. Priority: the robot in front of
+  a queue goes first (one behind the other's heading yields), face to face the lower index; movers
+  have the way over every robot (a robot on a mover's line steps off it). A deadlock is an
+  equilibrium of attraction to the goal and the rows (Grover et al.); the priority breaks its
+  symmetry, the right turn makes the passing side the same for everyone (as the right-hand rule of
+  Zhou et al.'s buffered Voronoi cells does), and a robot parked on its goal makes way by the same rule.
+- `slide_along_obstacles`: held against an obstacle the aim pulls into, the aim slides along it.
 """
 
 from __future__ import annotations

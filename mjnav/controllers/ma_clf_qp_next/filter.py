@@ -12,8 +12,13 @@ Rows, one set per sensed agent j (d the centre distance, n the unit vector from 
 the own displacement over the period, b_i now and b_i' after it):
 
   robot of the same kind   b_i' - n . delta_i <= b_i + s+ / 2,       s = d - r - b_i - b_j
-  anything else            b_i' + V |v'| / a - n . delta_i <= d - r - V dt   (V its speed bound)
+  anything else            b_i' + V |v'| / a - n . delta_i <= d - r - V dt   (V: how fast it closes)
   obstacle footprint       b_i' - n . delta_i <= d - clearance          (n from its closest point)
+
+V is a mover's sensed closing speed n . v_m plus the velocity error (a mover keeps its velocity
+between waypoints, and the distance to a point moving on a line is convex in time, so the closing
+speed now bounds it later); for a robot of another kind, or an agent of unknown velocity, the
+fleet's top speed.
 
 For a pair of robots the two rows add up to s' >= s - (s_i+ + s_j+) / 2 >= 0 whenever both
 estimates s_i, s_j are at most the true slack s >= 0: the braking discs stay r apart at every
@@ -36,8 +41,10 @@ at most |v| dt^2 |omega| / 8; a normal known only within an angle eps (noise, la
 (1 - cos eps) |n . f| + sin eps |n_perp . f| per metre driven. All are charged per |v|, so the rows
 do not depend on omega (turning in place is free). At the braking input they cost at most
 |v_b| (a dt^3 / L + dt^2 (|omega_b| + 2 a dt / L) / 8 + dt (1 - cos eps)), which the nesting's
-a dt^2 / 2 pays for while v_max (3 dt / (4 L) + |omega|max / 8 + (1 - cos eps) / dt) <= a / 2
-(`Settings.premise`); beyond it a row can be broken and is eased to braking (counted).
+a dt^2 / 2 pays for while, with |v omega| <= v_max^2 / (2 L) for a differential drive,
+v_max (5 dt / (4 L) + (1 - cos eps) / (a dt)) + v_max^2 / (16 a L) <= 1/2 (`Settings.premise`:
+0.16 for the default robot at 50 Hz, 0.31 at 20 Hz, 0.47 at 12.5 Hz, 0.57 at 10 Hz). Where it fails a row can be
+broken at the braking input: it is eased to braking and counted (measured, not proven, beyond it).
 """
 
 from __future__ import annotations

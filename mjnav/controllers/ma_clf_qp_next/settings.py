@@ -137,6 +137,18 @@ class Settings:
         result: np.ndarray = discs + (self.max_speed + bounds.max_speed) * turn
         return result
 
+    def premise(self, eps: np.ndarray | float = 0.0) -> np.ndarray:
+        """(n,) the left side of the filter's premise, which must be at most 1/2 for braking to satisfy
+        every row by construction (`filter`, last paragraph):
+
+            v_max (5 dt / (4 L) + (1 - cos eps) / (a dt)) + v_max^2 / (16 a L) <= 1/2
+
+        (a differential drive has |v omega| <= v_max^2 / (2 L)); eps is the angle a neighbour's
+        direction is known within (0 for exact sensing)."""
+        dt, v, a, L = self.period, self.max_speed, self.braking, self.track
+        result: np.ndarray = v * (5 * dt / (4 * L) + (1 - np.cos(eps)) / (a * dt)) + v**2 / (16 * a * L)
+        return result
+
     @property
     def swing_reach(self) -> np.ndarray:
         """How far ahead a swung aim must be free: the robot's braking distance at top speed plus r."""
