@@ -142,11 +142,13 @@ def _paper_decider():
     from mjnav.controllers.ma_clf_qp_next.paper import PaperDecider
 
     s = scenario.loads(PAPER)
-    bodies = [r.body for r in s.robots]
-    configs = [r.controller.settings() for r in s.robots]
-    defaults = {name: p.default for name, p in controller_params("ma-clf-qp-next").items()}
-    settings = Settings.of(bodies, [{**defaults, **c} for c in configs], s.control_period)
+    settings = _settings(s)
     return s, settings, PaperDecider(settings)
+
+
+def _settings(s):
+    """The `Settings` of a scenario's robots, as the controller builds them."""
+    return Settings.of([r.body for r in s.robots], [r.controller.settings() for r in s.robots], s.control_period)
 
 
 def _observations(s, velocities):
@@ -234,7 +236,4 @@ def test_the_default_robot_meets_the_filters_premise_from_12_5_hz(rate, holds):
     """The README's statement: braking satisfies every row by construction while `Settings.premise` <= 1/2."""
     s = scenario.loads(f'<scenario><controller type="ma-clf-qp-next" rate="{rate}"/><robots>'
                        '<robot name="a" pos="0 0" goal="1 0"/></robots></scenario>')
-    robot = s.robots[0]
-    defaults = {name: p.default for name, p in controller_params("ma-clf-qp-next").items()}
-    settings = Settings.of([robot.body], [{**defaults, **robot.controller.settings()}], s.control_period)
-    assert (settings.premise()[0] <= 0.5) == holds
+    assert (_settings(s).premise()[0] <= 0.5) == holds

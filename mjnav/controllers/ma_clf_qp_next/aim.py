@@ -125,15 +125,14 @@ def give_way(ctx: Context, aim: Aim) -> None:
         aim.target[robot] = target
     # braking discs touching: the robot of lower priority backs away from the other, in the direction
     # that loosens its tightest touching constraint fastest (robots and obstacles alike), right first
-    held = (s.braking * s.period**2)[:, None]  # within what one period of the wheel box changes
-    touching = a.valid & (a.slack <= held)
+    touching = a.valid & (a.slack <= s.touch_slack[:, None])
     # priority: the one in front of a queue goes first (this robot is behind the other's heading);
     # face to face, the lower id
     behind = np.einsum("nkj,nkj->nk", a.normal, theirs) < 0
     # (touching, an agent in front is in the way however near the aim is)
     yields = in_front & a.shares & touching & (behind | (obs.neighbor_ids < obs.robot_ids[:, None]))
     for i in np.flatnonzero(yields.any(axis=1)):
-        normals = [a.normal[i, touching[i]], *held_obstacles(ctx, int(i))]
+        normals = [a.normal[i, touching[i]], *(out[None] for _, out in touched_obstacles(ctx, int(i)))]
         away = a.normal[i, np.argmin(np.where(yields[i], a.slack[i], np.inf))]
         directions = np.array([rotate(away, turn) for turn in ESCAPES])
         score = (directions @ np.vstack(normals).T).min(axis=1)
@@ -180,18 +179,18 @@ def off_movers_lines(ctx: Context, aim: Aim) -> None:
 ESCAPES = np.radians([0.0, 22.5, -22.5, 45.0, -45.0, 67.5, -67.5, 90.0, -90.0])
 
 
-def held_obstacles(ctx: Context, i: int) -> list[np.ndarray]:
-    """Unit normals (1, 2) out of each known obstacle that robot i's braking disc touches."""
+def touched_obstacles(ctx: Context, i: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(closest point, unit normal out of it) of each known obstacle robot i's braking disc touches."""
     s, position = ctx.settings, ctx.obs.pose[i, :2]
-    normals = []
+    touched = []
     for known in (ctx.obs.static_map[i], ctx.obs.obstacles[i]):
         if known is None or not len(known):
             continue
         surface, distance = known.nearest(position[None])
-        if distance[0] - s.clearance[i] <= s.braking[i] * s.period**2:
+        if distance[0] - s.clearance[i] <= s.touch_slack[i]:
             out = position - surface[0]
-            normals.append(out[None] / max(float(np.linalg.norm(out)), 1e-9))
-    return normals
+            touched.append((surface[0], out / max(float(np.linalg.norm(out)), 1e-9)))
+    return touched
 
 
 def slide_along_obstacles(ctx: Context, aim: Aim) -> None:
@@ -201,24 +200,15 @@ def slide_along_obstacles(ctx: Context, aim: Aim) -> None:
     at full speed again). The same equilibrium as with robots, broken the same way (Grover et al.)."""
     obs, s = ctx.obs, ctx.settings
     for i in np.flatnonzero(knows_obstacles(obs)):
-        position = obs.pose[i, :2]
-        for known in (obs.static_map[i], obs.obstacles[i]):
-            if known is None or not len(known):
-                continue
-            surface, distance = known.nearest(position[None])
-            if distance[0] - s.clearance[i] > s.braking[i] * s.period**2:
-                continue
-            out = position - surface[0]
-            out /= max(float(np.linalg.norm(out)), 1e-9)
-            toward = aim.target[i] - position
-            if toward @ out >= 0:
-                continue
-            tangent = np.array([-out[1], out[0]])
-            tangent *= 1.0 if toward @ tangent >= 0 else -1.0
-            standoff = s.clearance[i] + float(s.swing_reach[i] - s.safety_radius[i])
-            aim.target[i] = surface[0] + standoff * out + s.swing_reach[i] * tangent
-            aim.rule[i] = SLIDE
-            break
+        toward = aim.target[i] - obs.pose[i, :2]
+        pulled = [(point, out) for point, out in touched_obstacles(ctx, int(i)) if toward @ out < 0]
+        if not pulled:
+            continue
+        point, out = pulled[0]
+        tangent = np.array([-out[1], out[0]])
+        tangent *= 1.0 if toward @ tangent >= 0 else -1.0
+        standoff = s.clearance[i] + float(s.swing_reach[i] - s.safety_radius[i])
+        aim.target[i], aim.rule[i] = point + standoff * out + s.swing_reach[i] * tangent, SLIDE
 
 
 def on_goal(s: Settings, obs: Observations) -> np.ndarray:

@@ -44,7 +44,7 @@ class MaClfQpNext(Controller):
 
     @classmethod
     def check_in_fleet(cls, robot: RobotSpec, fleet: FleetBounds, period: float) -> tuple[str, str] | None:
-        params = {name: robot.controller.params.get(name, p.default) for name, p in PARAMS.items()}
+        params = robot.controller.params  # parsed: every declared parameter, defaults filled in
         if params["short_range"] == "allow" or params["preset"] == "paper":
             return None
         needs = sensing_needs(robot.body, robot.controller.safety_radius, robot.controller.obstacle_margin,

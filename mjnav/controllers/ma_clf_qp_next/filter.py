@@ -210,19 +210,25 @@ def agents(settings: Settings, m: Motion, obs: Observations, bounds: FleetBounds
                   np.where(good, budget, np.inf), blind)
 
 
-def walls(settings: Settings, m: Motion, obs: Observations) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The nearest sensed obstacles: normal (n, w, 2) from the closest point, budget d - clearance, valid."""
+def nearest_obstacles(settings: Settings, obs: Observations) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each robot's nearest sensed obstacles (at most `max_obstacles`): closest footprint points
+    (n, w, 2), signed distances (n, w) (< 0 inside) and which slots are real (n, w)."""
     w = settings.max_obstacles if int(obs.obstacle_counts.max(initial=0)) else 0
-    n = len(m.position)
-    normal, budget, valid = np.zeros((n, w, 2)), np.full((n, w), np.inf), np.zeros((n, w), dtype=bool)
+    n = len(obs)
+    surface, distance, valid = np.zeros((n, w, 2)), np.full((n, w), np.inf), np.zeros((n, w), dtype=bool)
     for i in np.flatnonzero(obs.obstacle_counts):
         sensed = obs.obstacles[i]
         assert sensed is not None
-        surface, distance = sensed.closest(m.position[i])
-        keep = np.argsort(distance)[:w]
-        offset = (m.position[i] - surface[keep]) * np.sign(distance[keep])[:, None]
-        count = len(keep)
-        normal[i, :count] = offset / np.maximum(np.linalg.norm(offset, axis=1, keepdims=True), TINY)
-        budget[i, :count] = distance[keep] - settings.clearance[i]
-        valid[i, :count] = True
+        points, signed = sensed.closest(obs.pose[i, :2])
+        keep = np.argsort(signed)[:w]
+        surface[i, :len(keep)], distance[i, :len(keep)], valid[i, :len(keep)] = points[keep], signed[keep], True
+    return surface, distance, valid
+
+
+def walls(settings: Settings, m: Motion, obs: Observations) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The nearest sensed obstacles: normal (n, w, 2) from the closest point, budget d - clearance, valid."""
+    surface, distance, valid = nearest_obstacles(settings, obs)
+    offset = (m.position[:, None, :] - surface) * np.where(valid, np.sign(distance), 0.0)[..., None]
+    normal = offset / np.maximum(np.linalg.norm(offset, axis=2, keepdims=True), TINY)
+    budget = np.where(valid, distance - settings.clearance[:, None], np.inf)
     return normal, budget, valid

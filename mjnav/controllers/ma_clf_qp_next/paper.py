@@ -24,6 +24,7 @@ import numpy as np
 from mjnav.controllers import smallqp
 from mjnav.controllers.base import FAILED, SOLVED, Decisions, GroupDecider, Observations
 from mjnav.controllers.ma_clf_qp_next.decider import clf_row, nearest
+from mjnav.controllers.ma_clf_qp_next.filter import nearest_obstacles
 from mjnav.controllers.ma_clf_qp_next.settings import Settings
 
 
@@ -85,15 +86,7 @@ def propagated_rows(s: Settings, obs: Observations, u_prev: np.ndarray) -> tuple
 
 def obstacle_points(s: Settings, obs: Observations) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Each robot's sensed obstacles as their closest points (still), kept at the clearance."""
-    w = s.max_obstacles if int(obs.obstacle_counts.max(initial=0)) else 0
-    if w == 0:
+    surface, _, valid = nearest_obstacles(s, obs)
+    if not valid.shape[1]:
         return []
-    n = len(s)
-    points, radius, valid = np.zeros((n, w, 2)), np.zeros((n, w)), np.zeros((n, w), dtype=bool)
-    for i in np.flatnonzero(obs.obstacle_counts):
-        sensed = obs.obstacles[i]
-        assert sensed is not None
-        surface, distance = sensed.closest(obs.pose[i, :2])
-        keep = np.argsort(distance)[:w]
-        points[i, :len(keep)], radius[i, :len(keep)], valid[i, :len(keep)] = surface[keep], s.clearance[i], True
-    return [(points, radius, valid)]
+    return [(surface, np.where(valid, s.clearance[:, None], 0.0), valid)]

@@ -150,6 +150,13 @@ class Settings:
         return result
 
     @property
+    def touch_slack(self) -> np.ndarray:
+        """Slack at or below which braking discs (or a disc and an obstacle) touch: a dt^2, what one
+        period of the wheel box changes."""
+        result: np.ndarray = self.braking * self.period**2
+        return result
+
+    @property
     def swing_reach(self) -> np.ndarray:
         """How far ahead a swung aim must be free: the robot's braking distance at top speed plus r."""
         result: np.ndarray = stopping_radius(self.max_speed, self.braking) + self.safety_radius
