@@ -59,7 +59,8 @@ class Sensing:
                                for s in self.specs], dtype=bool)
         self.position_error = np.array([s.position_noise for s in self.specs], dtype=float)
         self.velocity_error = np.array([s.velocity_noise for s in self.specs], dtype=float)
-        # centre distance robot i keeps from agent j: r from robots, body + margin + radius from movers
+        # centre distance robot i keeps from agent j: the pair's larger r from robots, body + margin +
+        # radius from movers
         self.safety = np.array([r.controller.safety_radius for r in robots], dtype=float)
         self.mover_reach = np.array([r.body.body_radius + r.controller.obstacle_margin for r in robots], dtype=float)
         self.mover_radius = np.array([m.radius for m in scenario.movers], dtype=float)
@@ -76,7 +77,10 @@ class Sensing:
         """Centre distance each robot keeps from each agent it sensed (arrays of pairs)."""
         mover = agents >= self.n
         radius = self.mover_radius[np.where(mover, agents - self.n, 0)] if len(self.mover_radius) else 0.0
-        result: np.ndarray = np.where(mover, self.mover_reach[robots] + radius, self.safety[robots])
+        # a pair of robots keeps the larger of their safety radii, the same for both (one barrier per pair)
+        other = self.safety[np.where(mover, 0, agents)] if len(self.safety) else 0.0
+        result: np.ndarray = np.where(mover, self.mover_reach[robots] + radius,
+                                      np.maximum(self.safety[robots], other))
         return result
 
     def cooperative(self, robots: np.ndarray, agents: np.ndarray) -> np.ndarray:

@@ -213,7 +213,8 @@ class FleetBounds:
     `min_braking` is the weakest robot's braking (its max_acceleration), `max_turn_acceleration`
     bounds the centripetal acceleration |v omega| of a differential drive (v_max^2 / (2 L) over the
     fleet), `mover_speed` the fastest mover's speed and `mover_radius` the largest mover's radius;
-    `robots` and `kinds` count the robots and the avoidance rules they run.
+    `robots` and `kinds` count the robots and the avoidance rules they run, `max_safety_radius` is
+    the largest r (a pair of robots keeps the larger of its two: `mjnav.sensing`).
     """
 
     max_speed: float
@@ -224,6 +225,7 @@ class FleetBounds:
     mover_radius: float = 0.0  # the largest mover's
     robots: int = 1  # how many robots the scenario has
     kinds: int = 1  # how many avoidance rules its robots run (controller type and preset)
+    max_safety_radius: float = 0.0  # the largest r: a pair of robots keeps the larger of its two
 
     @property
     def centre_acceleration(self) -> float:
@@ -242,7 +244,8 @@ def fleet_bounds(robots: Sequence[RobotSpec], movers: Sequence[MoverSpec] = ()) 
         mover_speed=max((m.speed for m in movers), default=0.0),
         mover_radius=max((m.radius for m in movers), default=0.0),
         robots=len(robots),
-        kinds=len({(r.controller.type, r.controller.params.get("preset")) for r in robots}))
+        kinds=len({(r.controller.type, r.controller.params.get("preset")) for r in robots}),
+        max_safety_radius=max(r.controller.safety_radius for r in robots))
 
 
 def heading(start: Point, goal: Point) -> float:

@@ -237,3 +237,58 @@ def test_the_default_robot_meets_the_filters_premise_from_12_5_hz(rate, holds):
     s = scenario.loads(f'<scenario><controller type="ma-clf-qp-next" rate="{rate}"/><robots>'
                        '<robot name="a" pos="0 0" goal="1 0"/></robots></scenario>')
     assert (_settings(s).premise()[0] <= 0.5) == holds
+
+
+def _pair(gap, yaws, speeds=(0.0, 0.0), goals=((3.0, 0.0), (-3.0, 0.0)), lateral=0.0):
+    """Two robots on the x axis `gap` apart (b `lateral` to the side), headings `yaws`, moving at
+    `speeds` along them: the decider's observations, as the sensing would give them."""
+    from mjnav.controllers.base import Observation, Observations
+
+    poses = [np.array([0.0, 0.0, yaws[0]]), np.array([gap, lateral, yaws[1]])]
+    velocity = [speeds[k] * np.array([np.cos(yaws[k]), np.sin(yaws[k])]) for k in range(2)]
+    return Observations.stack([Observation(
+        time=0.0, pose=poses[i], velocity=velocity[i], goal=np.array(goals[i]), neighbor_ids=np.array([1 - i]),
+        neighbor_positions=np.array([poses[1 - i][:2]]), neighbor_velocities=np.array([velocity[1 - i]]),
+        neighbor_clearance=np.array([SAFETY_RADIUS]), neighbor_cooperative=np.array([True]),
+        neighbor_headings=np.array([yaws[1 - i]]), robot_id=i) for i in range(2)])
+
+
+def _decider():
+    from mjnav.controllers.ma_clf_qp_next.decider import Decider
+    from mjnav.controllers.ma_clf_qp_next.settings import own_bounds
+
+    s = scenario.loads(SWAP.format(extra="", radius=1.5))
+    return Decider(_settings(s), own_bounds(s.robots[0].body))
+
+
+def test_face_to_face_the_higher_id_gives_way_until_the_swing_can_pass():
+    """Touching face to face at rest, robot 1 (the higher id) gives way and robot 0 does not; once
+    started it keeps giving way while the pair's slack is below the swing's reach (`Settings.swing_slack`),
+    which a decider without that memory does not: without the band it backs off a touch and drives in
+    again, the chatter that froze three robots among the pillars for 19 s."""
+    from mjnav.controllers.ma_clf_qp_next.aim import GIVE_WAY
+
+    decider = _decider()
+    reach = float(decider.settings.swing_slack(decider.bounds)[0])
+    decisions, _ = decider.decide(_pair(SAFETY_RADIUS, (0.0, np.pi)))
+    assert list(decider.memory.yielding_to) == [-1, 0]
+    apart = _pair(SAFETY_RADIUS + reach / 2, (0.0, np.pi))
+    decisions, _ = decider.decide(apart)
+    assert decider.memory.yielding_to[1] == 0 and decisions.aim_rule[1] == GIVE_WAY
+    fresh = _decider()
+    fresh.decide(apart)
+    assert fresh.memory.yielding_to[1] == -1
+    decider.decide(_pair(SAFETY_RADIUS + 2 * reach, (0.0, np.pi)))
+    assert decider.memory.yielding_to[1] == -1
+
+
+def test_a_robot_alongside_is_not_in_the_way_one_ahead_is():
+    """The swing is for agents the straight path would meet: a neighbour 0.6 m to the side moving the
+    same way at the same speed leaves both aims on their goals; the same neighbour stopped ahead
+    swings the aim of the robot coming at it."""
+    from mjnav.controllers.ma_clf_qp_next.aim import GIVE_WAY, GOAL
+
+    decisions, _ = _decider().decide(_pair(0.6, (np.pi / 2, np.pi / 2), (0.6, 0.6), goals=((0.3, 5.0), (0.9, 5.0))))
+    assert list(decisions.aim_rule) == [GOAL, GOAL]
+    decisions, _ = _decider().decide(_pair(0.7, (0.0, np.pi / 2), (0.6, 0.0), goals=((5.0, 0.0), (0.7, 0.0))))
+    assert decisions.aim_rule[0] == GIVE_WAY

@@ -35,3 +35,14 @@ def test_the_compiled_pair_distances_keep_the_smallest_squared_gap():
     expected = np.minimum(d2, np.sum((positions[pairs[:, 0]] - positions[pairs[:, 1]]) ** 2, axis=1))
     closest_squared(positions, pairs[:, 0].copy(), pairs[:, 1].copy(), d2)
     np.testing.assert_allclose(d2, expected, rtol=1e-15)
+
+
+def test_a_pair_of_robots_keeps_the_larger_of_their_safety_radii():
+    """One barrier per pair: with r = 0.3 and 0.35 both robots keep 0.35 from each other (each
+    keeping its own r gave them slacks of opposite sign, and a big robot froze beside a small one)."""
+    from mjnav import scenario
+    from mjnav.sensing import Sensing
+
+    s = scenario.loads('<scenario><robots><robot name="a" pos="0 0" goal="1 0"/>'
+                       '<robot name="b" pos="0.5 0" goal="-1 0" safety_radius="0.35"/></robots></scenario>')
+    np.testing.assert_allclose(Sensing(s).clearance(np.array([0, 1]), np.array([1, 0])), [0.35, 0.35])

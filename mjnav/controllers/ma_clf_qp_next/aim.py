@@ -49,10 +49,11 @@ class Memory:
     """What the aim rules remember of each robot between steps."""
 
     routes: list[Route | None]  # planned once per goal
+    yielding_to: np.ndarray  # (n,) id of the robot each one backs away from (-1: none)
 
     @classmethod
     def empty(cls, n: int) -> Memory:
-        return cls([None] * n)
+        return cls([None] * n, np.full(n, -1, dtype=np.int64))
 
 
 @dataclass
@@ -82,86 +83,132 @@ def route(ctx: Context, aim: Aim) -> None:
 
 
 def give_way(ctx: Context, aim: Aim) -> None:
-    """The right-hand rule: the aim swings right, up to a quarter turn, as the slack to agents ahead runs out.
-
-    An agent is ahead when it lies in the half-plane towards the aim and nearer than the aim. The
-    swing is (pi / 2) (1 - s / W) for the tightest of them, s the pair's slack and W the slack at
-    which a robot closing on it at both top speeds still has time to turn a quarter turn before
-    their stopping discs meet (`Settings.swing_slack`). A robot on its goal has no way to go, so
-    the way it faces is towards a robot coming at it (one whose front half-plane it is in): it
-    swings right of that one and makes way; its CLF brings it back.
-    """
+    """The right-hand rule with a deterministic priority: swing right of agents in the way, give way
+    to a robot of higher priority when the braking discs touch, keep off the lines of those with the way."""
     obs, a, s = ctx.obs, ctx.agents, ctx.settings
-    position = obs.pose[:, :2]
-    to_aim = aim.target - position
-    dist = np.linalg.norm(to_aim, axis=1)
-    toward = to_aim / np.maximum(dist, 1e-9)[:, None]
-    reach = s.swing_slack(ctx.bounds)
-    closeness = np.where(a.valid, np.clip(1.0 - a.slack / reach[:, None], 0.0, 1.0), 0.0)
+    toward, dist = _direction(obs, aim.target)
+    velocity = np.where(np.isfinite(obs.neighbor_velocities), obs.neighbor_velocities, 0.0)
     theirs = np.stack([np.cos(obs.neighbor_headings), np.sin(obs.neighbor_headings)], axis=-1)
     facing_me = np.einsum("nkj,nkj->nk", a.normal, theirs) > 0  # NaN heading (movers): False
-    parked = on_goal(s, obs)
-    coming = np.where(parked[:, None] & facing_me, closeness, 0.0)
-    if coming.any():
-        k = np.argmax(coming, axis=1)
-        rows = np.flatnonzero(coming.max(axis=1) > 0)
-        toward[rows] = -a.normal[rows, k[rows]]
-        dist[rows] = np.inf
     in_front = np.einsum("nkj,nj->nk", a.normal, toward) < 0
-    ahead = in_front & (np.linalg.norm(a.centre - position[:, None], axis=2) < dist[:, None])
+    touching = a.valid & (a.slack <= s.touch_slack[:, None])
+    closeness = np.where(a.valid, np.clip(1.0 - a.slack / s.swing_slack(ctx.bounds)[:, None], 0.0, 1.0), 0.0)
+    swing(ctx, aim, toward, dist, in_front & in_the_way(ctx, toward, dist, velocity), closeness, touching)
+    yields = giving_way(ctx, in_front, facing_me, touching, closeness)
+    moving = np.linalg.norm(velocity, axis=2) > (s.braking * s.period)[:, None]
+    back_away(ctx, aim, yields & ~moving, touching)
+    movers = a.valid & ~a.shares & np.isnan(obs.neighbor_headings) & moving
+    # a robot on its goal has nowhere to go: every robot coming at it within the swing's reach has the way
+    coming = on_goal(s, obs)[:, None] & a.shares & facing_me & (closeness > 0)
+    line = np.where((coming & ~moving)[..., None], theirs, velocity)
+    off_lines(ctx, aim, movers | (yields & moving) | coming, line)
+
+
+def _direction(obs: Observations, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 2) unit vectors towards the targets and (n,) their distances."""
+    to_aim = target - obs.pose[:, :2]
+    dist = np.linalg.norm(to_aim, axis=1)
+    return to_aim / np.maximum(dist, 1e-9)[:, None], dist
+
+
+def in_the_way(ctx: Context, toward: np.ndarray, dist: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+    """(n, k) agents nearer than the aim that a robot driving straight at it at top speed would pass
+    nearer than the pair's slack allows (d - s: r plus both braking discs plus the estimate's error)
+    while they keep their velocity; one beside the path, or moving along with it, is passed as it is."""
+    a, s = ctx.agents, ctx.settings
+    offset = a.centre - ctx.obs.pose[:, None, :2]
+    distance = np.linalg.norm(offset, axis=2)
+    relative = (s.max_speed[:, None] * toward)[:, None, :] - velocity
+    meet = np.clip(np.einsum("nkj,nkj->nk", offset, relative) / np.maximum(
+        np.einsum("nkj,nkj->nk", relative, relative), 1e-12), 0.0, None)
+    miss = np.linalg.norm(offset - relative * meet[..., None], axis=2)
+    result: np.ndarray = (distance < dist[:, None]) & (miss < distance - np.maximum(a.slack, 0.0))
+    return result
+
+
+def swing(ctx: Context, aim: Aim, toward: np.ndarray, dist: np.ndarray, ahead: np.ndarray, closeness: np.ndarray,
+          touching: np.ndarray) -> None:
+    """The aim swings right by (pi / 2) (1 - s / W) for the tightest agent in the way, s the pair's
+    slack and W the slack at which a robot closing on it at both top speeds still has time to turn a
+    quarter turn before their stopping discs meet (`Settings.swing_slack`): as far right as the map
+    and the agents its braking disc touches leave room for (the full swing, half of it, or none; a
+    swing into a touching disc only presses against it)."""
+    obs, a, s = ctx.obs, ctx.agents, ctx.settings
+    position = obs.pose[:, :2]
     weight = np.where(ahead, closeness, 0.0).max(axis=1, initial=0.0)
     rows = np.flatnonzero(weight > 0)
     span = np.where(np.isfinite(dist[rows]), dist[rows], s.safety_radius[rows])
     turn = -np.pi / 2 * weight[rows]
     aim.target[rows] = position[rows] + span[:, None] * rotated(toward[rows], turn)
     aim.rule[rows] = GIVE_WAY
-    for row in np.flatnonzero(knows_obstacles(ctx.obs)[rows]):
-        # as far right as the map leaves room for: the full swing, half of it, or none
+    for row in np.flatnonzero((knows_obstacles(obs) | touching.any(axis=1))[rows]):
         robot = int(rows[row])
         for fraction in (1.0, 0.5, 0.0):
-            target = position[robot] + span[row] * rotate(toward[robot], fraction * turn[row])
-            if fraction == 0.0 or free(ctx, robot, target):
+            heading = rotate(toward[robot], fraction * turn[row])
+            target = position[robot] + span[row] * heading
+            presses = np.any(a.normal[robot, touching[robot]] @ heading < 0)
+            if fraction == 0.0 or (free(ctx, robot, target) and not presses):
                 break
         aim.target[robot] = target
-    # braking discs touching: the robot of lower priority backs away from the other, in the direction
-    # that loosens its tightest touching constraint fastest (robots and obstacles alike), right first
-    touching = a.valid & (a.slack <= s.touch_slack[:, None])
-    # priority: the one in front of a queue goes first (this robot is behind the other's heading);
-    # face to face, the lower id
-    behind = np.einsum("nkj,nkj->nk", a.normal, theirs) < 0
-    # (touching, an agent in front is in the way however near the aim is)
-    yields = in_front & a.shares & touching & (behind | (obs.neighbor_ids < obs.robot_ids[:, None]))
+
+
+def giving_way(ctx: Context, in_front: np.ndarray, facing_me: np.ndarray, touching: np.ndarray,
+               closeness: np.ndarray) -> np.ndarray:
+    """(n, k) the robot each one gives way to (at most one), remembered in `Memory.yielding_to`.
+
+    It starts when the braking discs touch and the other, in front, has priority: the one in front of
+    a queue goes first (this robot is behind the other's heading); face to face, the lower id. Once
+    started it goes on until the pair's slack is back at the swing's reach W (where the swing alone
+    passes it) or the other is no longer in front: without the band a robot backs off a touch,
+    drives in again and chatters at the touching slack."""
+    obs, a = ctx.obs, ctx.agents
+    first = ~facing_me | (obs.neighbor_ids < obs.robot_ids[:, None])
+    starts = in_front & a.shares & touching & first
+    kept = (obs.neighbor_ids == ctx.state.yielding_to[:, None]) & in_front & a.shares & (closeness > 0)
+    candidates = np.where(starts.any(axis=1)[:, None], starts, kept)
+    yields: np.ndarray = np.zeros_like(candidates)
+    ctx.state.yielding_to[:] = -1
+    for i in np.flatnonzero(candidates.any(axis=1)):
+        k = int(np.argmin(np.where(candidates[i], a.slack[i], np.inf)))
+        yields[i, k], ctx.state.yielding_to[i] = True, obs.neighbor_ids[i, k]
+    return yields
+
+
+def back_away(ctx: Context, aim: Aim, yields: np.ndarray, touching: np.ndarray) -> None:
+    """A robot giving way to one that is stopped (so has no line to get off) backs away from it, in
+    the direction that loosens every touching constraint (robots and obstacles) most: straight away,
+    and right first (`ESCAPES`), as far as they leave room for."""
+    a, s, position = ctx.agents, ctx.settings, ctx.obs.pose[:, :2]
     for i in np.flatnonzero(yields.any(axis=1)):
-        normals = [a.normal[i, touching[i]], *(out[None] for _, out in touched_obstacles(ctx, int(i)))]
-        away = a.normal[i, np.argmin(np.where(yields[i], a.slack[i], np.inf))]
+        normals = [a.normal[i, touching[i] | yields[i]], *(out[None] for _, out in touched_obstacles(ctx, int(i)))]
+        away = a.normal[i, int(np.argmax(yields[i]))]
         directions = np.array([rotate(away, turn) for turn in ESCAPES])
         score = (directions @ np.vstack(normals).T).min(axis=1)
         best = int(np.argmax(score))  # the first of equals: the ESCAPES order
         if score[best] > 0:
             aim.target[i], aim.rule[i] = position[i] + s.safety_radius[i] * directions[best], GIVE_WAY
-    off_movers_lines(ctx, aim)
 
 
-def off_movers_lines(ctx: Context, aim: Aim) -> None:
-    """Movers have the way: a robot on the line a mover walks along, within what it needs to get off it in
-    time, aims at the nearer side of that line (the mover's right when on it), a swing reach beyond the
-    mover's clearance plus its braking distance at top speed; the other side if the map leaves no room, else
-    ahead of the mover along its line. The rows cannot make a robot flee (a mover may walk into a
-    stopped robot); this aim keeps robots off movers' ways before it comes to that."""
-    obs, a, s = ctx.obs, ctx.agents, ctx.settings
-    velocity = np.where(np.isfinite(obs.neighbor_velocities), obs.neighbor_velocities, 0.0)
-    speed = np.linalg.norm(velocity, axis=2)
-    movers = a.valid & ~a.shares & np.isnan(obs.neighbor_headings) & (speed > 1e-6)
-    if not movers.any():
+def off_lines(ctx: Context, aim: Aim, has_way: np.ndarray, velocity: np.ndarray) -> None:
+    """Agents with the way (movers, and robots of higher priority a robot gives way to) keep it: a robot
+    on the line such an agent moves along, within what it needs to get off it in time, aims at the
+    nearer side of that line (the agent's right when on it), a swing reach beyond the agent's
+    clearance plus its own braking distance at top speed; the other side if the map leaves no room,
+    else ahead of the agent along its line. The rows cannot make a robot flee (a mover may walk into a
+    stopped robot), and backing away along a robot's path only leads it on: off its line, it passes."""
+    if not has_way.any():
         return
+    obs, a, s = ctx.obs, ctx.agents, ctx.settings
+    speed = np.linalg.norm(velocity, axis=2)
     along_unit = velocity / np.maximum(speed, 1e-12)[..., None]
+    speed = np.linalg.norm(np.where(np.isfinite(obs.neighbor_velocities), obs.neighbor_velocities, 0.0), axis=2)
     relative = obs.pose[:, None, :2] - a.centre
     along = np.einsum("nkj,nkj->nk", relative, along_unit)
     side = along_unit[..., 0] * relative[..., 1] - along_unit[..., 1] * relative[..., 0]  # > 0: on its left
     clearance = np.where(np.isfinite(obs.neighbor_clearance), obs.neighbor_clearance, s.safety_radius[:, None])
     need = clearance + stopping_radius(s.max_speed, s.braking)[:, None]
     reach = need + s.swing_reach[:, None] + speed * need / s.max_speed[:, None]
-    threat = movers & (np.abs(side) < need) & (along > 0) & (along < reach)
+    threat = has_way & (np.abs(side) < need) & (along > 0) & (along < reach)
     for i in np.flatnonzero(threat.any(axis=1)):
         k = int(np.argmin(np.where(threat[i], along[i], np.inf)))
         unit, left = along_unit[i, k], np.array([-along_unit[i, k, 1], along_unit[i, k, 0]])

@@ -186,7 +186,8 @@ def sensing_needs(body: RobotBody, safety_radius: float, obstacle_margin: float,
     if fleet.robots > 1:
         error = (sensor.position_noise + sensor.velocity_noise * age
                  + fleet.centre_acceleration * age * (age + 2 * period) / 2)
-        needs["robots"] = (safety_radius + error + own + float(stopping_radius(fleet.max_speed, fleet.min_braking))
+        pair = max(safety_radius, fleet.max_safety_radius)  # a pair keeps the larger r (`mjnav.sensing`)
+        needs["robots"] = (pair + error + own + float(stopping_radius(fleet.max_speed, fleet.min_braking))
                            + (speed + fleet.max_speed) * (period + age))
 
     def passive(clearance: float, other: float, known_error: float) -> float:
@@ -199,8 +200,8 @@ def sensing_needs(body: RobotBody, safety_radius: float, obstacle_margin: float,
         needs["movers"] = passive(body.body_radius + obstacle_margin + fleet.mover_radius, mover,
                                   sensor.velocity_noise)
     if fleet.kinds > 1:
-        needs["robots of another controller"] = passive(safety_radius, max(fleet.mover_speed, fleet.max_speed),
-                                                        max(fleet.mover_speed, fleet.max_speed))
+        fastest = max(fleet.mover_speed, fleet.max_speed)
+        needs["robots of another controller"] = passive(max(safety_radius, fleet.max_safety_radius), fastest, fastest)
     return needs
 
 
