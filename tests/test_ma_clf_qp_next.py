@@ -292,3 +292,13 @@ def test_a_robot_alongside_is_not_in_the_way_one_ahead_is():
     assert list(decisions.aim_rule) == [GOAL, GOAL]
     decisions, _ = _decider().decide(_pair(0.7, (0.0, np.pi / 2), (0.6, 0.0), goals=((5.0, 0.0), (0.7, 0.0))))
     assert decisions.aim_rule[0] == GIVE_WAY
+
+
+def test_a_lone_mujoco_robot_at_10_hz_reaches_its_goal():
+    """The MuJoCo wheels ramp to a new command over the period (the torque cap), so at 10 Hz a command
+    acts about half a period late; posed at the robot's pose now, the CLF turned it back and forth
+    in a limit cycle and it never arrived (about 12 periods per swing)."""
+    text = ('<scenario duration="15"><controller type="ma-clf-qp-next" rate="10"/><robots>'
+            '<robot name="a" pos="0.24 0.02" yaw="1.04" goal="-1.79 2.31"/></robots></scenario>')
+    metrics = run(scenario.loads(text), world="mujoco").metrics
+    assert metrics["success_rate"] == 1.0, metrics

@@ -43,7 +43,9 @@ class Decider(GroupDecider):
         m = motion(s, obs, self.u_prev)
         sensed = agents(s, m, obs, bounds)
         target = aim(Context(s, obs, sensed, bounds, self.memory))
-        c, b = clf_row(s, obs, target.target, s.clf_axes(obs.goal_axes), s.kappa)
+        # real wheels ramp to a new command over the period (the torque cap), so it acts about half a
+        # period late: posed at the pose now, the CLF turns a robot back and forth at low rates
+        c, b = clf_row(s, obs, target.target, s.clf_axes(obs.goal_axes), s.kappa, lead=s.period / 2)
         wall_normal, wall_budget, wall_valid = walls(s, m, obs)
         zeros = np.zeros(wall_budget.shape)
         parts = [wheel_rows(s, m),
@@ -94,17 +96,20 @@ def solve(s: Settings, G: np.ndarray, H: np.ndarray, c: np.ndarray, b: np.ndarra
     return u, slack, ok
 
 
-def clf_row(s: Settings, obs: Observations, target: np.ndarray, axes: np.ndarray, kappa: np.ndarray
-            ) -> tuple[np.ndarray, np.ndarray]:
+def clf_row(s: Settings, obs: Observations, target: np.ndarray, axes: np.ndarray, kappa: np.ndarray,
+            lead: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The CLF condition L_g h . u <= -alpha(h) as a unit row c . u <= b (5b).
 
     h is the ellipse of semi-axes `axes` (n, 2) of the look-ahead point X_p = X_r + l (cos phi, sin phi)
-    round the target; alpha(h) = alpha h + kappa sqrt(h).
+    round the target; alpha(h) = alpha h + kappa sqrt(h). It is posed `lead` seconds ahead, at the
+    pose the robot's measured motion reaches by then (0: the pose now, as the paper does).
     """
-    yaw = obs.pose[:, 2]
+    half = lead
+    rate = np.where(np.isfinite(obs.yaw_rate), obs.yaw_rate, 0.0)
+    yaw = obs.pose[:, 2] + rate * half
     heading = np.column_stack([np.cos(yaw), np.sin(yaw)])
     across = np.column_stack([-heading[:, 1], heading[:, 0]])
-    error = obs.pose[:, :2] + s.lookahead[:, None] * heading - target
+    error = obs.pose[:, :2] + obs.velocity * half + s.lookahead[:, None] * heading - target
     inv_sq = 1.0 / np.square(axes)
     h = np.einsum("nj,nj->n", error, inv_sq * error) - 1.0
     grad = 2.0 * inv_sq * error
