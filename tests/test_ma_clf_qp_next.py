@@ -275,6 +275,7 @@ def test_face_to_face_the_higher_id_gives_way_until_the_swing_can_pass():
     apart = _pair(SAFETY_RADIUS + reach / 2, (0.0, np.pi))
     decisions, _ = decider.decide(apart)
     assert decider.memory.yielding_to[1] == 0 and decisions.aim_rule[1] == GIVE_WAY
+    assert decisions.v[1] < 0  # backing away (a decider without the memory holds still here)
     fresh = _decider()
     fresh.decide(apart)
     assert fresh.memory.yielding_to[1] == -1
@@ -283,9 +284,9 @@ def test_face_to_face_the_higher_id_gives_way_until_the_swing_can_pass():
 
 
 def test_a_robot_alongside_is_not_in_the_way_one_ahead_is():
-    """The swing is for agents the straight path would meet: a neighbour 0.6 m to the side moving the
-    same way at the same speed leaves both aims on their goals; the same neighbour stopped ahead
-    swings the aim of the robot coming at it."""
+    """The swing is for agents the straight path would meet: a neighbour 0.6 m to the side leaves both
+    aims on their goals (the half-plane test alone swung it); a neighbour stopped ahead swings the aim
+    of the robot coming at it."""
     from mjnav.controllers.ma_clf_qp_next.aim import GIVE_WAY, GOAL
 
     decisions, _ = _decider().decide(_pair(0.6, (np.pi / 2, np.pi / 2), (0.6, 0.6), goals=((0.3, 5.0), (0.9, 5.0))))

@@ -44,5 +44,10 @@ def test_a_pair_of_robots_keeps_the_larger_of_their_safety_radii():
     from mjnav.sensing import Sensing
 
     s = scenario.loads('<scenario><robots><robot name="a" pos="0 0" goal="1 0"/>'
-                       '<robot name="b" pos="0.5 0" goal="-1 0" safety_radius="0.35"/></robots></scenario>')
-    np.testing.assert_allclose(Sensing(s).clearance(np.array([0, 1]), np.array([1, 0])), [0.35, 0.35])
+                       '<robot name="b" pos="0.5 0" goal="-1 0" safety_radius="0.35"/></robots>'
+                       '<movers><mover name="m" radius="0.2" speed="0.3" path="0 2; 1 2"/></movers></scenario>')
+    sensing = Sensing(s)
+    np.testing.assert_allclose(sensing.clearance(np.array([0, 1]), np.array([1, 0])), [0.35, 0.35])
+    # a mover (id 2): body radius + obstacle margin + its radius, whatever the robots' r
+    reach = s.robots[0].body.body_radius + s.robots[0].controller.obstacle_margin + 0.2
+    np.testing.assert_allclose(sensing.clearance(np.array([0, 1]), np.array([2, 2])), [reach, reach])

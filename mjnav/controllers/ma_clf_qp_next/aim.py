@@ -7,16 +7,19 @@ The safety rows never depend on the aim: a rule can only change where a robot wa
 - `route` (the static-map planner): on a map with obstacles, the carrot of a cost-to-go field
   round them (`mjnav.routes`).
 - `give_way` (the liveness rule): the right-hand rule with a deterministic priority. As the slack
-  to an agent ahead (what both robots of a pair compute alike: `filter.agents`) falls below what
-  a robot needs to turn a quarter turn while both close at top speed, its aim swings right, up to a
-  quarter turn, as far as the map leaves room for. When the braking discs of a pair touch, the
-  robot of lower priority backs away from the other, in the direction that loosens its tightest
-  touching constraints (right and back first), as the map allows. Priority: the robot in front of
-  a queue goes first (one behind the other's heading yields), face to face the lower index; movers
-  have the way over every robot (a robot on a mover's line steps off it). A deadlock is an
-  equilibrium of attraction to the goal and the rows (Grover et al.); the priority breaks its
-  symmetry, the right turn makes the passing side the same for everyone (as the right-hand rule of
-  Zhou et al.'s buffered Voronoi cells does), and a robot parked on its goal makes way by the same rule.
+  to an agent in the way (what both robots of a pair compute alike: `filter.agents`) falls below
+  what a robot needs to turn a quarter turn while both close at top speed, its aim swings right, up
+  to a quarter turn, as far as the map and the braking discs it touches leave room for. When the
+  braking discs of a pair touch, the robot of lower priority gives way, and goes on giving way until
+  the pair's slack is back at the swing's reach: it gets off the line of a moving robot, and backs
+  away from a stopped one in the direction that loosens its touching constraints (right and back
+  first). Priority: the robot in front of a queue goes first (one behind the other's heading
+  yields), face to face (or with the heading unknown) the lower index. Movers have the way over
+  every robot, and a robot on its goal gives way to robots of its kind coming at it: both get off
+  the line of the one with the way (`off_lines`). A deadlock is an equilibrium of attraction to the
+  goal and the rows (Grover et al.); the priority breaks its symmetry, the right turn makes the
+  passing side the same for everyone (as the right-hand rule of Zhou et al.'s buffered Voronoi
+  cells does).
 - `slide_along_obstacles`: held against an obstacle the aim pulls into, the aim slides along it.
 """
 
@@ -49,7 +52,7 @@ class Memory:
     """What the aim rules remember of each robot between steps."""
 
     routes: list[Route | None]  # planned once per goal
-    yielding_to: np.ndarray  # (n,) id of the robot each one backs away from (-1: none)
+    yielding_to: np.ndarray  # (n,) id of the robot each one gives way to (-1: none)
 
     @classmethod
     def empty(cls, n: int) -> Memory:
@@ -89,12 +92,13 @@ def give_way(ctx: Context, aim: Aim) -> None:
     toward, dist = _direction(obs, aim.target)
     velocity = np.where(np.isfinite(obs.neighbor_velocities), obs.neighbor_velocities, 0.0)
     theirs = np.stack([np.cos(obs.neighbor_headings), np.sin(obs.neighbor_headings)], axis=-1)
-    facing_me = np.einsum("nkj,nkj->nk", a.normal, theirs) > 0  # NaN heading (movers): False
+    along_theirs = np.einsum("nkj,nkj->nk", a.normal, theirs)  # NaN heading (movers, unknown): both False
+    facing_me, behind = along_theirs > 0, along_theirs < 0
     in_front = np.einsum("nkj,nj->nk", a.normal, toward) < 0
     touching = a.valid & (a.slack <= s.touch_slack[:, None])
     closeness = np.where(a.valid, np.clip(1.0 - a.slack / s.swing_slack(ctx.bounds)[:, None], 0.0, 1.0), 0.0)
     swing(ctx, aim, toward, dist, in_front & in_the_way(ctx, toward, dist, velocity), closeness, touching)
-    yields = giving_way(ctx, in_front, facing_me, touching, closeness)
+    yields = giving_way(ctx, in_front, behind, touching, closeness)
     moving = np.linalg.norm(velocity, axis=2) > (s.braking * s.period)[:, None]
     back_away(ctx, aim, yields & ~moving, touching)
     movers = a.valid & ~a.shares & np.isnan(obs.neighbor_headings) & moving
@@ -114,7 +118,7 @@ def _direction(obs: Observations, target: np.ndarray) -> tuple[np.ndarray, np.nd
 def in_the_way(ctx: Context, toward: np.ndarray, dist: np.ndarray, velocity: np.ndarray) -> np.ndarray:
     """(n, k) agents nearer than the aim that a robot driving straight at it at top speed would pass
     nearer than the pair's slack allows (d - s: r plus both braking discs plus the estimate's error)
-    while they keep their velocity; one beside the path, or moving along with it, is passed as it is."""
+    while they keep their velocity; one beside the path, or moving away at top speed, is passed as it is."""
     a, s = ctx.agents, ctx.settings
     offset = a.centre - ctx.obs.pose[:, None, :2]
     distance = np.linalg.norm(offset, axis=2)
@@ -152,19 +156,20 @@ def swing(ctx: Context, aim: Aim, toward: np.ndarray, dist: np.ndarray, ahead: n
         aim.target[robot] = target
 
 
-def giving_way(ctx: Context, in_front: np.ndarray, facing_me: np.ndarray, touching: np.ndarray,
+def giving_way(ctx: Context, in_front: np.ndarray, behind: np.ndarray, touching: np.ndarray,
                closeness: np.ndarray) -> np.ndarray:
     """(n, k) the robot each one gives way to (at most one), remembered in `Memory.yielding_to`.
 
     It starts when the braking discs touch and the other, in front, has priority: the one in front of
-    a queue goes first (this robot is behind the other's heading); face to face, the lower id. Once
-    started it goes on until the pair's slack is back at the swing's reach W (where the swing alone
-    passes it) or the other is no longer in front: without the band a robot backs off a touch,
-    drives in again and chatters at the touching slack."""
+    a queue goes first (this robot is behind the other's heading); face to face, or with its heading
+    unknown, the lower id. Once started it goes on until the pair's slack is back at the swing's reach
+    W (where the swing alone passes it) or the other is no longer in front: without the band a robot
+    backs off a touch, drives in again and chatters at the touching slack."""
     obs, a = ctx.obs, ctx.agents
-    first = ~facing_me | (obs.neighbor_ids < obs.robot_ids[:, None])
+    first = behind | (obs.neighbor_ids < obs.robot_ids[:, None])  # an unknown heading: the ids
     starts = in_front & a.shares & touching & first
-    kept = (obs.neighbor_ids == ctx.state.yielding_to[:, None]) & in_front & a.shares & (closeness > 0)
+    remembered = a.valid & (obs.neighbor_ids == ctx.state.yielding_to[:, None])
+    kept = remembered & in_front & a.shares & (closeness > 0)
     candidates = np.where(starts.any(axis=1)[:, None], starts, kept)
     yields: np.ndarray = np.zeros_like(candidates)
     ctx.state.yielding_to[:] = -1
@@ -190,7 +195,8 @@ def back_away(ctx: Context, aim: Aim, yields: np.ndarray, touching: np.ndarray) 
 
 
 def off_lines(ctx: Context, aim: Aim, has_way: np.ndarray, velocity: np.ndarray) -> None:
-    """Agents with the way (movers, and robots of higher priority a robot gives way to) keep it: a robot
+    """Agents with the way (movers, robots of higher priority a robot gives way to, robots coming at a
+    robot on its goal) keep it: a robot
     on the line such an agent moves along, within what it needs to get off it in time, aims at the
     nearer side of that line (the agent's right when on it), a swing reach beyond the agent's
     clearance plus its own braking distance at top speed; the other side if the map leaves no room,

@@ -104,12 +104,12 @@ def clf_row(s: Settings, obs: Observations, target: np.ndarray, axes: np.ndarray
     round the target; alpha(h) = alpha h + kappa sqrt(h). It is posed `lead` seconds ahead, at the
     pose the robot's measured motion reaches by then (0: the pose now, as the paper does).
     """
-    half = lead
-    rate = np.where(np.isfinite(obs.yaw_rate), obs.yaw_rate, 0.0)
-    yaw = obs.pose[:, 2] + rate * half
+    rate = np.where(np.isfinite(obs.yaw_rate), obs.yaw_rate, 0.0)  # unknown: the heading is not led
+    velocity = np.where(np.isfinite(obs.velocity), obs.velocity, 0.0)
+    yaw = obs.pose[:, 2] + rate * lead
     heading = np.column_stack([np.cos(yaw), np.sin(yaw)])
     across = np.column_stack([-heading[:, 1], heading[:, 0]])
-    error = obs.pose[:, :2] + obs.velocity * half + s.lookahead[:, None] * heading - target
+    error = obs.pose[:, :2] + velocity * lead + s.lookahead[:, None] * heading - target
     inv_sq = 1.0 / np.square(axes)
     h = np.einsum("nj,nj->n", error, inv_sq * error) - 1.0
     grad = 2.0 * inv_sq * error
