@@ -99,13 +99,14 @@ def give_way(ctx: Context, aim: Aim) -> None:
     closeness = np.where(a.valid, np.clip(1.0 - a.slack / s.swing_slack(ctx.bounds)[:, None], 0.0, 1.0), 0.0)
     swing(ctx, aim, toward, dist, in_front & in_the_way(ctx, toward, dist, velocity), closeness, touching)
     yields = giving_way(ctx, in_front, behind, touching, closeness)
-    moving = np.linalg.norm(velocity, axis=2) > (s.braking * s.period)[:, None]
+    speed = np.linalg.norm(velocity, axis=2)
+    moving = speed > (s.braking * s.period)[:, None]
     back_away(ctx, aim, yields & ~moving, touching)
     movers = a.valid & ~a.shares & np.isnan(obs.neighbor_headings) & moving
     # a robot on its goal has nowhere to go: every robot coming at it within the swing's reach has the way
     coming = on_goal(s, obs)[:, None] & a.shares & facing_me & (closeness > 0)
     line = np.where((coming & ~moving)[..., None], theirs, velocity)
-    off_lines(ctx, aim, movers | (yields & moving) | coming, line)
+    off_lines(ctx, aim, movers | (yields & moving) | coming, line, speed)
 
 
 def _direction(obs: Observations, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -137,11 +138,11 @@ def swing(ctx: Context, aim: Aim, toward: np.ndarray, dist: np.ndarray, ahead: n
     quarter turn before their stopping discs meet (`Settings.swing_slack`): as far right as the map
     and the agents its braking disc touches leave room for (the full swing, half of it, or none; a
     swing into a touching disc only presses against it)."""
-    obs, a, s = ctx.obs, ctx.agents, ctx.settings
+    obs, a = ctx.obs, ctx.agents
     position = obs.pose[:, :2]
     weight = np.where(ahead, closeness, 0.0).max(axis=1, initial=0.0)
     rows = np.flatnonzero(weight > 0)
-    span = np.where(np.isfinite(dist[rows]), dist[rows], s.safety_radius[rows])
+    span = dist[rows]
     turn = -np.pi / 2 * weight[rows]
     aim.target[rows] = position[rows] + span[:, None] * rotated(toward[rows], turn)
     aim.rule[rows] = GIVE_WAY
@@ -194,10 +195,11 @@ def back_away(ctx: Context, aim: Aim, yields: np.ndarray, touching: np.ndarray) 
             aim.target[i], aim.rule[i] = position[i] + s.safety_radius[i] * directions[best], GIVE_WAY
 
 
-def off_lines(ctx: Context, aim: Aim, has_way: np.ndarray, velocity: np.ndarray) -> None:
+def off_lines(ctx: Context, aim: Aim, has_way: np.ndarray, line: np.ndarray, speed: np.ndarray) -> None:
     """Agents with the way (movers, robots of higher priority a robot gives way to, robots coming at a
-    robot on its goal) keep it: a robot
-    on the line such an agent moves along, within what it needs to get off it in time, aims at the
+    robot on its goal) keep it: a robot on the line such an agent moves along (`line`, (n, k, 2): its
+    velocity, or its heading when stopped; `speed` (n, k) its sensed speed), within what it needs to
+    get off it in time, aims at the
     nearer side of that line (the agent's right when on it), a swing reach beyond the agent's
     clearance plus its own braking distance at top speed; the other side if the map leaves no room,
     else ahead of the agent along its line. The rows cannot make a robot flee (a mover may walk into a
@@ -205,9 +207,7 @@ def off_lines(ctx: Context, aim: Aim, has_way: np.ndarray, velocity: np.ndarray)
     if not has_way.any():
         return
     obs, a, s = ctx.obs, ctx.agents, ctx.settings
-    speed = np.linalg.norm(velocity, axis=2)
-    along_unit = velocity / np.maximum(speed, 1e-12)[..., None]
-    speed = np.linalg.norm(np.where(np.isfinite(obs.neighbor_velocities), obs.neighbor_velocities, 0.0), axis=2)
+    along_unit = line / np.maximum(np.linalg.norm(line, axis=2), 1e-12)[..., None]
     relative = obs.pose[:, None, :2] - a.centre
     along = np.einsum("nkj,nkj->nk", relative, along_unit)
     side = along_unit[..., 0] * relative[..., 1] - along_unit[..., 1] * relative[..., 0]  # > 0: on its left

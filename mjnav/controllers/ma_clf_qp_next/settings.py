@@ -182,11 +182,11 @@ def sensing_needs(body: RobotBody, safety_radius: float, obstacle_margin: float,
     age = sensor.latency * period
     speed, braking = body.max_speed, body.max_acceleration
     own = float(stopping_radius(speed, braking))
+    pair = max(safety_radius, fleet.max_safety_radius)  # a pair of robots keeps the larger r (`mjnav.sensing`)
     needs = {"obstacles": body.body_radius + obstacle_margin + sensor.position_noise + own + speed * (period + age)}
     if fleet.robots > 1:
         error = (sensor.position_noise + sensor.velocity_noise * age
                  + fleet.centre_acceleration * age * (age + 2 * period) / 2)
-        pair = max(safety_radius, fleet.max_safety_radius)  # a pair keeps the larger r (`mjnav.sensing`)
         needs["robots"] = (pair + error + own + float(stopping_radius(fleet.max_speed, fleet.min_braking))
                            + (speed + fleet.max_speed) * (period + age))
 
@@ -201,7 +201,7 @@ def sensing_needs(body: RobotBody, safety_radius: float, obstacle_margin: float,
                                   sensor.velocity_noise)
     if fleet.kinds > 1:
         fastest = max(fleet.mover_speed, fleet.max_speed)
-        needs["robots of another controller"] = passive(max(safety_radius, fleet.max_safety_radius), fastest, fastest)
+        needs["robots of another controller"] = passive(pair, fastest, fastest)
     return needs
 
 
