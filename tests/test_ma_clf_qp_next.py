@@ -55,7 +55,8 @@ def fleets(draw: st.DrawFn) -> str:
     drafted = scenario.loads(text.format(radius=100))
     least = max(least_sensing_radius(r.body, r.controller.safety_radius, r.controller.obstacle_margin, r.sensor,
                                      drafted.control_period, drafted.fleet) for r in drafted.robots)
-    return text.format(radius=f"{max(least, 1.5) if draw(st.booleans()) else least + 1e-6:.6f}")
+    least += 2e-6  # printed to 6 decimals, never below the least (1.5 m too may be below it)
+    return text.format(radius=f"{max(least, 1.5) if draw(st.booleans()) else least:.6f}")
 
 
 @settings(max_examples=30, deadline=None, derandomize=True,
