@@ -26,6 +26,7 @@ import numpy as np
 from scipy import sparse
 
 from mjnav import kinematics, metrics
+from mjnav.actuation import PROFILES, WheelRamp
 from mjnav.compose import CompiledScene, compile_scene
 from mjnav.constants import MAX_RECORDING_BYTES
 from mjnav.controllers import Controller, make_controller
@@ -196,6 +197,11 @@ class Simulation:
             make_controller(r.body, r.controller.settings(), period,
                             seed=self.seed * CONTROLLER_SEED_STRIDE + k)
             for k, r in enumerate(self.scenario.robots)]
+        unknown = sorted({c.wheel_profile for c in self.controllers} - set(PROFILES))
+        if unknown:
+            raise ValueError(f"unknown wheel_profile {', '.join(map(repr, unknown))}: one of {', '.join(PROFILES)}")
+        self.wheels = WheelRamp([r.body for r in self.scenario.robots], period, self.scenario.substeps,
+                                [c.wheel_profile == "ramp" for c in self.controllers])
         self.groups = self._groups()
         self.task = NavigationTask(self.scenario)
         self.probes: list[Probe] = self.make_probes()
@@ -243,7 +249,8 @@ class Simulation:
         commands = np.column_stack([decisions.v, decisions.omega])
         wheels = np.column_stack(kinematics.unicycle_to_wheels(commands[:, 0], commands[:, 1],
                                                                self._wheel_radius, self._track_width))
-        applied = world.set_wheel_speeds(wheels)
+        applied = self.wheels.begin(wheels)
+        slope = self.wheels.slope
         state = StepState(snap.time, snap.poses, snap.velocities, sensed.agents, commands, applied,
                           decisions, decide_us, self.reached)
         for probe in self.probes:
@@ -251,8 +258,9 @@ class Simulation:
         recorded_at = tick()
         stages["record"] += recorded_at - decided_at
         physics_observers = [o for o in self.observers if _overrides(o, Observer, "on_physics_step")]
-        for _ in range(self.scenario.substeps):
+        for k in range(self.scenario.substeps):
             before = tick()
+            world.set_wheel_speeds(self.wheels.at(k), slope)
             world.step()
             contacts = world.contacts()
             stepped = tick()

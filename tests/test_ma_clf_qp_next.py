@@ -70,7 +70,8 @@ def test_ideal_robots_never_closer_than_r_and_no_step_infeasible(text):
 
 
 def test_braking_discs_nest_with_room_for_the_linearisation():
-    """b(v - a dt) + (v - a dt) dt = b(v) - a dt^2 / 2: the room `filter.rows` charges its bounds to."""
+    """b(v - a dt) + (v - a dt) dt = b(v) - a dt^2 / 2: the room `filter.rows` charges its bounds to (the
+    point half a period ahead moves v' dt a period, on the wheels' ramp)."""
     a, dt = 3.0, 0.02
     v = np.linspace(a * dt, 1.0, 50)
     braked = stopping_radius(v - a * dt, a) + (v - a * dt) * dt
@@ -83,10 +84,10 @@ def test_the_rows_never_charge_turning():
     config = dict(robot.controller.params, safety_radius=0.3, obstacle_margin=0.05)
     s = Settings.of([robot.body], [config], 0.02)
     still = np.zeros((1, 2))
-    m = safety.Motion(position=still, rho=np.zeros(1), lo=np.full((1, 2), -1.0), hi=np.full((1, 2), 1.0),
-                      brake=still, omega_b=np.zeros(1), mean_heading=np.array([[1.0, 0.0]]),
-                      v_lo=np.array([-0.03]), v_hi=np.array([0.03]), arc=np.array([1e-4]))
-    G, H = safety.rows(s, m, np.array([[[-1.0, 0.0]]]), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)),
+    m = safety.Motion(position=still, rho=s.disc(np.zeros(1)), lo=np.full((1, 2), -1.0), hi=np.full((1, 2), 1.0),
+                      brake=still, omega_b=np.zeros(1), drive=np.array([[0.02, 0.0]]), drift=still, speed=np.zeros(1),
+                      v_lo=np.array([-0.03]), v_hi=np.array([0.03]))
+    G, H = safety.rows(s, m, np.array([[[-1.0, 0.0]]]), np.zeros((1, 1)), np.zeros((1, 1)), s.disc(np.zeros((1, 1))),
                        np.ones((1, 1), dtype=bool))
     assert np.all(G[..., 1] == 0) and np.all(H == 0)
 
@@ -232,8 +233,8 @@ def test_the_least_radius_counts_only_the_agents_the_scenario_has():
     assert needs[1] > needs[0]
 
 
-@pytest.mark.parametrize(("rate", "holds"), [(50, True), (20, True), (12.5, True), (10, False)])
-def test_the_default_robot_meets_the_filters_premise_from_12_5_hz(rate, holds):
+@pytest.mark.parametrize(("rate", "holds"), [(50, True), (20, True), (12.5, False), (10, False)])
+def test_the_default_robot_meets_the_filters_premise_from_20_hz(rate, holds):
     """The README's statement: braking satisfies every row by construction while `Settings.premise` <= 1/2."""
     s = scenario.loads(f'<scenario><controller type="ma-clf-qp-next" rate="{rate}"/><robots>'
                        '<robot name="a" pos="0 0" goal="1 0"/></robots></scenario>')

@@ -239,7 +239,8 @@ class Decisions:
 
 
 class Controller(abc.ABC):
-    """One robot's controller. Subclasses declare PARAMS (their XML attributes)."""
+    """One robot's controller. Subclasses declare PARAMS (their XML attributes) and may say how the
+    wheels are to reach each command (`wheel_profile`)."""
 
     PARAMS: ClassVar[dict[str, Param]] = {}
 
@@ -248,6 +249,12 @@ class Controller(abc.ABC):
         self.config = config
         self.period = period
         self.seed = seed  # for any randomness, so runs repeat exactly
+
+    @property
+    def wheel_profile(self) -> str:
+        """How the wheels reach a command (`mjnav.actuation.PROFILES`): "hold" (at once, held for the
+        period) or "ramp" (linearly over the period, to be there at its end)."""
+        return "hold"
 
     @classmethod
     def check_robot(cls, robot: RobotSpec) -> tuple[str, str] | None:

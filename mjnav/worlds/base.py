@@ -65,8 +65,9 @@ class World(Protocol):
         """(n, 2): measured (right, left) wheel speeds."""
         ...
 
-    def set_wheel_speeds(self, wheels: np.ndarray) -> np.ndarray:
-        """Command (n, 2) (right, left) wheel speeds; returns what was applied after the limits."""
+    def set_wheel_speeds(self, wheels: np.ndarray, slope: np.ndarray | None = None) -> np.ndarray:
+        """Command (n, 2) (right, left) wheel speeds, changing at `slope` (rad/s^2; None: held);
+        returns what was applied after the limits."""
         ...
 
     def step(self) -> None:

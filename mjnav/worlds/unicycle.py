@@ -1,7 +1,8 @@
 """The ideal robot the controller assumes: kinematic unicycles, integrated exactly.
 
 Same `World` protocol as `MujocoWorld`, so a scenario runs on either and the two runs can be
-compared (closed-loop fidelity). Wheel speeds are clamped to the limit and act instantly. The
+compared (closed-loop fidelity). Wheel speeds are clamped to the limit and act instantly (the
+simulation ramps them over a control period, `mjnav.actuation`). The
 geometry is the compiled scene's: the same obstacle footprints, movers and robot discs block
 rays (occlusion), and "contacts" are overlaps of those shapes.
 """
@@ -30,6 +31,7 @@ class UnicycleWorld:
         self._body = np.array([r.body.body_radius for r in robots])
         self._mover_radius = np.array([m.radius for m in scenario.movers])
         self._wheels = np.zeros((len(robots), 2))
+        self._slope: np.ndarray | None = None
         self._dt = scenario.timestep
         self._steps = 0
         self.tracks = [movers.MoverTrack(m) for m in scenario.movers]
@@ -64,14 +66,20 @@ class UnicycleWorld:
         wheels: np.ndarray = self._wheels.copy()
         return wheels
 
-    def set_wheel_speeds(self, wheels: np.ndarray) -> np.ndarray:
+    def set_wheel_speeds(self, wheels: np.ndarray, slope: np.ndarray | None = None) -> np.ndarray:
         self._wheels = np.clip(wheels, -self._limit, self._limit)
+        self._slope = slope
         applied: np.ndarray = self._wheels.copy()
         return applied
 
     def step(self) -> None:
+        """One physics step on the arc of the wheel speeds set (a ramp's mean over the step), after
+        which the wheels are at the step's end of the ramp."""
         v, omega = self._unicycle()
         self._pose = kinematics.integrate_arc(self._pose, v, omega, self._dt)
+        if self._slope is not None:
+            self._wheels = np.clip(self._wheels + self._slope * self._dt / 2, -self._limit, self._limit)
+            self._slope = None
         self._steps += 1
 
     def mover_states(self) -> tuple[np.ndarray, np.ndarray]:

@@ -31,6 +31,11 @@ class MaClfQpNext(Controller):
 
     PARAMS = PARAMS
 
+    @property
+    def wheel_profile(self) -> str:
+        """The filter's model (`filter`) is the ramp; the paper propagates held commands."""
+        return "hold" if self.config["preset"] == "paper" else "ramp"
+
     def __init__(self, body: RobotBody, config: dict[str, Any], period: float, seed: int = 0) -> None:
         super().__init__(body, config, period, seed)
         self._alone: GroupDecider | None = None

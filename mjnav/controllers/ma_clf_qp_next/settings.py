@@ -45,17 +45,29 @@ SLACK_WEIGHT_PER_WHEEL_SPEED = 50.0  # rho / w_max: well above the CLF row's lar
 
 
 def stopping_radius(speed: np.ndarray | float, braking: np.ndarray | float) -> np.ndarray:
-    """b(v) = v^2 / (2 a): how far from where it is a robot that ran at v for the period just ended
-    can still move while it brakes (both wheels by a dt / R a period: v falls by a dt, omega kept,
-    the path Sum (v - k a dt)+ dt <= v^2 / (2 a) - |v| dt / 2 long).
-
-    The discs of braking nest with room to spare: b(v - a dt) + (|v| - a dt) dt = b(v) - a dt^2 / 2
-    for |v| >= a dt (below it braking stops the robot in place), which pays for the rows'
-    linearisation (`filter.rows`).
-    """
+    """v^2 / (2 a): how far a robot ramping its speed down by a dt a period (`mjnav.actuation`) moves
+    its point half a period ahead (`filter`) until it stops."""
     speed = np.abs(np.asarray(speed, dtype=float))
     result: np.ndarray = speed**2 / (2 * np.asarray(braking))
     return result
+
+
+def disc_terms(period: float, braking: np.ndarray, track: np.ndarray, max_speed: np.ndarray
+               ) -> tuple[float, float, float]:
+    """(kappa, tau, floor) of the braking disc b(v) = (1 + kappa) v^2 / (2 a) + tau |v| + floor
+    (`filter`), the largest over the robots given:
+
+    kappa = dt omega_max / 2 pays for the turn of the point half a period ahead while braking turns,
+    tau = a dt^3 / (3 L) + omega_max dt^2 / 6 for a period's path departing from the model at a
+    yaw rate other than the last, and floor = a dt^2 / 4 + dt^2 v_max^2 / (16 L) keeps the robot
+    itself in its disc between the steps (the ramp's lead on the chord and the arc's sagitta);
+    omega_max = 2 v_max / L."""
+    dt = period
+    top_rate = 2 * max_speed / track
+    kappa = float(np.max(dt * top_rate / 2, initial=0.0))
+    tau = float(np.max(braking * dt**3 / (3 * track) + top_rate * dt**2 / 6, initial=0.0))
+    floor = float(np.max(braking * dt**2 / 4 + dt**2 * max_speed**2 / (16 * track), initial=0.0))
+    return kappa, tau, floor
 
 
 @dataclass(frozen=True)
@@ -109,6 +121,14 @@ class Settings:
         result: np.ndarray = self.wheel_radius * self.max_wheel_speed
         return result
 
+    def disc(self, speed: np.ndarray | float, braking: np.ndarray | float | None = None) -> np.ndarray:
+        """The braking disc's radius b(v) round the point half a period ahead (`disc_terms`), with each
+        robot's own braking by default."""
+        kappa, tau, floor = disc_terms(self.period, self.braking, self.track, self.max_speed)
+        a = self.braking if braking is None else braking
+        result: np.ndarray = (1 + kappa) * stopping_radius(speed, a) + tau * np.abs(np.asarray(speed)) + floor
+        return result
+
     @property
     def wheel_step(self) -> np.ndarray:
         """Largest change of a wheel speed in one control period (rad/s): a dt / R."""
@@ -131,8 +151,7 @@ class Settings:
         """The slack W below which the right-hand rule swings the aim: both stopping discs at top speed,
         and what the pair closes at both top speeds while this robot turns a quarter turn from rest
         (yaw acceleration 2 a / L: in sqrt(pi L / (2 a)))."""
-        discs = stopping_radius(self.max_speed, self.braking) + stopping_radius(
-            bounds.max_speed, bounds.min_braking)
+        discs = self.disc(self.max_speed) + self.disc(bounds.max_speed, bounds.min_braking)
         turn = np.sqrt(np.pi * self.track / (2 * self.braking))
         result: np.ndarray = discs + (self.max_speed + bounds.max_speed) * turn
         return result
@@ -141,12 +160,12 @@ class Settings:
         """(n,) the left side of the filter's premise, which must be at most 1/2 for braking to satisfy
         every row by construction (`filter`, last paragraph):
 
-            v_max (5 dt / (4 L) + (1 - cos eps) / (a dt)) + v_max^2 / (16 a L) <= 1/2
+            v_max (7 dt / (6 L) + 2 sin(eps / 2) / (a dt)) + kappa / 2 <= 1/2,   kappa = dt v_max / L
 
-        (a differential drive has |v omega| <= v_max^2 / (2 L)); eps is the angle a neighbour's
-        direction is known within (0 for exact sensing)."""
+        eps is the angle a neighbour's direction is known within (0 for exact sensing)."""
         dt, v, a, L = self.period, self.max_speed, self.braking, self.track
-        result: np.ndarray = v * (5 * dt / (4 * L) + (1 - np.cos(eps)) / (a * dt)) + v**2 / (16 * a * L)
+        kappa = dt * v / L
+        result: np.ndarray = v * (7 * dt / (6 * L) + 2 * np.sin(np.asarray(eps) / 2) / (a * dt)) + kappa / 2
         return result
 
     @property
@@ -159,7 +178,7 @@ class Settings:
     @property
     def swing_reach(self) -> np.ndarray:
         """How far ahead a swung aim must be free: the robot's braking distance at top speed plus r."""
-        result: np.ndarray = stopping_radius(self.max_speed, self.braking) + self.safety_radius
+        result: np.ndarray = self.disc(self.max_speed) + self.safety_radius
         return result
 
     def route_resolution(self) -> np.ndarray:
@@ -181,13 +200,20 @@ def sensing_needs(body: RobotBody, safety_radius: float, obstacle_margin: float,
     """
     age = sensor.latency * period
     speed, braking = body.max_speed, body.max_acceleration
-    own = float(stopping_radius(speed, braking))
+    kappa, tau, floor = disc_terms(period, np.asarray(braking), np.asarray(body.track_width), np.asarray(speed))
+
+    def disc(v: float, a: float) -> float:
+        return float((1 + kappa) * stopping_radius(v, a)) + tau * v + floor
+
+    lead = period / 2  # both discs are round the points half a period ahead (`filter`)
+    own = disc(speed, braking) + lead * speed
     pair = max(safety_radius, fleet.max_safety_radius)  # a pair of robots keeps the larger r (`mjnav.sensing`)
     needs = {"obstacles": body.body_radius + obstacle_margin + sensor.position_noise + own + speed * (period + age)}
     if fleet.robots > 1:
         error = (sensor.position_noise + sensor.velocity_noise * age
                  + fleet.centre_acceleration * age * (age + 2 * period) / 2)
-        needs["robots"] = (pair + error + own + float(stopping_radius(fleet.max_speed, fleet.min_braking))
+        error += sensor.velocity_noise * lead
+        needs["robots"] = (pair + error + own + disc(fleet.max_speed, fleet.min_braking) + lead * fleet.max_speed
                            + (speed + fleet.max_speed) * (period + age))
 
     def passive(clearance: float, other: float, known_error: float) -> float:
