@@ -58,3 +58,13 @@ def test_a_period_covers_the_mean_of_its_end_speeds_in_both_worlds(world_kind, r
     tight = world_kind == "unicycle"
     assert np.abs(measured - ends).max() < (1e-9 if tight else 5e-3)
     assert np.abs(distance - model).max() < (1e-9 if tight else 1e-3)
+
+
+def test_an_unknown_wheel_profile_is_a_clear_error(monkeypatch):
+    from mjnav.controllers.ma_clf_qp_next.controller import MaClfQpNext
+    from mjnav.simulation import Simulation
+
+    monkeypatch.setattr(MaClfQpNext, "wheel_profile", property(lambda self: "ramps"))
+    sim = Simulation(scenario.load(SWAP, {"controller.type": "ma-clf-qp-next"}), world="unicycle")
+    with pytest.raises(ValueError, match="unknown wheel_profile 'ramps': one of hold, ramp"):
+        sim.reset()
