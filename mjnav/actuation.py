@@ -23,7 +23,7 @@ from mjnav.spec import RobotBody
 PROFILES = ("hold", "ramp")
 
 
-class WheelRamp:
+class WheelProfiles:
     """The wheel-speed profiles of n robots over one control period of `substeps` physics steps
     (`ramped`: which robots ramp; the others hold)."""
 

@@ -26,7 +26,7 @@ import numpy as np
 from scipy import sparse
 
 from mjnav import kinematics, metrics
-from mjnav.actuation import PROFILES, WheelRamp
+from mjnav.actuation import PROFILES, WheelProfiles
 from mjnav.compose import CompiledScene, compile_scene
 from mjnav.constants import MAX_RECORDING_BYTES
 from mjnav.controllers import Controller, make_controller
@@ -200,7 +200,7 @@ class Simulation:
         unknown = sorted({c.wheel_profile for c in self.controllers} - set(PROFILES))
         if unknown:
             raise ValueError(f"unknown wheel_profile {', '.join(map(repr, unknown))}: one of {', '.join(PROFILES)}")
-        self.wheels = WheelRamp([r.body for r in self.scenario.robots], period, self.scenario.substeps,
+        self.wheels = WheelProfiles([r.body for r in self.scenario.robots], period, self.scenario.substeps,
                                 [c.wheel_profile == "ramp" for c in self.controllers])
         self.groups = self._groups()
         self.task = NavigationTask(self.scenario)

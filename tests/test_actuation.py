@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mjnav import compose, constants, scenario
-from mjnav.actuation import WheelRamp
+from mjnav.actuation import WheelProfiles
 from mjnav.worlds import make_world
 
 SWAP = constants.SCENES_DIR / "swap_2.xml"
@@ -17,7 +17,7 @@ def _drive(world_kind: str, rate: float, targets: list[float]) -> tuple[np.ndarr
     end speeds, the measured end speeds and the distance of each period."""
     scn = scenario.load(SWAP, {"controller.rate": str(rate)})
     world = make_world(world_kind, compose.compile_scene(scn))
-    ramp = WheelRamp([r.body for r in scn.robots], scn.control_period, scn.substeps)
+    ramp = WheelProfiles([r.body for r in scn.robots], scn.control_period, scn.substeps)
     R = scn.robots[0].body.wheel_radius
     ends, measured, distance = [], [], []
     for target in targets:
@@ -35,7 +35,7 @@ def _drive(world_kind: str, rate: float, targets: list[float]) -> tuple[np.ndarr
 def test_a_ramp_changes_the_wheels_by_at_most_the_torque_cap_a_period():
     scn = scenario.load(SWAP)
     body = scn.robots[0].body
-    ramp = WheelRamp([r.body for r in scn.robots], scn.control_period, scn.substeps)
+    ramp = WheelProfiles([r.body for r in scn.robots], scn.control_period, scn.substeps)
     step = body.max_acceleration * scn.control_period / body.wheel_radius
     assert ramp.begin(np.full((2, 2), 100.0)) == pytest.approx(np.full((2, 2), step))
     assert ramp.at(0) == pytest.approx(np.full((2, 2), step / (2 * scn.substeps)))

@@ -1,8 +1,8 @@
 """The ideal robot the controller assumes: kinematic unicycles, integrated exactly.
 
 Same `World` protocol as `MujocoWorld`, so a scenario runs on either and the two runs can be
-compared (closed-loop fidelity). Wheel speeds are clamped to the limit and act instantly (the
-simulation ramps them over a control period, `mjnav.actuation`). The
+compared (closed-loop fidelity). Wheel speeds are clamped to the limit and act instantly; a
+controller that declares the ramp gets them ramped over the period (`mjnav.actuation`). The
 geometry is the compiled scene's: the same obstacle footprints, movers and robot discs block
 rays (occlusion), and "contacts" are overlaps of those shapes.
 """
