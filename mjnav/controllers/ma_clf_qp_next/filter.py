@@ -63,7 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjnav.controllers.base import Observations
-from mjnav.controllers.ma_clf_qp_next.settings import Settings, disc_terms
+from mjnav.controllers.ma_clf_qp_next.settings import Settings
 from mjnav.spec import FleetBounds
 
 TINY = 1e-12
@@ -144,7 +144,7 @@ def _pieces(settings: Settings, m: Motion) -> tuple[np.ndarray, np.ndarray, np.n
     sign = np.column_stack([np.where(m.v_lo < 0, -1.0, 1.0), np.where(m.v_hi > 0, 1.0, -1.0)])
     width = end - start
     rho_start, rho_end = settings.disc(start, a), settings.disc(end, a)
-    kappa, tau, _ = disc_terms(settings.period, settings.braking, settings.track, settings.max_speed)
+    kappa, tau, _ = settings.disc_terms
     tangent = (1 + kappa) * start / a + tau * np.sign(start)
     slope = np.where(width > TINY, (rho_end - rho_start) / np.where(width > TINY, width, 1.0), tangent)
     return slope, rho_start - slope * start, sign

@@ -7,6 +7,7 @@ here from those and from the robot's body, so no behaviour constant hides in a m
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -121,10 +122,15 @@ class Settings:
         result: np.ndarray = self.wheel_radius * self.max_wheel_speed
         return result
 
+    @functools.cached_property
+    def disc_terms(self) -> tuple[float, float, float]:
+        """(kappa, tau, floor) of this group's braking disc (`disc_terms`)."""
+        return disc_terms(self.period, self.braking, self.track, self.max_speed)
+
     def disc(self, speed: np.ndarray | float, braking: np.ndarray | float | None = None) -> np.ndarray:
         """The braking disc's radius b(v) round the point half a period ahead (`disc_terms`), with each
         robot's own braking by default."""
-        kappa, tau, floor = disc_terms(self.period, self.braking, self.track, self.max_speed)
+        kappa, tau, floor = self.disc_terms
         a = self.braking if braking is None else braking
         result: np.ndarray = (1 + kappa) * stopping_radius(speed, a) + tau * np.abs(np.asarray(speed)) + floor
         return result
@@ -164,7 +170,7 @@ class Settings:
 
         eps is the angle a neighbour's direction is known within (0 for exact sensing)."""
         dt, v, a, L = self.period, self.max_speed, self.braking, self.track
-        kappa = dt * v / L
+        kappa = self.disc_terms[0]  # the group's
         result: np.ndarray = v * (7 * dt / (6 * L) + 2 * np.sin(np.asarray(eps) / 2) / (a * dt)) + kappa / 2
         return result
 
