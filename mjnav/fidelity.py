@@ -57,7 +57,8 @@ class Manoeuvre:
 
 
 def manoeuvres(setup: Setup, seed: int = 0) -> list[Manoeuvre]:
-    """Straight line, arcs of several radii, spin in place, a speed step and a random profile."""
+    """Straight line, arcs of several radii, spin in place and back and forth, a speed step and a random
+    profile."""
     R, L, w_max = setup.wheel_radius, setup.track_width, setup.max_wheel_speed
     v_max = R * w_max
 
@@ -70,7 +71,9 @@ def manoeuvres(setup: Setup, seed: int = 0) -> list[Manoeuvre]:
     for radius in (0.25, 0.5, 1.0, 2.0):
         v = 0.5 * v_max / (1 + L / (2 * radius))  # outer wheel at half the limit
         result.append(Manoeuvre(f"arc r={radius:g}", 5.0, const(v, v / radius), 1.0))
-    result.append(Manoeuvre("spin", 5.0, const(0.0, 0.5 * w_max * 2 * R / L), 1.0))
+    spin = 0.5 * w_max * 2 * R / L
+    result.append(Manoeuvre("spin", 5.0, const(0.0, spin), 1.0))
+    result.append(Manoeuvre("spin reversals", 8.0, reversals(setup, spin), 1.0))
     low, high = (float(kinematics.unicycle_to_wheels(f * v_max, 0.0, R, L)[0]) for f in (0.2, 0.6))
     result.append(Manoeuvre("speed step", 5.0, lambda t: (low, low) if t < STEP_AT_S else (high, high), 3.5,
                             step_response=True))
@@ -83,6 +86,22 @@ def manoeuvres(setup: Setup, seed: int = 0) -> list[Manoeuvre]:
 
     result.append(Manoeuvre("random smooth", 8.0, smooth, 1.0))
     return result
+
+
+def reversals(setup: Setup, omega: float) -> Callable[[float], tuple[float, float]]:
+    """Turning in place back and forth between +omega and -omega, the yaw rate changing at 2 a / L
+    (each wheel at the torque cap's a): the ideal unicycle stays where it is."""
+    R, L = setup.wheel_radius, setup.track_width
+    alpha = 2 * setup.max_acceleration / L
+    quarter = omega / alpha  # from 0 to +omega
+
+    def wheels(t: float) -> tuple[float, float]:
+        phase = (t / quarter + 1.0) % 4.0 - 1.0  # in [-1, 3): rising on [-1, 1], falling on [1, 3]
+        rate = omega * (phase if phase <= 1.0 else 2.0 - phase)
+        w = kinematics.unicycle_to_wheels(0.0, rate, R, L)
+        return float(w[0]), float(w[1])
+
+    return wheels
 
 
 def robot_scenario(setup: Setup, name: str = "fidelity") -> Scenario:
@@ -225,7 +244,7 @@ def without_traces(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return [{k: v for k, v in row.items() if k != "trace"} for row in rows]
 
 
-REPORT_COLUMNS = ("manoeuvre", "v_error_pct", "omega_error_pct", "drift_pct", "heading_drift_rad",
+REPORT_COLUMNS = ("manoeuvre", "v_error_pct", "omega_error_pct", "drift_pct", "drift_m", "heading_drift_rad",
                   "rise_time_s", "slip_mps_max", "max_tilt_deg", "chassis_touched_floor", "warnings")
 
 

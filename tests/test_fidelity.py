@@ -30,6 +30,16 @@ def test_arc_drift_after_5_s_is_under_2_percent_of_the_path(default_report, name
     assert row["drift_pct"] < 2.0
 
 
+def test_spin_reversals_are_reported_with_the_centres_drift(default_report):
+    """Turning back and forth at the wheel box's yaw acceleration: the ideal unicycle stays put, the
+    MuJoCo robot's centre moves (README "Physics fidelity"); the report measures it, without warnings."""
+    row = default_report["spin reversals"]
+    assert row["warnings"] == {} and not row["tipped"] and not row["chassis_touched_floor"]
+    assert row["path_m"] < 1e-6  # the ideal robot turns in place
+    assert 0.0 < row["drift_m"] < 0.2
+    assert row["drift_m"] > 10 * default_report["spin"]["drift_m"]
+
+
 def test_speed_step_settles_quickly(default_report):
     assert 0.0 < default_report["speed step"]["rise_time_s"] < 0.3
 
