@@ -41,15 +41,6 @@ def world(rate: float, torque_scale: float = 1.0) -> tuple[Scenario, MujocoWorld
     return scn, w
 
 
-def servo_time_constant(w: MujocoWorld, scn: Scenario) -> float:
-    """Robot a's right wheel: (m R^2 / 2 + the mass matrix's diagonal at the wheel) / kv."""
-    m = w.model
-    dof, actuator = int(w.index.wheel_dof_right[0]), int(w.index.actuator_right[0])
-    spin = w.data.M[m.M_rowadr[dof] + m.M_rownnz[dof] - 1]  # a row's last entry is its diagonal
-    body = scn.robots[0].body
-    return float((body.mass * body.wheel_radius**2 / 2 + spin) / m.actuator_gainprm[actuator, 0])
-
-
 def servo_lag(rate: float) -> list[object]:
     scn, w = world(rate)
     body = scn.robots[0].body
@@ -64,7 +55,7 @@ def servo_lag(rate: float) -> list[object]:
             w.step()
         if abs(target - previous) > 0.99 * step:
             made.append((w.wheel_speeds()[0, 0] - before) / (target - previous))
-    return [f"{rate:g}", f"{servo_time_constant(w, scn):.4f}", f"{constants.WHEEL_TIME_CONSTANT:.4f}",
+    return [f"{rate:g}", f"{w.servo_time_constants[0, 0]:.4f}", f"{constants.WHEEL_TIME_CONSTANT:.4f}",
             f"{np.min(made):.2f}", f"{np.mean(made):.2f}"]
 
 

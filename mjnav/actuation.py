@@ -34,6 +34,7 @@ class WheelProfiles:
         ramps = np.ones(len(bodies), dtype=bool) if ramped is None else np.asarray(ramped, dtype=bool)
         self._step = np.where(ramps[:, None], step, np.inf)
         self._held = ~ramps[:, None]
+        self.ramps = bool(ramps.any())  # False: every command is held, nothing changes within a period
         self._period, self._substeps = period, substeps
         self.reset()
 

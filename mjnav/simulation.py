@@ -258,9 +258,13 @@ class Simulation:
         recorded_at = tick()
         stages["record"] += recorded_at - decided_at
         physics_observers = [o for o in self.observers if _overrides(o, Observer, "on_physics_step")]
+        ramps = self.wheels.ramps
+        if not ramps:
+            world.set_wheel_speeds(self.wheels.end, slope)  # held: once for the period
         for k in range(self.scenario.substeps):
             before = tick()
-            world.set_wheel_speeds(self.wheels.at(k), slope)
+            if ramps:
+                world.set_wheel_speeds(self.wheels.at(k), slope)
             world.step()
             contacts = world.contacts()
             stepped = tick()

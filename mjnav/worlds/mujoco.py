@@ -39,7 +39,7 @@ class MujocoWorld:
         self.tracks = [movers.MoverTrack(m) for m in scene.scenario.movers]
         self._place_movers()
         mujoco.mj_forward(self.model, self.data)
-        self._servo_lag = self._servo_time_constants()
+        self.servo_time_constants = self._servo_time_constants()
         self.obstacles = obstacles.from_model(self.model, self.data)
         self._static = np.zeros(self.model.ngeom, dtype=bool)
         self._static[self.obstacles.geom_ids] = True
@@ -83,8 +83,8 @@ class MujocoWorld:
         return wheels
 
     def _servo_time_constants(self) -> np.ndarray:
-        """(n, 2) each wheel servo's time constant: what it turns (half its robot's mass at the rim, its
-        own spin inertia and armature: the mass matrix's diagonal) over its gain kv."""
+        """(n, 2) each wheel servo's time constant: what it turns (half its robot's mass at the rim,
+        its own spin inertia and armature: the mass matrix's diagonal) over its gain kv."""
         robots = self.scene.scenario.robots
         rim = np.array([r.body.mass * r.body.wheel_radius**2 / 2 for r in robots])[:, None]
         diagonal = self.model.M_rowadr + self.model.M_rownnz - 1  # a row's last entry (CSR, lower triangle)
@@ -95,7 +95,7 @@ class MujocoWorld:
     def set_wheel_speeds(self, wheels: np.ndarray, slope: np.ndarray | None = None) -> np.ndarray:
         """Write (n, 2) (right, left) wheel-speed targets, clamped to the actuator range; a `slope`
         is fed forward over the servo's time constant, so the wheels track a ramp without lag."""
-        lead = wheels if slope is None else wheels + self._servo_lag * slope
+        lead = wheels if slope is None else wheels + self.servo_time_constants * slope
         clamped: np.ndarray = np.clip(lead, self._ctrl_range[..., 0], self._ctrl_range[..., 1])
         self.data.ctrl[self._act_cols] = clamped
         return clamped

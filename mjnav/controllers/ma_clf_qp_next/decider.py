@@ -43,8 +43,8 @@ class Decider(GroupDecider):
         m = motion(s, obs, self.u_prev)
         sensed = agents(s, m, obs, bounds)
         target = aim(Context(s, obs, sensed, bounds, self.memory))
-        # real wheels ramp to a new command over the period (the torque cap), so it acts about half a
-        # period late: posed at the pose now, the CLF turns a robot back and forth at low rates
+        # the wheels ramp to a command over the period (`mjnav.actuation`), so it acts half a period
+        # late on average: posed at the pose now, the CLF turns a robot back and forth at low rates
         c, b = clf_row(s, obs, target.target, s.clf_axes(obs.goal_axes), s.kappa, lead=s.period / 2)
         wall_normal, wall_budget, wall_valid = walls(s, m, obs)
         zeros = np.zeros(wall_budget.shape)
