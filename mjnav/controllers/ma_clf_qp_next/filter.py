@@ -58,12 +58,14 @@ braking and counted (measured, not proven, beyond it).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from mjnav import jit
 from mjnav.controllers.base import Observations
-from mjnav.controllers.ma_clf_qp_next.settings import Settings
+from mjnav.controllers.ma_clf_qp_next.settings import Settings, disc_radius_compiled
 from mjnav.spec import FleetBounds
 
 TINY = 1e-12
@@ -90,22 +92,68 @@ def motion(settings: Settings, obs: Observations, u_prev: np.ndarray) -> Motion:
     """The wheel box round the previous command, the braking input, the point half a period ahead and
     the braking disc now, and that point's displacement over the period as a function of v'."""
     dt, R, L = settings.period, settings.wheel_radius, settings.track
-    wheels = np.column_stack([(u_prev[:, 0] + u_prev[:, 1]) / 2, (u_prev[:, 0] - u_prev[:, 1]) / 2])
-    step, limit = settings.wheel_step[:, None], settings.max_wheel_speed[:, None]
-    lo, hi = np.maximum(wheels - step, -limit), np.minimum(wheels + step, limit)
-    v0 = R * u_prev[:, 0] / 2  # the ramp starts where the last one ended (`mjnav.actuation`)
-    shed = np.sign(v0) * np.minimum(np.abs(v0), settings.braking * dt)
-    brake = np.column_stack([u_prev[:, 0] - 2 * shed / R, u_prev[:, 1]])
-    brake_wheels = np.clip(np.column_stack([(brake[:, 0] + brake[:, 1]) / 2, (brake[:, 0] - brake[:, 1]) / 2]), lo, hi)
-    brake = np.column_stack([brake_wheels.sum(axis=1), brake_wheels[:, 0] - brake_wheels[:, 1]])
-    omega_b = R * u_prev[:, 1] / L
-    yaw = obs.pose[:, 2]
-    e0 = np.column_stack([np.cos(yaw), np.sin(yaw)])
-    e1 = np.column_stack([np.cos(yaw + omega_b * dt), np.sin(yaw + omega_b * dt)])
-    early, late = ramp_weights(yaw, omega_b * dt, dt)  # p' - p = v0 early + v' late
-    v_lo, v_hi = R * (lo[:, 0] + lo[:, 1]) / 2, R * (hi[:, 0] + hi[:, 1]) / 2
-    return Motion(obs.pose[:, :2] + dt / 2 * v0[:, None] * e0, settings.disc(v0), lo, hi, brake, omega_b,
-                  late + dt / 2 * e1, v0[:, None] * (early - dt / 2 * e0), v0, v_lo, v_hi)
+    # numpy's complex product rounds as its own (a fused multiply-add where the CPU has one): kept numpy
+    early, late = ramp_weights(obs.pose[:, 2], R * u_prev[:, 1] / L * dt, dt)  # p' - p = v0 early + v' late
+    out = np.empty((len(u_prev), MOTION_COLUMNS))
+    _motion(np.asarray(u_prev, dtype=float), obs.pose, settings.wheel_step, settings.max_wheel_speed, R, L,
+            settings.braking, dt, *settings.disc_terms, early, late, out)
+    return Motion(position=out[:, 0:2], rho=out[:, 2], lo=out[:, 3:5], hi=out[:, 5:7], brake=out[:, 7:9],
+                  omega_b=out[:, 9], drive=out[:, 10:12], drift=out[:, 12:14], speed=out[:, 14], v_lo=out[:, 15],
+                  v_hi=out[:, 16])
+
+
+MOTION_COLUMNS = 17  # `_motion`'s output, one row per robot: the fields of `Motion` side by side
+
+
+def maximum(a: float, b: float) -> float:
+    """np.maximum of two floats: NaN if either is."""
+    if a != a or b != b:
+        return math.nan
+    return a if a > b else b
+
+
+def minimum(a: float, b: float) -> float:
+    """np.minimum of two floats: NaN if either is."""
+    if a != a or b != b:
+        return math.nan
+    return a if a < b else b
+
+
+def sign(a: float) -> float:
+    """np.sign of a float."""
+    if a != a:
+        return math.nan
+    return 1.0 if a > 0 else (-1.0 if a < 0 else 0.0)
+
+
+def _motion(u_prev: np.ndarray, pose: np.ndarray, step: np.ndarray, limit: np.ndarray, R: np.ndarray, L: np.ndarray,
+            braking: np.ndarray, dt: float, kappa: float, tau: float, floor: float, early: np.ndarray, late: np.ndarray,
+            out: np.ndarray) -> None:
+    """`motion`, robot by robot, into out (n, MOTION_COLUMNS)."""
+    for i in range(u_prev.shape[0]):
+        u1, u2 = u_prev[i, 0], u_prev[i, 1]
+        lo_r, lo_l = maximum((u1 + u2) / 2 - step[i], -limit[i]), maximum((u1 - u2) / 2 - step[i], -limit[i])
+        hi_r, hi_l = minimum((u1 + u2) / 2 + step[i], limit[i]), minimum((u1 - u2) / 2 + step[i], limit[i])
+        v0 = R[i] * u1 / 2  # the ramp starts where the last one ended (`mjnav.actuation`)
+        shed = sign(v0) * minimum(abs(v0), braking[i] * dt)
+        b1 = u1 - 2 * shed / R[i]
+        brake_r = minimum(maximum((b1 + u2) / 2, lo_r), hi_r)
+        brake_l = minimum(maximum((b1 - u2) / 2, lo_l), hi_l)
+        omega_b = R[i] * u2 / L[i]
+        yaw = pose[i, 2]
+        e0x, e0y = math.cos(yaw), math.sin(yaw)
+        e1x, e1y = math.cos(yaw + omega_b * dt), math.sin(yaw + omega_b * dt)
+        early_x, early_y, late_x, late_y = early[i, 0], early[i, 1], late[i, 0], late[i, 1]
+        out[i, 0] = pose[i, 0] + dt / 2 * v0 * e0x
+        out[i, 1] = pose[i, 1] + dt / 2 * v0 * e0y
+        out[i, 2] = disc_radius_compiled(abs(v0), braking[i], kappa, tau, floor)
+        out[i, 3], out[i, 4], out[i, 5], out[i, 6] = lo_r, lo_l, hi_r, hi_l
+        out[i, 7], out[i, 8] = brake_r + brake_l, brake_r - brake_l
+        out[i, 9] = omega_b
+        out[i, 10], out[i, 11] = late_x + dt / 2 * e1x, late_y + dt / 2 * e1y
+        out[i, 12], out[i, 13] = v0 * (early_x - dt / 2 * e0x), v0 * (early_y - dt / 2 * e0y)
+        out[i, 14] = v0
+        out[i, 15], out[i, 16] = R[i] * (lo_r + lo_l) / 2, R[i] * (hi_r + hi_l) / 2
 
 
 def ramp_weights(yaw: np.ndarray, turn: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -124,6 +172,10 @@ def ramp_weights(yaw: np.ndarray, turn: np.ndarray, dt: float) -> tuple[np.ndarr
     return np.column_stack([early.real, early.imag]), np.column_stack([late.real, late.imag])
 
 
+maximum, minimum, sign = jit.njit(maximum), jit.njit(minimum), jit.njit(sign)
+_motion = jit.njit(_motion)
+
+
 def wheel_rows(settings: Settings, m: Motion) -> tuple[np.ndarray, np.ndarray]:
     """The wheel box as rows G u <= H: w_r <= hi_r, -w_r <= -lo_r, w_l <= hi_l, -w_l <= -lo_l."""
     box = np.array([[0.5, 0.5], [-0.5, -0.5], [0.5, -0.5], [-0.5, 0.5]])
@@ -132,22 +184,28 @@ def wheel_rows(settings: Settings, m: Motion) -> tuple[np.ndarray, np.ndarray]:
     return G, H
 
 
-def _pieces(settings: Settings, m: Motion) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _pieces(lo: float, hi: float, a: float, kappa: float, tau: float, floor: float
+            ) -> tuple[float, float, float, float, float, float]:
     """Chords of rho over [v_lo, 0] and [0, v_hi] (or the whole box range when 0 is outside it).
 
-    Returns slope and intercept (n, 2) and the sign of v on each piece (n, 2). A piece of zero
-    width gets the tangent (a subgradient), which lies below rho and so never restricts.
+    Returns slope, intercept and the sign of v on the first piece, then on the second. A piece of
+    zero width gets the tangent (a subgradient), which lies below rho and so never restricts.
     """
-    a = settings.braking[:, None]
-    mid = np.clip(0.0, m.v_lo, m.v_hi)
-    start, end = np.column_stack([m.v_lo, mid]), np.column_stack([mid, m.v_hi])
-    sign = np.column_stack([np.where(m.v_lo < 0, -1.0, 1.0), np.where(m.v_hi > 0, 1.0, -1.0)])
+    mid = minimum(maximum(0.0, lo), hi)
+    first = _piece(lo, mid, a, kappa, tau, floor)
+    second = _piece(mid, hi, a, kappa, tau, floor)
+    return first[0], first[1], -1.0 if lo < 0 else 1.0, second[0], second[1], 1.0 if hi > 0 else -1.0
+
+
+def _piece(start: float, end: float, a: float, kappa: float, tau: float, floor: float) -> tuple[float, float]:
+    """(slope, intercept) of rho's chord over [start, end], or its tangent at start if that is empty."""
+    rho_start = disc_radius_compiled(abs(start), a, kappa, tau, floor)
     width = end - start
-    rho_start, rho_end = settings.disc(start, a), settings.disc(end, a)
-    kappa, tau, _ = settings.disc_terms
-    tangent = (1 + kappa) * start / a + tau * np.sign(start)
-    slope = np.where(width > TINY, (rho_end - rho_start) / np.where(width > TINY, width, 1.0), tangent)
-    return slope, rho_start - slope * start, sign
+    if width > TINY:
+        slope = (disc_radius_compiled(abs(end), a, kappa, tau, floor) - rho_start) / width
+    else:
+        slope = (1 + kappa) * start / a + tau * sign(start)
+    return slope, rho_start - slope * start
 
 
 def rows(settings: Settings, m: Motion, normal: np.ndarray, eps: np.ndarray, passive: np.ndarray,
@@ -159,27 +217,47 @@ def rows(settings: Settings, m: Motion, normal: np.ndarray, eps: np.ndarray, pas
     obstacles); budget (n, k) the right-hand side. Invalid slots get rows that never bind.
     The rows do not depend on omega: turning in place is always allowed.
     """
-    dt, R, a, L = settings.period, settings.wheel_radius, settings.braking, settings.track
-    slope, icpt, sign = _pieces(settings, m)  # (n, 2): b is convex, so its chords bound it from above
-    along = np.einsum("nkj,nj->nk", normal, m.drive) / dt
-    heading = m.drive / np.maximum(np.linalg.norm(m.drive, axis=1, keepdims=True), TINY)
-    across = np.abs(normal[..., 0] * heading[:, None, 1] - normal[..., 1] * heading[:, None, 0])
-    cone = (1 - np.cos(eps)) * np.abs(along) + np.sin(eps) * across
-    # a yaw rate other than omega_b within the box: the path's heading errs by up to a t^2 / L, and the
-    # point half a period ahead turns by up to a dt^2 / L more (`settings.disc_terms`)
-    per_speed = (dt * cone + 5 * a[:, None] * dt**3 / (6 * L[:, None]))[..., None]
-    v_coef = (slope[:, None, :] + passive[..., None] * sign[:, None, :] / a[:, None, None]
-              - dt * along[..., None] + sign[:, None, :] * per_speed)
-    drift = np.einsum("nkj,nj->nk", normal, m.drift)
-    fixed = (drift - np.abs(m.speed)[:, None] * a[:, None] * dt**3 / (3 * L[:, None])
-             - np.sin(eps) * np.linalg.norm(m.drift, axis=1)[:, None] - passive * dt)
-    rhs = budget[..., None] - icpt[:, None, :] + fixed[..., None]
-    ok = valid & np.isfinite(budget)
-    G = np.zeros((*v_coef.shape, 2))
-    G[..., 0] = np.where(ok[..., None], (R / 2)[:, None, None] * v_coef, 0.0)
-    H = np.where(ok[..., None], rhs, np.inf)
     n, k = valid.shape
-    return G.reshape(n, 2 * k, 2), H.reshape(n, 2 * k)
+    G, H = np.zeros((n, 2 * k, 2)), np.empty((n, 2 * k))
+    _rows(settings.period, settings.period**3, settings.wheel_radius, settings.braking, settings.track,
+          *settings.disc_terms, m.v_lo, m.v_hi, m.drive, m.drift, m.speed, normal, eps, passive, budget, valid, G, H)
+    return G, H
+
+
+def _rows(dt: float, dt3: float, R: np.ndarray, a: np.ndarray, L: np.ndarray, kappa: float, tau: float, floor: float,
+          v_lo: np.ndarray, v_hi: np.ndarray, drive: np.ndarray, drift: np.ndarray, speed: np.ndarray,
+          normal: np.ndarray, eps: np.ndarray, passive: np.ndarray, budget: np.ndarray, valid: np.ndarray,
+          G: np.ndarray, H: np.ndarray) -> None:
+    """`rows`, robot by robot and agent by agent, into G (n, 2 k, 2; zeros) and H (n, 2 k)."""
+    n, k = valid.shape
+    for i in range(n):
+        pieces = _pieces(v_lo[i], v_hi[i], a[i], kappa, tau, floor)  # b is convex: its chords bound it from above
+        size = maximum(math.sqrt(drive[i, 0] ** 2 + drive[i, 1] ** 2), TINY)
+        head_x, head_y = drive[i, 0] / size, drive[i, 1] / size
+        drift_size = math.sqrt(drift[i, 0] ** 2 + drift[i, 1] ** 2)
+        # a yaw rate other than omega_b within the box: the path's heading errs by up to a t^2 / L, and the
+        # point half a period ahead turns by up to a dt^2 / L more (`settings.disc_terms`)
+        turn = 5 * a[i] * dt3 / (6 * L[i])
+        lead = abs(speed[i]) * a[i] * dt3 / (3 * L[i])
+        for j in range(k):
+            nx, ny, e = normal[i, j, 0], normal[i, j, 1], eps[i, j]
+            along = (nx * drive[i, 0] + ny * drive[i, 1]) / dt
+            across = abs(nx * head_y - ny * head_x)
+            cone = (1 - math.cos(e)) * abs(along) + math.sin(e) * across
+            per_speed = dt * cone + turn
+            fixed = (nx * drift[i, 0] + ny * drift[i, 1]) - lead - math.sin(e) * drift_size - passive[i, j] * dt
+            ok = valid[i, j] and math.isfinite(budget[i, j])
+            for p in range(2):
+                slope, icpt, sign = pieces[3 * p], pieces[3 * p + 1], pieces[3 * p + 2]
+                if ok:
+                    v_coef = slope + passive[i, j] * sign / a[i] - dt * along + sign * per_speed
+                    G[i, 2 * j + p, 0] = R[i] / 2 * v_coef
+                    H[i, 2 * j + p] = budget[i, j] - icpt + fixed
+                else:
+                    H[i, 2 * j + p] = math.inf
+
+
+_piece, _pieces, _rows = jit.njit(_piece), jit.njit(_pieces), jit.njit(_rows)
 
 
 @dataclass(frozen=True)
@@ -199,48 +277,84 @@ class Agents:
 
 def agents(settings: Settings, m: Motion, obs: Observations, bounds: FleetBounds) -> Agents:
     """Estimates of each sensed agent now, from readings `age` old within the declared errors."""
-    dt = settings.period
-    valid = obs.valid
-    pos, vel, age = obs.neighbor_positions, obs.neighbor_velocities, obs.neighbor_age
-    blind = np.any(valid & ~np.all(np.isfinite(pos), axis=2), axis=1)
-    known = np.all(np.isfinite(vel), axis=2)
-    e_p, e_v = obs.position_error[:, None], obs.velocity_error[:, None]
-    shares = valid & obs.neighbor_cooperative
-    speed = np.linalg.norm(np.where(known[..., None], vel, 0.0), axis=2)
-    # a robot of the same kind: carried forward at its velocity over the reading's age
-    centre = np.where((shares & known)[..., None], pos + vel * age[..., None], pos)
-    error = np.where(shares & known, e_p + e_v * age + bounds.centre_acceleration * age * (age + 2 * dt) / 2,
-                     np.nan)
-    robot_speed = np.where(known, np.minimum(speed + e_v + bounds.max_acceleration * age, bounds.max_speed),
-                           bounds.max_speed)
-    # a mover keeps its velocity between waypoints (`MoverSpec`): carried forward over the reading's
-    # age, it closes at its speed towards the robot; a turn at a waypoint breaks that (eased, counted).
-    # Anything else of unknown motion: held where it was read, moving at most at the fastest speed.
-    is_robot = np.isfinite(obs.neighbor_headings)
-    mover = known & ~is_robot & ~shares
-    centre = np.where(mover[..., None], pos + vel * age[..., None], centre)
-    other_speed = np.full(valid.shape, max(bounds.mover_speed, bounds.max_speed))
-    error = np.where(shares & ~known, e_p + bounds.max_speed * age, error)
-    error = np.where(mover, e_p + e_v * age, np.where(shares, error, e_p + other_speed * age))
-    # a robot of the same kind keeps its disc round its point half a period ahead, as this one does
-    ahead = np.where((shares & known)[..., None], centre + vel * dt / 2, centre)
-    error = np.where(shares, error + np.where(known, e_v, bounds.max_speed) * dt / 2, error)
-    offset = m.position[:, None, :] - np.where(np.isfinite(ahead), ahead, 0.0)
-    distance = np.linalg.norm(offset, axis=2)
-    normal = offset / np.maximum(distance, TINY)[..., None]
-    closing = np.maximum(np.einsum("nkj,nkj->nk", normal, np.where(known[..., None], vel, 0.0)), 0.0) + e_v
-    other_speed = np.where(mover, closing, other_speed)
-    clearance = np.where(np.isfinite(obs.neighbor_clearance), obs.neighbor_clearance,
-                         settings.safety_radius[:, None])
-    margin = distance - error - clearance
-    eps = np.arcsin(np.clip(error / np.maximum(distance - error, TINY), 0.0, 1.0))
-    theirs = settings.disc(robot_speed, bounds.min_braking)
-    slack = np.where(shares, margin - m.rho[:, None] - theirs, margin)
-    budget = np.where(shares, m.rho[:, None] + np.maximum(slack, 0.0) / 2, margin - other_speed * dt)
-    passive = np.where(shares, 0.0, other_speed)
-    good = valid & np.all(np.isfinite(pos), axis=2)
-    return Agents(good, shares & good, centre, normal, slack, np.where(good, eps, 0.0), np.where(good, passive, 0.0),
-                  np.where(good, budget, np.inf), blind)
+    n, k = obs.neighbor_ids.shape
+    good, shares, blind = np.empty((n, k), dtype=np.bool_), np.empty((n, k), dtype=np.bool_), np.empty(n, dtype=np.bool_)
+    centre, normal, values = np.empty((n, k, 2)), np.empty((n, k, 2)), np.empty((4, n, k))
+    _agents(settings.period, *settings.disc_terms, bounds.centre_acceleration, bounds.max_acceleration,
+            bounds.max_speed, max(bounds.mover_speed, bounds.max_speed), bounds.min_braking,
+            obs.neighbor_ids, obs.neighbor_positions, obs.neighbor_velocities, obs.neighbor_age,
+            obs.neighbor_cooperative, obs.neighbor_headings, obs.neighbor_clearance, obs.position_error,
+            obs.velocity_error, settings.safety_radius, m.position, m.rho, good, shares, blind, centre, normal, values)
+    slack, eps, passive, budget = values
+    return Agents(good, shares, centre, normal, slack, eps, passive, budget, blind)
+
+
+def _agents(dt: float, kappa: float, tau: float, floor: float, centre_acceleration: float, max_acceleration: float,
+            max_speed: float, fastest: float, min_braking: float, ids: np.ndarray, pos: np.ndarray, vel: np.ndarray,
+            age: np.ndarray, cooperative: np.ndarray, headings: np.ndarray, clearances: np.ndarray,
+            position_error: np.ndarray, velocity_error: np.ndarray, safety_radius: np.ndarray, position: np.ndarray,
+            rho: np.ndarray, good: np.ndarray, shared: np.ndarray, blind: np.ndarray, centre: np.ndarray,
+            normal: np.ndarray, values: np.ndarray) -> None:
+    """`agents`, robot by robot and agent by agent: the fields of `Agents` (slack, eps, passive and
+    budget stacked in values (4, n, k)); `fastest` is the fleet's top speed, movers' included."""
+    n, k = ids.shape
+    for i in range(n):
+        e_p, e_v = position_error[i], velocity_error[i]
+        blind[i] = False
+        for j in range(k):
+            valid = ids[i, j] >= 0
+            px, py, vx, vy, t = pos[i, j, 0], pos[i, j, 1], vel[i, j, 0], vel[i, j, 1], age[i, j]
+            placed = math.isfinite(px) and math.isfinite(py)
+            blind[i] = blind[i] or (valid and not placed)
+            known = math.isfinite(vx) and math.isfinite(vy)
+            kvx, kvy = (vx, vy) if known else (0.0, 0.0)
+            shares = valid and cooperative[i, j]
+            speed = math.sqrt(kvx**2 + kvy**2)
+            robot_speed = minimum(speed + e_v + max_acceleration * t, max_speed) if known else max_speed
+            # a robot of the same kind: carried forward at its velocity over the reading's age.
+            # a mover keeps its velocity between waypoints (`MoverSpec`): carried forward over the reading's
+            # age, it closes at its speed towards the robot; a turn at a waypoint breaks that (eased, counted).
+            # Anything else of unknown motion: held where it was read, moving at most at the fastest speed.
+            mover = known and not math.isfinite(headings[i, j]) and not shares
+            cx, cy = (px + vx * t, py + vy * t) if (shares and known) or mover else (px, py)
+            if mover:
+                error = e_p + e_v * t
+            elif not shares:
+                error = e_p + fastest * t
+            elif known:
+                error = e_p + e_v * t + centre_acceleration * t * (t + 2 * dt) / 2
+            else:
+                error = e_p + max_speed * t
+            # a robot of the same kind keeps its disc round its point half a period ahead, as this one does
+            ax, ay = (cx + vx * dt / 2, cy + vy * dt / 2) if shares and known else (cx, cy)
+            if shares:
+                error = error + (e_v if known else max_speed) * dt / 2
+            ox = position[i, 0] - (ax if math.isfinite(ax) else 0.0)
+            oy = position[i, 1] - (ay if math.isfinite(ay) else 0.0)
+            distance = math.sqrt(ox**2 + oy**2)
+            nx, ny = ox / maximum(distance, TINY), oy / maximum(distance, TINY)
+            closing = maximum(nx * kvx + ny * kvy, 0.0) + e_v
+            other_speed = closing if mover else fastest
+            clearance = clearances[i, j] if math.isfinite(clearances[i, j]) else safety_radius[i]
+            margin = distance - error - clearance
+            eps = math.asin(minimum(maximum(error / maximum(distance - error, TINY), 0.0), 1.0))
+            if shares:
+                theirs = disc_radius_compiled(abs(robot_speed), min_braking, kappa, tau, floor)
+                slack = margin - rho[i] - theirs
+                budget = rho[i] + maximum(slack, 0.0) / 2
+            else:
+                slack = margin
+                budget = margin - other_speed * dt
+            ok = valid and placed
+            good[i, j], shared[i, j] = ok, shares and ok
+            centre[i, j, 0], centre[i, j, 1], normal[i, j, 0], normal[i, j, 1] = cx, cy, nx, ny
+            values[0, i, j] = slack
+            values[1, i, j] = eps if ok else 0.0
+            values[2, i, j] = (0.0 if shares else other_speed) if ok else 0.0
+            values[3, i, j] = budget if ok else math.inf
+
+
+_agents = jit.njit(_agents)
 
 
 def nearest_obstacles(settings: Settings, obs: Observations, points: np.ndarray | None = None

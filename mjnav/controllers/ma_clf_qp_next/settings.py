@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from mjnav import jit
 from mjnav.params import Param, in_range, positive
 from mjnav.spec import FleetBounds, RobotBody, SensorSpec
 
@@ -53,6 +54,15 @@ def stopping_radius(speed: np.ndarray | float, braking: np.ndarray | float) -> n
     return result
 
 
+def disc_radius(speed: Any, braking: Any, kappa: float, tau: float, floor: float) -> Any:
+    """b = (1 + kappa) v^2 / (2 a) + tau |v| + floor (`disc_terms`) of speed = |v| >= 0: floats in the
+    compiled loops (`disc_radius_compiled`), arrays in `Settings.disc`; v^2 / (2 a) is `stopping_radius`."""
+    return (1 + kappa) * (speed**2 / (2 * braking)) + tau * speed + floor
+
+
+disc_radius_compiled = jit.njit(disc_radius)
+
+
 def disc_terms(period: float, braking: np.ndarray, track: np.ndarray, max_speed: np.ndarray
                ) -> tuple[float, float, float]:
     """(kappa, tau, floor) of the braking disc b(v) = (1 + kappa) v^2 / (2 a) + tau |v| + floor
@@ -73,7 +83,9 @@ def disc_terms(period: float, braking: np.ndarray, track: np.ndarray, max_speed:
 
 @dataclass(frozen=True)
 class Settings:
-    """Everything a group of MA-CLF-QP robots decides with, as arrays over its robots (row i: robot i)."""
+    """Everything a group of MA-CLF-QP robots decides with, as arrays over its robots (row i: robot i).
+
+    Never changed once made: the derived arrays (`max_speed`, `wheel_step`, ...) are computed once."""
 
     period: float
     lookahead: np.ndarray
@@ -117,7 +129,7 @@ class Settings:
     def __len__(self) -> int:
         return len(self.lookahead)
 
-    @property
+    @functools.cached_property
     def max_speed(self) -> np.ndarray:
         result: np.ndarray = self.wheel_radius * self.max_wheel_speed
         return result
@@ -130,18 +142,17 @@ class Settings:
     def disc(self, speed: np.ndarray | float, braking: np.ndarray | float | None = None) -> np.ndarray:
         """The braking disc's radius b(v) round the point half a period ahead (`disc_terms`), with each
         robot's own braking by default."""
-        kappa, tau, floor = self.disc_terms
         a = self.braking if braking is None else braking
-        result: np.ndarray = (1 + kappa) * stopping_radius(speed, a) + tau * np.abs(np.asarray(speed)) + floor
+        result: np.ndarray = disc_radius(np.abs(np.asarray(speed, dtype=float)), np.asarray(a), *self.disc_terms)
         return result
 
-    @property
+    @functools.cached_property
     def wheel_step(self) -> np.ndarray:
         """Largest change of a wheel speed in one control period (rad/s): a dt / R."""
         result: np.ndarray = self.braking * self.period / self.wheel_radius
         return result
 
-    @property
+    @functools.cached_property
     def slack_weight(self) -> np.ndarray:
         result: np.ndarray = SLACK_WEIGHT_PER_WHEEL_SPEED * self.max_wheel_speed
         return result
@@ -174,14 +185,14 @@ class Settings:
         result: np.ndarray = v * (7 * dt / (6 * L) + 2 * np.sin(np.asarray(eps) / 2) / (a * dt)) + kappa / 2
         return result
 
-    @property
+    @functools.cached_property
     def touch_slack(self) -> np.ndarray:
         """Slack at or below which braking discs (or a disc and an obstacle) touch: a dt^2, what one
         period of the wheel box changes."""
         result: np.ndarray = self.braking * self.period**2
         return result
 
-    @property
+    @functools.cached_property
     def swing_reach(self) -> np.ndarray:
         """How far ahead a swung aim must be free: the robot's braking distance at top speed plus r."""
         result: np.ndarray = self.disc(self.max_speed) + self.safety_radius
