@@ -20,8 +20,6 @@ iterations to converge or tolerances to tune. With numba it runs as a compiled l
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from mjnav import jit
@@ -123,20 +121,30 @@ def project(P: np.ndarray, G: np.ndarray, H: np.ndarray, *, use_numba: bool | No
 
 
 def solve(G: np.ndarray, H: np.ndarray, c: np.ndarray, b: np.ndarray, rho: float | np.ndarray,
-          hard: bool | np.ndarray = False, **options: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+          hard: bool | np.ndarray = False, *, use_numba: bool | None = None
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """min |u|^2 + rho max(c . u - b, 0) s.t. G u <= H (hard: also c . u <= b), per robot.
 
     G (n, m, 2), H (n, m), c (n, 2), b (n,). Returns u (n, 2), delta (n,) and feasible (n,).
+    With numba, one compiled loop over robots (`_solve_loop`); without, the same with numpy.
     """
     n = len(H)
     rho = np.broadcast_to(np.asarray(rho, dtype=float), (n,))
     hard = np.broadcast_to(np.asarray(hard, dtype=bool), (n,))
+    if use_numba is None:
+        use_numba = jit.AVAILABLE
+    if use_numba:
+        u, delta, ok = np.empty((n, 2)), np.empty(n), np.empty(n, dtype=np.bool_)
+        _solve_loop(np.ascontiguousarray(G, dtype=float), np.ascontiguousarray(H, dtype=float),
+                    np.ascontiguousarray(c, dtype=float), np.ascontiguousarray(b, dtype=float),
+                    np.ascontiguousarray(rho), np.ascontiguousarray(hard), u, delta, ok)
+        return u, delta, ok
     below_G = np.concatenate([c[:, None, :], G], axis=1)  # the CLF row first: it shapes the rest
     below_H = np.concatenate([b[:, None], H], axis=1)
-    u_in, ok_in = project(np.zeros((n, 2)), below_G, below_H, **options)
+    u_in, ok_in = project_numpy(np.zeros((n, 2)), below_G, below_H)
     above_G = np.concatenate([-c[:, None, :], G], axis=1)
     above_H = np.concatenate([-b[:, None], H], axis=1)
-    u_out, ok_out = project(-0.5 * rho[:, None] * c, above_G, above_H, **options)
+    u_out, ok_out = project_numpy(-0.5 * rho[:, None] * c, above_G, above_H)
     ok_out &= ~hard
 
     def cost(u: np.ndarray) -> np.ndarray:
@@ -147,3 +155,41 @@ def solve(G: np.ndarray, H: np.ndarray, c: np.ndarray, b: np.ndarray, rho: float
     u = np.where(take_out[:, None], u_out, u_in)
     delta = np.where(hard, 0.0, np.maximum(np.einsum("kj,kj->k", c, u) - b, 0.0))
     return u, delta, ok_in | ok_out
+
+
+def _solve_loop(G: np.ndarray, H: np.ndarray, c: np.ndarray, b: np.ndarray, rho: np.ndarray, hard: np.ndarray,
+                U: np.ndarray, delta: np.ndarray, ok: np.ndarray) -> None:
+    """`solve` robot by robot (the numpy path's steps, in its order), into U, delta and ok."""
+    n, m = H.shape
+    rows_G, rows_H = np.empty((m + 1, 2)), np.empty(m + 1)  # the CLF row (or its reverse) first, then G
+    p, u_in, u_out = np.zeros(2), np.empty(2), np.empty(2)
+    for k in range(n):
+        rows_G[1:], rows_H[1:] = G[k], H[k]
+        rows_G[0, 0], rows_G[0, 1], rows_H[0] = c[k, 0], c[k, 1], b[k]
+        p[0], p[1] = 0.0, 0.0
+        ok_in = _project_one(p, rows_G, rows_H, u_in)
+        rows_G[0, 0], rows_G[0, 1], rows_H[0] = -c[k, 0], -c[k, 1], -b[k]
+        p[0], p[1] = -0.5 * rho[k] * c[k, 0], -0.5 * rho[k] * c[k, 1]
+        ok_out = _project_one(p, rows_G, rows_H, u_out) and not hard[k]
+        take_out = ok_out and (not ok_in or _cost(u_out, c[k], b[k], rho[k]) < _cost(u_in, c[k], b[k], rho[k]))
+        u = u_out if take_out else u_in
+        U[k, 0], U[k, 1] = u[0], u[1]
+        delta[k] = 0.0 if hard[k] else _nan_max(c[k, 0] * u[0] + c[k, 1] * u[1] - b[k], 0.0)
+        ok[k] = ok_in or ok_out
+
+
+def _cost(u: np.ndarray, c: np.ndarray, b: float, rho: float) -> float:
+    """`solve`'s cost of u: |u|^2 + rho max(c . u - b, 0)."""
+    result: float = u[0] * u[0] + u[1] * u[1] + rho * _nan_max(c[0] * u[0] + c[1] * u[1] - b, 0.0)
+    return result
+
+
+def _nan_max(a: float, b: float) -> float:
+    """np.maximum of two floats: NaN if either is."""
+    if a != a or b != b:
+        return np.nan
+    return a if a > b else b
+
+
+_nan_max, _cost = jit.njit(_nan_max), jit.njit(_cost)
+_solve_loop = jit.njit(_solve_loop)
