@@ -6,14 +6,16 @@ Row i of every array is robot i's own observation and memory; a robot alone is a
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from typing import Any
 
 import numpy as np
 
+from mjnav import jit
 from mjnav.controllers.base import RELAXED, SOLVED, Decisions, GroupDecider, Observations
 from mjnav.controllers.ma_clf_qp_next.aim import Context, Memory, aim
-from mjnav.controllers.ma_clf_qp_next.filter import Motion, agents, motion, rows, walls, wheel_rows
+from mjnav.controllers.ma_clf_qp_next.filter import Motion, agents, maximum, minimum, motion, rows, walls, wheel_rows
 from mjnav.controllers.ma_clf_qp_next.settings import Settings
 from mjnav.controllers.ma_clf_qp_next.solvers import exact, osqp
 from mjnav.spec import FleetBounds
@@ -53,17 +55,8 @@ class Decider(GroupDecider):
                  rows(s, m, wall_normal, zeros, zeros, wall_budget, wall_valid)]
         rows_G = np.concatenate([p[0] for p in parts], axis=1)
         rows_H = np.concatenate([p[1] for p in parts], axis=1)
-        # exact arithmetic keeps the braking input feasible (`filter`); round-off, a broken premise (a mover
-        # too fast, an agent sensed too late) may not: each row is eased to what braking achieves, and counted
-        at_brake = np.einsum("nkj,nj->nk", rows_G, m.brake)
-        broken = np.any(at_brake > rows_H + BROKEN_TOLERANCE, axis=1)
-        rows_H = np.maximum(rows_H, at_brake)
-        # unit rows: the solvers' tolerances are absolute, and a row's coefficients can be tiny
-        # (a zero row, already eased to hold at braking, is dropped)
-        norm = np.linalg.norm(rows_G, axis=2)
-        live = norm > 1e-12
-        rows_G = np.where(live[..., None], rows_G / np.where(live, norm, 1.0)[..., None], 0.0)
-        rows_H = np.divide(rows_H, norm, out=np.full_like(rows_H, np.inf), where=live)
+        broken = np.empty(len(rows_H), dtype=np.bool_)
+        _ease_and_scale(rows_G, rows_H, m.brake, broken)
         started = time.perf_counter()
         u, slack, ok = solve(s, rows_G, rows_H, c, b)
         solve_us = (time.perf_counter() - started) * 1e6 / max(len(u), 1)
@@ -81,15 +74,41 @@ class Decider(GroupDecider):
         return decisions, None
 
 
+def _ease_and_scale(G: np.ndarray, H: np.ndarray, brake: np.ndarray, broken: np.ndarray) -> None:
+    """Every robot's rows G u <= H (n, m, 2 and n, m) made ready to solve, in place; broken (n,) set."""
+    for i in range(H.shape[0]):
+        broken[i] = False
+        for r in range(H.shape[1]):
+            gx, gy = G[i, r, 0], G[i, r, 1]
+            # exact arithmetic keeps the braking input feasible (`filter`); round-off, a broken premise (a mover
+            # too fast, an agent sensed too late) may not: each row is eased to what braking achieves, and counted
+            at_brake = gx * brake[i, 0] + gy * brake[i, 1]
+            broken[i] = broken[i] or at_brake > H[i, r] + BROKEN_TOLERANCE
+            eased = maximum(H[i, r], at_brake)
+            # unit rows: the solvers' tolerances are absolute, and a row's coefficients can be tiny
+            # (a zero row, already eased to hold at braking, is dropped)
+            norm = math.sqrt(gx**2 + gy**2)
+            if norm > 1e-12:
+                G[i, r, 0], G[i, r, 1], H[i, r] = gx / norm, gy / norm, eased / norm
+            else:
+                G[i, r, 0], G[i, r, 1], H[i, r] = 0.0, 0.0, math.inf
+
+
+_ease_and_scale = jit.njit(_ease_and_scale)
+
+
 def solve(s: Settings, G: np.ndarray, H: np.ndarray, c: np.ndarray, b: np.ndarray
           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Each robot's QP with its solver: exact for the batch, OSQP where asked and where the exact
     solver's tolerances fail on a (feasible by construction) problem."""
-    u, slack, ok = np.zeros((len(H), 2)), np.zeros(len(H)), np.zeros(len(H), dtype=bool)
-    exact_rows = np.flatnonzero(~s.osqp)
-    if len(exact_rows):
-        u[exact_rows], slack[exact_rows], ok[exact_rows] = exact(
-            G[exact_rows], H[exact_rows], c[exact_rows], b[exact_rows], s.slack_weight[exact_rows])
+    if s.osqp.any():
+        u, slack, ok = np.zeros((len(H), 2)), np.zeros(len(H)), np.zeros(len(H), dtype=bool)
+        exact_rows = np.flatnonzero(~s.osqp)
+        if len(exact_rows):
+            u[exact_rows], slack[exact_rows], ok[exact_rows] = exact(
+                G[exact_rows], H[exact_rows], c[exact_rows], b[exact_rows], s.slack_weight[exact_rows])
+    else:  # every robot's exact: no copies of the rows
+        u, slack, ok = exact(G, H, c, b, s.slack_weight)
     which = np.flatnonzero(~ok)
     if len(which):
         u[which], slack[which], ok[which] = osqp(G[which], H[which], c[which], b[which], s.slack_weight[which])
@@ -104,27 +123,54 @@ def clf_row(s: Settings, obs: Observations, target: np.ndarray, axes: np.ndarray
     round the target; alpha(h) = alpha h + kappa sqrt(h). It is posed `lead` seconds ahead, at the
     pose the robot's measured motion reaches by then (0: the pose now, as the paper does).
     """
-    rate = np.where(np.isfinite(obs.yaw_rate), obs.yaw_rate, 0.0)  # unknown: the heading is not led
-    velocity = np.where(np.isfinite(obs.velocity), obs.velocity, 0.0)
-    yaw = obs.pose[:, 2] + rate * lead
-    heading = np.column_stack([np.cos(yaw), np.sin(yaw)])
-    across = np.column_stack([-heading[:, 1], heading[:, 0]])
-    error = obs.pose[:, :2] + velocity * lead + s.lookahead[:, None] * heading - target
-    inv_sq = 1.0 / np.square(axes)
-    h = np.einsum("nj,nj->n", error, inv_sq * error) - 1.0
-    grad = 2.0 * inv_sq * error
-    # d X_p / d u: v = R u1 / 2 along the heading, omega = R u2 / L turning the point l ahead
-    lg_h = np.column_stack([np.einsum("nj,nj->n", grad, heading) * s.wheel_radius / 2,
-                            np.einsum("nj,nj->n", grad, across) * s.lookahead * s.wheel_radius / s.track])
-    alpha_h = s.alpha * h + kappa * np.copysign(np.sqrt(np.abs(h)), h)
-    scale = np.maximum(np.linalg.norm(lg_h, axis=1), 1e-12)
-    return lg_h / scale[:, None], -alpha_h / scale
+    c, b = np.empty((len(obs), 2)), np.empty(len(obs))
+    _clf_row(obs.pose, obs.velocity, obs.yaw_rate, np.asarray(target, dtype=float), np.asarray(axes, dtype=float),
+             np.broadcast_to(np.asarray(kappa, dtype=float), (len(obs),)), s.lookahead, s.alpha, s.wheel_radius,
+             s.track, lead, c, b)
+    return c, b
+
+
+def _clf_row(pose: np.ndarray, velocity: np.ndarray, yaw_rate: np.ndarray, target: np.ndarray, axes: np.ndarray,
+             kappa: np.ndarray, lookahead: np.ndarray, alpha: np.ndarray, R: np.ndarray, L: np.ndarray, lead: float,
+             c: np.ndarray, b: np.ndarray) -> None:
+    """`clf_row`, robot by robot, into c (n, 2) and b (n,)."""
+    for i in range(pose.shape[0]):
+        rate = yaw_rate[i] if math.isfinite(yaw_rate[i]) else 0.0  # unknown: the heading is not led
+        vx = velocity[i, 0] if math.isfinite(velocity[i, 0]) else 0.0
+        vy = velocity[i, 1] if math.isfinite(velocity[i, 1]) else 0.0
+        yaw = pose[i, 2] + rate * lead
+        hx, hy = math.cos(yaw), math.sin(yaw)
+        ex = pose[i, 0] + vx * lead + lookahead[i] * hx - target[i, 0]
+        ey = pose[i, 1] + vy * lead + lookahead[i] * hy - target[i, 1]
+        ix, iy = 1.0 / axes[i, 0] ** 2, 1.0 / axes[i, 1] ** 2
+        h = (ex * (ix * ex) + ey * (iy * ey)) - 1.0
+        gx, gy = 2.0 * ix * ex, 2.0 * iy * ey
+        # d X_p / d u: v = R u1 / 2 along the heading, omega = R u2 / L turning the point l ahead
+        lg1 = (gx * hx + gy * hy) * R[i] / 2
+        lg2 = (gx * -hy + gy * hx) * lookahead[i] * R[i] / L[i]
+        alpha_h = alpha[i] * h + kappa[i] * math.copysign(math.sqrt(abs(h)), h)
+        scale = maximum(math.sqrt(lg1**2 + lg2**2), 1e-12)
+        c[i, 0], c[i, 1], b[i] = lg1 / scale, lg2 / scale, -alpha_h / scale
+
+
+_clf_row = jit.njit(_clf_row)
 
 
 def within_box(u: np.ndarray, m: Motion) -> np.ndarray:
     """Solver round-off clipped, so the wheel speeds never leave the limit or the one-period box."""
-    wheels = np.clip(np.column_stack([(u[:, 0] + u[:, 1]) / 2, (u[:, 0] - u[:, 1]) / 2]), m.lo, m.hi)
-    return np.column_stack([wheels[:, 0] + wheels[:, 1], wheels[:, 0] - wheels[:, 1]])
+    result = np.empty((len(u), 2))
+    _within_box(np.asarray(u, dtype=float), m.lo, m.hi, result)
+    return result
+
+
+def _within_box(u: np.ndarray, lo: np.ndarray, hi: np.ndarray, out: np.ndarray) -> None:
+    for i in range(u.shape[0]):
+        right = minimum(maximum((u[i, 0] + u[i, 1]) / 2, lo[i, 0]), hi[i, 0])
+        left = minimum(maximum((u[i, 0] - u[i, 1]) / 2, lo[i, 1]), hi[i, 1])
+        out[i, 0], out[i, 1] = right + left, right - left
+
+
+_within_box = jit.njit(_within_box)
 
 
 def nearest(obs: Observations, k: int) -> Observations:

@@ -278,7 +278,7 @@ class Agents:
 def agents(settings: Settings, m: Motion, obs: Observations, bounds: FleetBounds) -> Agents:
     """Estimates of each sensed agent now, from readings `age` old within the declared errors."""
     n, k = obs.neighbor_ids.shape
-    good, shares, blind = np.empty((n, k), dtype=np.bool_), np.empty((n, k), dtype=np.bool_), np.empty(n, dtype=np.bool_)
+    good, shares, blind = np.empty((n, k), dtype=bool), np.empty((n, k), dtype=bool), np.empty(n, dtype=bool)
     centre, normal, values = np.empty((n, k, 2)), np.empty((n, k, 2)), np.empty((4, n, k))
     _agents(settings.period, *settings.disc_terms, bounds.centre_acceleration, bounds.max_acceleration,
             bounds.max_speed, max(bounds.mover_speed, bounds.max_speed), bounds.min_braking,
