@@ -11,7 +11,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mjnav import scenario
+import mjnav
+from mjnav import jit, scenario, stress
 from mjnav.controllers import controller_params
 from mjnav.controllers.ma_clf_qp_next import filter as safety
 from mjnav.controllers.ma_clf_qp_next.settings import Settings, least_sensing_radius, stopping_radius
@@ -305,3 +306,25 @@ def test_a_lone_mujoco_robot_at_10_hz_reaches_its_goal():
             '<robot name="a" pos="0.24 0.02" yaw="1.04" goal="-1.79 2.31"/></robots></scenario>')
     metrics = run(scenario.loads(text), world="mujoco").metrics
     assert metrics["success_rate"] == 1.0, metrics
+
+
+@pytest.mark.skipif(not jit.AVAILABLE, reason="compares the compiled loops with their Python source")
+def test_the_compiled_loops_command_exactly_what_their_python_source_does(monkeypatch):
+    """The filter's and the decider's loops (`mjnav.jit`) are their only implementation: compiled, they
+    command exactly what their Python source does, step by step (movers, walls, sensor noise)."""
+    from mjnav.controllers.ma_clf_qp_next import decider
+    from mjnav.controllers.ma_clf_qp_next import settings as settings_module
+
+    def commands():
+        run = stress.Run("corridor_movers", 0, True, "unicycle", "ma-clf-qp-next")
+        sim = mjnav.load(stress.scenario_of(run), world="unicycle")
+        sim.reset(seed=0)
+        return np.array([sim.step().commands for _ in range(80)])
+
+    compiled = commands()
+    for module, names in ((safety, ("maximum", "minimum", "sign", "_motion", "_piece", "_pieces", "_rows", "_agents")),
+                          (settings_module, ("disc_radius_compiled",)),
+                          (decider, ("maximum", "minimum", "_clf_row", "_ease_and_scale", "_within_box"))):
+        for name in names:
+            monkeypatch.setattr(module, name, getattr(module, name).py_func)
+    assert np.array_equal(commands(), compiled)
