@@ -17,7 +17,7 @@ from mjnav import constants as C
 from mjnav import obstacles
 from mjnav.colors import robot_colors
 from mjnav.robot_model import RobotModelError, build_robot
-from mjnav.spec import MoverSpec, Scenario, ScenarioError
+from mjnav.spec import MoverSpec, Scenario, ScenarioError, StaticGeom
 
 INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -25,6 +25,8 @@ INTEGRATORS = {
     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
     "rk4": mujoco.mjtIntegrator.mjINT_RK4,
 }
+# What lxml may do with the MJCF of <world> (as the scenario parser): no entities, no DTD, no network.
+SAFE_XML = {"resolve_entities": False, "no_network": True, "huge_tree": False, "load_dtd": False}
 _OPTION = mujoco.MjSpec().option
 OPTION_FIELDS = tuple(name for name in dir(_OPTION)
                       if not name.startswith("_") and not callable(getattr(_OPTION, name)))
@@ -138,6 +140,8 @@ def _take_options(child: mujoco.MjSpec, parent: mujoco.MjSpec) -> None:
 def world_spec(scenario: Scenario) -> mujoco.MjSpec:
     """The world of the scenario, with physics options, a floor and a light if it has none."""
     spec = _parse_world(scenario)
+    for geom in scenario.world_geoms:
+        _add_static_geom(spec, geom, scenario)
     spec.modelname = scenario.name
     spec.option.timestep = scenario.timestep
     spec.option.integrator = INTEGRATORS[scenario.integrator]
@@ -170,14 +174,36 @@ def _parse_world(scenario: Scenario) -> mujoco.MjSpec:
 
 
 def _wrap(worldbody: str) -> str:
-    return f"<mujoco><worldbody>{worldbody}</worldbody></mujoco>"
+    """The <world> children inside <mujoco><worldbody>: parsed as elements, so that text which is not whole
+    elements (a stray '</worldbody>') fails as MJCF instead of escaping the worldbody."""
+    try:
+        children = etree.fromstring(f"<worldbody>{worldbody}</worldbody>", etree.XMLParser(**SAFE_XML))
+    except etree.XMLSyntaxError as err:
+        raise ValueError(f"not well-formed MJCF elements: {err.msg}") from None
+    root = etree.Element("mujoco")
+    root.append(children)
+    text: str = etree.tostring(root, encoding="unicode")
+    return text
+
+
+def _add_static_geom(spec: mujoco.MjSpec, geom: StaticGeom, scenario: Scenario) -> None:
+    """A generator's obstacle, built through MjSpec: its name and numbers are data, never MJCF text."""
+    if spec.geom(geom.name) is not None:
+        raise ScenarioError(f"the generated geom name {geom.name!r} is already used in <world>; give the "
+                            "generator another prefix", path=scenario.path, line=geom.line, element=geom.element,
+                            attribute="prefix")
+    spec.worldbody.add_geom(name=geom.name, type=getattr(mujoco.mjtGeom, f"mjGEOM_{geom.type.upper()}"),
+                            size=[*geom.size, 0.0], pos=list(geom.pos), rgba=list(geom.rgba))
 
 
 def _failing_child_line(scenario: Scenario) -> int | None:
     """Line of the first <world> child MuJoCo rejects on its own (None if only the whole fails)."""
     if scenario.path is None or scenario.world_line is None:
         return None
-    root = etree.parse(str(scenario.path)).getroot()
+    try:
+        root = etree.parse(str(scenario.path), etree.XMLParser(**SAFE_XML)).getroot()
+    except (OSError, etree.XMLSyntaxError):  # changed since it was parsed: the whole is reported
+        return None
     world = root.find("world")
     for child in world if world is not None else ():
         if not isinstance(child.tag, str):

@@ -8,14 +8,13 @@ of them into plain data.
 from __future__ import annotations
 
 from mjnav import constants
-from mjnav.params import Param, at_least, identifier, in_range, non_negative, positive
+from mjnav.params import Param, at_least, in_range, non_negative, plain_name, positive
 
 INTEGRATORS = ("euler", "implicitfast", "implicit", "rk4")
 MAX_LATENCY = 1000  # control periods of sensor latency
 
 SCENARIO_PARAMS: dict[str, Param] = {
-    "name": Param("str", None, "scenario name (defaults to the file name); outputs are named after it",
-                  identifier),
+    "name": plain_name("scenario name (defaults to the file name); outputs are named after it"),
     "duration": Param("float", 60.0, "simulated time limit", positive, unit="s"),
     "seed": Param("int", 0, "seed for anything random in the scenario", at_least(0)),
 }

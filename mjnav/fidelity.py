@@ -107,17 +107,13 @@ def reversals(setup: Setup, omega: float) -> Callable[[float], tuple[float, floa
 def robot_scenario(setup: Setup, name: str = "fidelity") -> Scenario:
     """A scenario holding one robot at the origin, facing +x, with `setup`'s parameters."""
     b = setup.body()
-    text = (
-        f'<scenario name="{name}" duration="10"><physics timestep="{setup.timestep!r}" '
-        f'integrator="{setup.integrator}"/>'
-        f'<robot_defaults model="{b.model}" wheel_radius="{b.wheel_radius!r}" track_width="{b.track_width!r}" '
-        f'body_radius="{b.body_radius!r}" mass="{b.mass!r}" max_wheel_speed="{b.max_wheel_speed!r}" '
-        f'max_acceleration="{b.max_acceleration!r}"/>'
-        f'<controller safety_radius="{2 * b.body_radius + 0.01!r}" rate="{1 / (10 * setup.timestep)!r}"/>'
-        f'<sensor radius="{2 * b.body_radius + 1!r}"/>'
-        f'<robots><robot name="r" pos="0 0" yaw="0" goal="1 0"/></robots></scenario>'
-    )
-    return scenario.loads(text, name=name)
+    body = {k: getattr(b, k) for k in ("model", "wheel_radius", "track_width", "body_radius", "mass",
+                                       "max_wheel_speed", "max_acceleration")}
+    return scenario.build(  # built as elements: a model path is a value, never XML text
+        name=name, duration=10, physics={"timestep": setup.timestep, "integrator": setup.integrator},
+        robot_defaults=body, controller={"safety_radius": 2 * b.body_radius + 0.01, "rate": 1 / (10 * setup.timestep)},
+        sensor={"radius": 2 * b.body_radius + 1},
+        robots=[("robot", {"name": "r", "pos": (0, 0), "yaw": 0.0, "goal": (1, 0)})])
 
 
 class _Probe:

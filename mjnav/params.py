@@ -52,15 +52,31 @@ def in_range(low: float, high: float, why: str = "") -> Check:
     return check
 
 
-_IDENTIFIER = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
+# Names that reach MJCF (robots, movers, generated geoms) or file names (the scenario's): plain ASCII
+# words, never a quote, '<', '/' or '..'. Each is a named pattern the schema declares as well (mjnav.xsd).
+NAME_LENGTH = 100
+PREFIX_LENGTH = 90  # a generator's prefix: room for its robots' indices within NAME_LENGTH
+PATTERNS = {
+    "plain_name": r"[A-Za-z0-9](\.?[A-Za-z0-9_\-])*\.?",
+    "name_prefix": r"([A-Za-z0-9](\.?[A-Za-z0-9_\-])*\.?)?",
+}
+PATTERN_LENGTHS = {"plain_name": NAME_LENGTH, "name_prefix": PREFIX_LENGTH}
+_PLAIN = "letters, digits, '_', '.' and '-', never two dots in a row; starting with a letter or digit"
+PATTERN_WORDS = {
+    "plain_name": f"a plain name ({_PLAIN}; at most {NAME_LENGTH})",
+    "name_prefix": f"a plain name prefix ({_PLAIN}; at most {PREFIX_LENGTH}; or empty)",
+}
 
 
 def identifier(value: Any) -> str | None:
-    """A name that is safe as a file name: outputs are named after it, in the directory the user gave."""
-    if _IDENTIFIER.fullmatch(value) and ".." not in value:
+    """A plain name: safe in MJCF and as a file name (outputs are named after it, in the directory given)."""
+    return _matches("plain_name", value)
+
+
+def _matches(pattern: str, value: str) -> str | None:
+    if len(value) <= PATTERN_LENGTHS[pattern] and re.fullmatch(PATTERNS[pattern], value):
         return None
-    return ("must be a plain name (letters, digits, '_', '.', '-'; at most 100, starting with a letter or digit), "
-            f"got {_shown(value)}")
+    return f"must be {PATTERN_WORDS[pattern]}, got {_shown(value)}"
 
 
 def _fmt(value: Any) -> str:
@@ -79,9 +95,12 @@ class Param:
     check: Check | None = None
     choices: Sequence[str] = field(default=())
     unit: str = ""  # SI unit of the value, for listings ("" for plain numbers and words)
+    pattern: str = ""  # a key of PATTERNS a "str" value must match (the schema declares the same)
 
     def parse(self, text: str) -> Any:
         value = self._convert(text.strip())
+        if self.pattern and (problem := _matches(self.pattern, value)):
+            raise ValueError(problem)
         if self.choices and value not in self.choices:
             raise ValueError(f"must be one of {', '.join(self.choices)}; got {_shown(text)}")
         if self.check is not None and (problem := self.check(value)):
@@ -131,6 +150,11 @@ def _shown(text: str, limit: int = 40) -> str:
 
 def _count_words(count: int) -> str:
     return "a number" if count == 1 else f"{count} numbers"
+
+
+def plain_name(doc: str) -> Param:
+    """An optional name that reaches MJCF or a file name."""
+    return Param("str", None, doc, pattern="plain_name")
 
 
 def defaults(params: dict[str, Param]) -> dict[str, Any]:

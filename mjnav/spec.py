@@ -165,6 +165,19 @@ class MoverSpec:
 
 
 @dataclass(frozen=True)
+class StaticGeom:
+    """An obstacle a generator adds to the world: data MuJoCo's `MjSpec` builds, never MJCF text."""
+
+    name: str  # a plain name (`mjnav.params.PATTERNS`)
+    type: str  # "cylinder" (upright); the names of `mujoco.mjtGeom` without the prefix
+    size: tuple[float, float]  # radius and half height
+    pos: tuple[float, float, float]
+    rgba: tuple[float, float, float, float]
+    line: int | None = None  # of the generator element
+    element: str | None = None  # the generator element's tag
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     path: Path | None
@@ -181,6 +194,7 @@ class Scenario:
     line: int | None = None  # of the <scenario> element (its duration, for errors found later)
     duration_option: str | None = None  # "duration=VALUE" when --set gave the duration
     overrides: tuple[tuple[str, str], ...] = ()  # the `--set KEY=VALUE` settings applied to the file
+    world_geoms: tuple[StaticGeom, ...] = ()  # obstacles the generators add (pillars), after world_xml's
 
     @property
     def control_period(self) -> float:

@@ -13,7 +13,7 @@ from pathlib import Path
 from lxml import etree
 
 from mjnav import config, resources
-from mjnav.params import Param
+from mjnav.params import PATTERN_LENGTHS, PATTERNS, Param
 from mjnav.scenario.generators import GENERATORS
 from mjnav.scenario.parser import (
     MOVER_OWN,
@@ -47,6 +47,11 @@ def generate() -> str:
     for kind, pattern in SIMPLE_TYPES.items():
         simple = etree.SubElement(root, _x("simpleType"), name=kind)
         etree.SubElement(etree.SubElement(simple, _x("restriction"), base="xs:string"), _x("pattern"), value=pattern)
+    for kind, pattern in PATTERNS.items():  # names: the same patterns the parser holds them to
+        restriction = etree.SubElement(etree.SubElement(root, _x("simpleType"), name=kind), _x("restriction"),
+                                       base="xs:string")
+        etree.SubElement(restriction, _x("pattern"), value=rf"\s*{pattern}\s*")
+        etree.SubElement(restriction, _x("maxLength"), value=str(PATTERN_LENGTHS[kind]))
     _shared(root)
     _scenario(etree.SubElement(root, _x("element"), name="scenario"))
     text: str = etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8").decode()
@@ -140,7 +145,7 @@ def _attributes(kind: etree._Element, params: dict[str, Param], required: Iterab
             for choice in param.choices:
                 etree.SubElement(restriction, _x("enumeration"), value=choice)
         else:
-            attribute.set("type", param.kind if param.kind in SIMPLE_TYPES else "xs:string")
+            attribute.set("type", param.pattern or (param.kind if param.kind in SIMPLE_TYPES else "xs:string"))
 
 
 def _describe(param: Param) -> str:

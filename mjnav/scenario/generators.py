@@ -18,7 +18,7 @@ import numpy as np
 from mjnav.constants import MAX_PILLARS, MAX_ROBOTS
 from mjnav.params import Param, at_least, in_range, non_negative, positive
 from mjnav.registry import Registry
-from mjnav.spec import Point, heading
+from mjnav.spec import Point, StaticGeom, heading
 
 
 @dataclass(frozen=True)
@@ -39,10 +39,10 @@ class Keepout:
 
 @dataclass
 class Layout:
-    """What a generator adds: robots, and MJCF geoms for <world> with their keep-out discs."""
+    """What a generator adds: robots, and static geoms for the world with their keep-out discs."""
 
     robots: list[Placement] = field(default_factory=list)
-    geoms: list[str] = field(default_factory=list)
+    geoms: list[StaticGeom] = field(default_factory=list)
     keepouts: list[Keepout] = field(default_factory=list)
 
 
@@ -60,7 +60,8 @@ class Generator(abc.ABC):
 GENERATORS: Registry[Generator] = Registry("generator", "mjnav.generators")
 register = GENERATORS.register
 
-PREFIX = Param("str", None, "robot names are prefix + index (default: element letter + position + _)")
+PREFIX = Param("str", None, "robot (and generated geom) names are prefix + index (default: element letter + "
+               "position + _)", pattern="name_prefix")
 SEED = Param("int", None, "seed of this layout (default: from the scenario seed)", at_least(0))
 ROBOT_LIMIT = "mjnav.constants.MAX_ROBOTS"
 
@@ -177,6 +178,9 @@ class RandomField(Generator):
         return Layout(_placements(values["prefix"], starts, goals))
 
 
+PILLAR_RGBA = (0.5, 0.5, 0.55, 1.0)
+
+
 @register("pillars")
 class Pillars(Generator):
     """A seeded field of cylindrical pillars in a square, with robots going between random points."""
@@ -211,8 +215,8 @@ class Pillars(Generator):
         args = (values["count"], values["min_spacing"], low, high, keep, values["clearance"])
         starts, goals = scatter(rng, *args), scatter(rng, *args)
         r, hz = values["pillar_radius"], values["pillar_height"] / 2
-        geoms = [f'<geom name="{values["prefix"]}pillar_{k}" type="cylinder" size="{r!r} {hz!r}" '
-                 f'pos="{float(x)!r} {float(y)!r} {hz!r}" rgba="0.5 0.5 0.55 1"/>' for k, (x, y) in enumerate(pillars)]
+        geoms = [StaticGeom(f"{values['prefix']}pillar_{k}", "cylinder", (r, hz), (float(x), float(y), hz), PILLAR_RGBA)
+                 for k, (x, y) in enumerate(pillars)]
         return Layout(_placements(values["prefix"], starts, goals), geoms,
                       [Keepout((float(x), float(y)), r) for x, y in pillars])
 

@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 from mjnav import config, resources
 from mjnav.constants import MAX_MOVERS, MAX_ROBOTS, MAX_WORLD_COPIES, WHEEL_HALF_WIDTH
 from mjnav.controllers import CONTROLLERS
-from mjnav.params import Param, positive
+from mjnav.params import Param, plain_name, positive
 from mjnav.scenario.generators import GENERATORS, Keepout, Layout, Placement, seeded_rng
 from mjnav.sensors import SENSORS
 from mjnav.spec import (
@@ -38,6 +38,7 @@ from mjnav.spec import (
     ScenarioErrors,
     ScenarioWarning,
     SensorSpec,
+    StaticGeom,
     fleet_bounds,
     heading,
     option_source,
@@ -47,13 +48,13 @@ TOP_LEVEL = ("physics", "robot_defaults", "controller", "sensor", "world", "robo
 ATTRIBUTES_ONLY = ("physics", "robot_defaults", "controller", "sensor")
 PER_ROBOT_FORBIDDEN = ("rate",)  # one control clock for the whole scenario
 ROBOT_OWN = {
-    "name": Param("str", None, "robot name"),
+    "name": plain_name("robot name; its MuJoCo bodies are named 'name/...'"),
     "pos": Param("vec2", None, "start position x y", unit="m"),
     "yaw": Param("float", None, "start heading; default: facing the goal", unit="rad"),
     "goal": Param("vec2", None, "goal position x y", unit="m"),
 }
 MOVER_OWN = {
-    "name": Param("str", None, "mover name"),
+    "name": plain_name("mover name (its MuJoCo body's)"),
     "radius": Param("float", 0.25, "body radius", positive, unit="m"),
     "speed": Param("float", 0.5, "speed along the path", positive, unit="m/s"),
     "path": Param("str", None, "waypoints 'x y; x y; ...'", unit="m"),
@@ -230,7 +231,7 @@ class _Parser:
             self.attempt(None, self.check_rate, defaults.controller["rate"], physics["timestep"],
                          sections.get("controller"))
         robots: tuple[RobotSpec, ...] = ()
-        extra_geoms: list[str] = []
+        extra_geoms: list[StaticGeom] = []
         if "robots" not in sections:
             self.errors.append(self.error("a scenario needs a <robots> section", root))
         elif defaults is not None:  # robots are judged against the scenario's settings, so those come first
@@ -252,7 +253,8 @@ class _Parser:
             timestep=physics["timestep"],
             integrator=physics["integrator"],
             control_rate=defaults.controller["rate"],
-            world_xml=world_xml + "".join(extra_geoms),
+            world_xml=world_xml,
+            world_geoms=tuple(extra_geoms),
             world_line=getattr(world_el, "sourceline", None),
             robots=robots,
             movers=movers,
@@ -435,7 +437,7 @@ class _Parser:
 
     # -- robots ----------------------------------------------------------------------------
 
-    def robots_checked(self, el: Any, defaults: _Defaults) -> tuple[tuple[RobotSpec, ...], list[str]]:
+    def robots_checked(self, el: Any, defaults: _Defaults) -> tuple[tuple[RobotSpec, ...], list[StaticGeom]]:
         """The robots of <robots>, and their whole-scenario checks once each of them parsed."""
         before = len(self.errors)
         robots, geoms = self.robots(el, defaults)
@@ -443,11 +445,11 @@ class _Parser:
             self.attempt(None, self.check_robots, robots, el)
         return robots, geoms
 
-    def robots(self, el: Any, defaults: _Defaults) -> tuple[tuple[RobotSpec, ...], list[str]]:
+    def robots(self, el: Any, defaults: _Defaults) -> tuple[tuple[RobotSpec, ...], list[StaticGeom]]:
         if len(el.attrib):
             self.errors.append(self.error("takes no attributes", el, next(iter(el.attrib))))
         robots: list[RobotSpec] = []
-        geoms: list[str] = []
+        geoms: list[StaticGeom] = []
         keepouts: list[Keepout] = []
         for index, child in enumerate(el):
             if child.tag == "robot":
@@ -459,7 +461,7 @@ class _Parser:
                                                   "(mjnav.constants.MAX_ROBOTS)", child, "count"))
                     break
                 robots.extend(self.attempt([], self.make_robots, child, layout.robots, settings))
-                geoms.extend(layout.geoms)
+                geoms.extend(dataclasses.replace(g, line=child.sourceline, element=child.tag) for g in layout.geoms)
                 keepouts.extend(layout.keepouts)
             else:
                 makers = ("robot", *GENERATORS.names())
