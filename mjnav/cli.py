@@ -78,7 +78,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=_duration, help="simulated seconds (overrides the scenario)")
     run.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco",
                      help="MuJoCo physics (default) or ideal unicycles (no video)")
-    run.add_argument("--seed", type=int, help="seed of the run's randomness (default: the scenario's)")
+    run.add_argument("--seed", type=_seed, help="seed of the run's randomness (default: the scenario's)")
     _video_arguments(run)
     run.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], type=_setting,
                      help="override a scenario-wide setting, e.g. --set horizon=0.4 or --set sensor.radius=2 "
@@ -139,7 +139,7 @@ def _parser() -> argparse.ArgumentParser:
     st = sub.add_parser("stress", help="the stress suite: scenario families on default settings, over seeds")
     st.add_argument("--families", nargs="+", choices=sorted(stress.FAMILIES), metavar="FAMILY",
                     help=f"families to run (default all: {', '.join(stress.FAMILIES)})")
-    st.add_argument("--seeds", default="0-4", type=stress.parse_seeds, help="seeds, e.g. 0-4 or 0,3,7 (default 0-4)")
+    st.add_argument("--seeds", default="0-4", type=_seeds, help="seeds, e.g. 0-4 or 0,3,7 (default 0-4)")
     st.add_argument("--noise", choices=("off", "on", "both"), default="both",
                     help="declared sensor noise (position, velocity, latency, dropout): off, on or both")
     st.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco")
@@ -158,7 +158,7 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--set", metavar="KEY=V1,V2,...", action="append", default=[], type=_setting,
                     help="a setting and its values, comma-separated (numbers of a vector value separated by "
                          "spaces); several --set make a grid of every combination")
-    sw.add_argument("--seeds", default="0", type=stress.parse_seeds, help="seeds per grid point, e.g. 0-9 or 0,3,7")
+    sw.add_argument("--seeds", default="0", type=_seeds, help="seeds per grid point, e.g. 0-9 or 0,3,7")
     sw.add_argument("--workers", type=_positive_int, default=parallel.default_workers(),
                     help="parallel processes (with --backend ray: the CPUs of the local Ray)")
     sw.add_argument("--backend", choices=parallel.BACKENDS, default="process",
@@ -212,6 +212,24 @@ def _duration(text: str) -> float:
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
     return value
+
+
+def _seed(text: str) -> int:
+    """--seed, judged as the scenario's own seed attribute is."""
+    try:
+        value: int = config.SCENARIO_PARAMS["seed"].parse(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return value
+
+
+def _seeds(text: str) -> list[int]:
+    from mjnav import stress
+
+    try:
+        return stress.parse_seeds(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def _positive_int(text: str) -> int:

@@ -16,6 +16,7 @@ from lxml import etree
 from mjnav import constants as C
 from mjnav import obstacles
 from mjnav.colors import robot_colors
+from mjnav.params import MAX_MAGNITUDE
 from mjnav.robot_model import RobotModelError, build_robot
 from mjnav.spec import MoverSpec, Scenario, ScenarioError, StaticGeom
 
@@ -112,6 +113,7 @@ def compile_world(scenario: Scenario) -> mujoco.MjModel:
 
 def check_placements(scenario: Scenario, model: mujoco.MjModel) -> None:
     """No robot may start, or have its goal, where its body would overlap a static obstacle."""
+    check_bounded(scenario, model)
     footprints = obstacles.of_model(model)
     if len(footprints) == 0:
         return
@@ -128,6 +130,25 @@ def check_placements(scenario: Scenario, model: mujoco.MjModel) -> None:
             raise ScenarioError(f"robot {robots[k].name!r} {what} inside obstacle geom {name!r}: its body "
                                 f"(radius {body[k]:g} m) would overlap it", path=scenario.path,
                                 line=robots[k].line, element=f"robot name='{robots[k].name}'", attribute=attribute)
+
+
+def check_bounded(scenario: Scenario, model: mujoco.MjModel) -> None:
+    """Every geom's place and size finite and within MAX_MAGNITUDE, as a scenario's own numbers are: MuJoCo takes
+    `pos="inf 0 0"` or 1e300 (directly or through an include), the geometry and the route grid then overflow."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    numbers = np.hstack([data.geom_xpos, model.geom_size, model.geom_rbound[:, None]])
+    bad = np.flatnonzero(~np.all(np.isfinite(numbers) & (np.abs(numbers) <= MAX_MAGNITUDE), axis=1))
+    if len(bad):
+        g = int(bad[0])
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"#{g}"
+        raise ScenarioError(f"geom {name!r} is placed at {_shown(data.geom_xpos[g])} with size "
+                            f"{_shown(model.geom_size[g])}: positions and sizes must be finite and at most "
+                            f"{MAX_MAGNITUDE:g} m", path=scenario.path, line=scenario.world_line, element="world")
+
+
+def _shown(values: np.ndarray) -> str:
+    return " ".join(f"{v:g}" for v in values)
 
 
 def _take_options(child: mujoco.MjSpec, parent: mujoco.MjSpec) -> None:

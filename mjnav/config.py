@@ -8,15 +8,26 @@ of them into plain data.
 from __future__ import annotations
 
 from mjnav import constants
-from mjnav.params import Param, at_least, in_range, non_negative, plain_name, positive
+from mjnav.params import Param, in_range, non_negative, plain_name, positive
 
 INTEGRATORS = ("euler", "implicitfast", "implicit", "rk4")
 MAX_LATENCY = 1000  # control periods of sensor latency
+MAX_SEED = 2**63 - 1  # the recording stores the seed as a 64-bit integer
+
+
+def seed(doc: str, default: int | None = None) -> Param:
+    """A seed: any integer a recording can hold."""
+    return Param("int", default, doc, seed_range)
+
+
+def seed_range(value: int) -> str | None:
+    return None if 0 <= value <= MAX_SEED else f"must be in [0, 2**63 - 1] (a 64-bit seed), got {value}"
+
 
 SCENARIO_PARAMS: dict[str, Param] = {
     "name": plain_name("scenario name (defaults to the file name); outputs are named after it"),
     "duration": Param("float", 60.0, "simulated time limit", positive, unit="s"),
-    "seed": Param("int", 0, "seed for anything random in the scenario", at_least(0)),
+    "seed": seed("seed for anything random in the scenario", 0),
 }
 
 PHYSICS_PARAMS: dict[str, Param] = {

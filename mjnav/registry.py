@@ -80,6 +80,9 @@ class Registry(Generic[T]):
 
 def load_plugin(module: str) -> Any:
     """Import a user's module so that the types it registers become available (`--plugin`)."""
+    if not all(part.isidentifier() for part in module.split(".")):
+        raise ValueError(f"--plugin: {module!r} is not a module name: give dotted Python names importable from "
+                         "the Python path (e.g. mypackage.controllers), not a file path")
     try:
         return importlib.import_module(module)
     except ImportError as err:

@@ -38,6 +38,10 @@ MIN_CARROT = 0.4  # m: a nearer carrot could put the CLF's point inside its goal
 SHORTCUT_SLACK = (0.05, 0.25)  # a straight shortcut is taken if it costs at most this fraction + metres more
 PADDING = 1.0  # m of free space (beyond the clearance) around the map, the start and the goal
 MAX_EVALUATIONS = 50_000_000  # cells x obstacles: a grid costing more to judge is refused
+# A grid and its moves take about this much memory per cell while built (measured on long_wall: 0.6 GB at
+# 0.6 M cells, 6.1 GB at 9.6 M): a grid of more cells than MAX_CELLS is refused before anything is allocated.
+BYTES_PER_CELL = 650
+MAX_CELLS = 2_000_000  # about 1.3 GB
 BLOCKED_COST = 20.0  # extra cost factor around a replanning blocker
 
 
@@ -129,10 +133,7 @@ def build_grid(obstacles: Obstacles, low: np.ndarray, high: np.ndarray, clearanc
                ) -> Grid:
     """Cells over low .. high, each judged exactly against the footprints."""
     cols, rows = (int(n) + 1 for n in np.ceil((high - low) / resolution))  # Python ints: a far obstacle overflows int64
-    if rows * cols * max(len(obstacles), 1) > MAX_EVALUATIONS:
-        raise ValueError(f"a route grid of {rows} x {cols} cells at {resolution:g} m over {len(obstacles)} "
-                         f"obstacles exceeds {MAX_EVALUATIONS:.0e} cell-obstacle checks: use a coarser "
-                         "route_resolution, or route=\"none\"")
+    _check_size(rows, cols, len(obstacles), resolution)
     xs, ys = low[0] + resolution * np.arange(cols), low[1] + resolution * np.arange(rows)
     centres = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
     wall, distance = obstacles.nearest(centres)
@@ -146,6 +147,18 @@ def build_grid(obstacles: Obstacles, low: np.ndarray, high: np.ndarray, clearanc
     _, (near_rows, near_cols) = ndimage.distance_transform_edt(~free, return_indices=True)
     nearest = (near_rows * cols + near_cols).ravel()
     return Grid(low, resolution, (int(rows), int(cols)), free, distance, toward, closeness, left_wall, nearest)
+
+
+def _check_size(rows: int, cols: int, obstacles: int, resolution: float) -> None:
+    """Refuse a grid too large to judge or to hold, before allocating it."""
+    grid = f"a route grid of {rows} x {cols} cells at {resolution:g} m"
+    way_out = "use a coarser route_resolution, or route=\"none\""
+    if rows * cols > MAX_CELLS:
+        raise ValueError(f"{grid} would take about {rows * cols * BYTES_PER_CELL / 1e9:.3g} GB of memory, more "
+                         f"than {MAX_CELLS} cells (mjnav.routes.MAX_CELLS): {way_out}")
+    if rows * cols * max(obstacles, 1) > MAX_EVALUATIONS:
+        raise ValueError(f"{grid} over {obstacles} obstacles exceeds {MAX_EVALUATIONS:.0e} cell-obstacle checks: "
+                         f"{way_out}")
 
 
 def edges(grid: Grid, extra: np.ndarray | None = None) -> sparse.csr_matrix:

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from scipy import sparse
 
-from mjnav import kinematics, metrics
+from mjnav import config, kinematics, metrics
 from mjnav.actuation import PROFILES, WheelProfiles
 from mjnav.compose import CompiledScene, compile_scene
 from mjnav.constants import MAX_RECORDING_BYTES
@@ -185,6 +185,8 @@ class Simulation:
         the layout itself is fixed by the scenario file.
         """
         self.seed = self.scenario.seed if seed is None else seed
+        if problem := config.seed_range(self.seed):
+            raise ValueError(f"seed: {problem}")
         self.started_at = datetime.now(UTC).isoformat(timespec="seconds")  # the run's provenance (`run_info`)
         needs_models = self.world_kind in NEEDS_ROBOT_MODELS or self._scene is not None
         self.world: World = make_world(self.world_kind, self.scene if needs_models else self.scenario)

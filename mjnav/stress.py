@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from tabulate import tabulate
 
-from mjnav import parallel, resources
+from mjnav import config, parallel, resources
 from mjnav.scenario.parser import loads
 from mjnav.spec import Scenario
 
@@ -207,13 +207,31 @@ def write_json(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]]
     return path
 
 
+MAX_SEEDS = 100_000  # seeds of one suite or sweep: each is at least one run
+
+
 def parse_seeds(text: str) -> list[int]:
-    """'0-4' or '0,3,7' -> seeds."""
+    """'0-4' or '0,3,7' -> seeds; ValueError for anything else, for a seed a recording cannot hold (as a
+    scenario's seed) and for more than MAX_SEEDS of them."""
     seeds: list[int] = []
     for part in text.split(","):
-        low, sep, high = part.partition("-")
-        seeds.extend(range(int(low), int(high) + 1) if sep else [int(low)])
+        low_text, sep, high_text = part.partition("-")
+        low = _seed(low_text)
+        high = _seed(high_text) if sep else low
+        if high < low:
+            raise ValueError(f"the range {part.strip()!r} holds no seed")
+        if len(seeds) + high - low + 1 > MAX_SEEDS:
+            raise ValueError(f"more than {MAX_SEEDS} seeds (mjnav.stress.MAX_SEEDS)")
+        seeds.extend(range(low, high + 1))
     return seeds
+
+
+def _seed(text: str) -> int:
+    try:
+        seed: int = config.SCENARIO_PARAMS["seed"].parse(text)
+    except ValueError as err:
+        raise ValueError(f"seed {text.strip()!r}: {err}") from None
+    return seed
 
 
 def default_workers() -> int:

@@ -251,8 +251,8 @@ def test_divergence_stops_the_run_with_a_message_and_keeps_the_recording(tmp_pat
 def test_a_far_obstacle_is_a_clean_error_not_an_allocation():
     text = Path(SWAP).read_text().replace("../models", str(constants.MODELS_DIR))
     text = text.replace("<robots>", '<world><geom type="box" size="0.1 0.1 0.1" pos="1e15 0 0.1"/></world><robots>')
-    with pytest.raises(ValueError, match="route grid of 81 x 20000000000000121 cells"):
-        Simulation(scenario.loads(text)).run()
+    with pytest.raises(scenario.ScenarioError, match=r"placed at 1e\+15 0 0.1 .* at most 1e\+09 m"):
+        Simulation(scenario.loads(text)).run()  # refused when the world is built, before any grid
 
 
 class Blowup(Observer):

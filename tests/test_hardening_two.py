@@ -91,3 +91,134 @@ def test_world_mjcf_that_is_not_whole_elements_cannot_leave_the_worldbody():
     bad = dataclasses.replace(scn, world_xml='</worldbody><worldbody><body><freejoint/><geom size="1"/></body>')
     with pytest.raises(ScenarioError, match="invalid MJCF"):
         compose.compile_world(bad)
+
+
+# -- 2. tracebacks instead of errors -------------------------------------------------------------
+
+SWAP = "swap_2"
+
+
+@pytest.mark.parametrize("seed, words", [("9" * 30, "must be an integer of at most 20 digits"),
+                                         ("99999999999999999999", "must be in [0, 2**63 - 1]")])
+def test_a_seed_option_beyond_64_bits_is_a_usage_error(tmp_path, capsys, seed, words):
+    with pytest.raises(SystemExit) as info:
+        main(["run", SWAP, "--no-video", "--quiet", "--out", str(tmp_path), "--seed", seed])
+    assert info.value.code == 2 and f"argument --seed: {words}" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_scenario_seed_beyond_64_bits_is_an_error_before_the_run(tmp_path, capsys):
+    code, errors = cli(capsys, "run", SWAP, "--no-video", "--quiet", "--out", tmp_path,
+                       "--set", "seed=99999999999999999999")
+    assert code == 2 and "attribute 'seed': must be in [0, 2**63 - 1]" in errors[0]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_largest_seed_runs_and_is_recorded(tmp_path, capsys):
+    import mjnav
+
+    code, errors = cli(capsys, "run", SWAP, "--no-video", "--quiet", "--duration", "0.1", "--out", tmp_path,
+                       "--seed", str(2**63 - 1))
+    assert code == 0 and not errors
+    assert mjnav.load_recording(tmp_path / "swap_2.h5").run.seed == 2**63 - 1
+
+
+def test_the_api_refuses_a_seed_a_recording_cannot_hold():
+    import mjnav
+
+    sim = mjnav.Simulation(mjnav.load_scenario(SWAP), world="unicycle", duration=0.1)
+    with pytest.raises(ValueError, match="seed: must be in"):
+        sim.reset(seed=2**64)
+
+
+@pytest.mark.parametrize("text, words", [("0-99999999999999999999", "must be in [0, 2**63 - 1]"),
+                                         ("0-1000000", "more than 100000 seeds"), ("5-3", "holds no seed"),
+                                         ("x", "must be an integer")])
+def test_sweep_seeds_are_bounded(text, words):
+    from mjnav import stress
+
+    with pytest.raises(ValueError, match=words.replace("[", r"\[").replace("*", r"\*")):
+        stress.parse_seeds(text)
+    assert stress.parse_seeds("0-2,7") == [0, 1, 2, 7]
+
+
+@pytest.mark.parametrize("module", [".x", "..", "../../etc/passwd", "a/b", ""])
+def test_a_plugin_that_is_not_a_module_name_is_a_clear_error(capsys, module):
+    code, errors = cli(capsys, "--plugin", module, "list")
+    assert code == 2 and "is not a module name" in errors[0]
+
+
+@pytest.mark.parametrize("world", [
+    '<geom name="w" type="box" size="1 1 1" pos="inf 0 0"/>',
+    '<geom name="w" type="box" size="1 1 1" pos="1e300 5 0"/>',
+    '<geom name="w" type="box" size="1e30 1 1" pos="0 5 0"/>',
+    '<body pos="1e20 0 0"><geom name="w" type="box" size="1 1 1"/></body>',
+    '<include file="far.xml"/>',
+])
+def test_a_world_geom_out_of_bounds_is_an_error_at_the_world(write_scene, capsys, world):
+    write_scene('<mujoco><geom name="w" type="box" size="1 1 1" pos="inf 0 0"/></mujoco>', "far.xml")
+    path = write_scene(scenario_xml(TWO, world=world))
+    for argv in (["validate", path], ["run", path, "--no-video", "--quiet", "--duration", "0.1"]):
+        code, errors = cli(capsys, *argv)
+        assert code == 2 and errors[0].startswith(f"mjnav: error: {path}:6: <world>: geom 'w'")
+        assert "must be finite and at most 1e+09 m" in errors[0]
+
+
+def test_a_robot_model_that_is_a_symlink_loop_is_not_found(tmp_path, capsys):
+    (tmp_path / "loop1.xml").symlink_to(tmp_path / "loop2.xml")
+    (tmp_path / "loop2.xml").symlink_to(tmp_path / "loop1.xml")
+    path = tmp_path / "s.xml"
+    path.write_text(scenario_xml(TWO).replace(f'model="{compose.C.DEFAULT_ROBOT_MODEL}"', 'model="loop1.xml"'))
+    code, errors = cli(capsys, "validate", path)
+    assert code == 2 and "<robot_defaults> attribute 'model': robot model file not found" in errors[0]
+
+
+ENTITY = '<!DOCTYPE mujoco [<!ENTITY x SYSTEM "file:///etc/passwd">]>'
+
+
+@pytest.mark.parametrize("included", [
+    f'{ENTITY}<mujoco><geom name="w" type="box" size="1 1 1" pos="0 5 0"/>&x;</mujoco>',
+    '<!DOCTYPE mujoco [<!ENTITY x "y">]><mujoco><geom type="sphere" size="1" pos="0 5 0"/></mujoco>',
+])
+def test_a_dtd_or_entity_in_a_world_include_is_refused_at_the_include(write_scene, capsys, included):
+    write_scene(included, "inc.xml")
+    path = write_scene(scenario_xml(TWO, world='<include file="inc.xml"/>'))
+    code, errors = cli(capsys, "validate", path)
+    assert code == 2 and errors[0].startswith(f"mjnav: error: {path}:6: <include> attribute 'file'")
+    assert "a DOCTYPE is not allowed" in errors[0]
+
+
+def test_a_dtd_declaring_an_entity_used_in_the_world_is_refused(write_scene, capsys):
+    path = write_scene(f'{ENTITY}\n' + scenario_xml(TWO, world="&x;"))
+    code, errors = cli(capsys, "validate", path)
+    assert code == 2 and errors == [f"mjnav: error: {path}:1: a DOCTYPE is not allowed: mjnav never reads DTDs or "
+                                    "expands entities"]
+
+
+@pytest.mark.parametrize("world, included, attribute", [
+    ('<replicate count="+1000000"><geom type="sphere" size="0.1" pos="0 5 0"/></replicate>', None, "count"),
+    ('<include file="inc.xml"/>', '<replicate count="+1000000"><geom size="0.1" pos="0 5 0"/></replicate>', "file"),
+    ('<replicate count="200"><include file="inc.xml"/></replicate>',
+     '<replicate count="100"><geom size="0.1" pos="0 5 0"/></replicate>', "file"),
+])
+def test_replicate_copies_are_counted_with_a_sign_and_through_includes(write_scene, world, included, attribute):
+    if included is not None:
+        write_scene(f"<mujoco>{included}</mujoco>", "inc.xml")
+    with pytest.raises(ScenarioError, match="copies") as info:
+        scenario.load(write_scene(scenario_xml(TWO, world=world)))
+    assert info.value.line == 6 and info.value.attribute == attribute
+
+
+def test_an_included_file_including_another_is_refused(write_scene):
+    write_scene('<mujoco><include file="other.xml"/></mujoco>', "inc.xml")
+    with pytest.raises(ScenarioError, match="must not include others"):
+        scenario.load(write_scene(scenario_xml(TWO, world='<include file="inc.xml"/>')))
+
+
+def test_a_route_grid_too_large_to_hold_is_refused_before_allocating():
+    import numpy as np
+
+    from mjnav import obstacles, routes
+
+    with pytest.raises(ValueError, match=r"about 6.* GB of memory, more than 2000000 cells .*coarser route_resolution"):
+        routes.build_grid(obstacles.empty(), np.array([-5.0, -3.0]), np.array([5.0, 3.0]), 0.2, 0.0025)

@@ -15,8 +15,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from mjnav import config
 from mjnav.constants import MAX_PILLARS, MAX_ROBOTS
-from mjnav.params import Param, at_least, in_range, non_negative, positive
+from mjnav.params import Param, in_range, non_negative, positive
 from mjnav.registry import Registry
 from mjnav.spec import Point, StaticGeom, heading
 
@@ -62,7 +63,7 @@ register = GENERATORS.register
 
 PREFIX = Param("str", None, "robot (and generated geom) names are prefix + index (default: element letter + "
                "position + _)", pattern="name_prefix")
-SEED = Param("int", None, "seed of this layout (default: from the scenario seed)", at_least(0))
+SEED = config.seed("seed of this layout (default: from the scenario seed)")
 ROBOT_LIMIT = "mjnav.constants.MAX_ROBOTS"
 
 

@@ -8,9 +8,11 @@ place (`config.MOVED`) are still read, with a one-line `ScenarioWarning` naming 
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import difflib
 import math
+import re
 import warnings
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -90,9 +92,18 @@ def loads(text: str, base_dir: str | Path = ".", name: str = "<string>",
 
 def _parse_xml(data: bytes, path: Path | str) -> Any:
     try:
-        return etree.fromstring(data, etree.XMLParser(**XML_PARSER))
+        root = etree.fromstring(data, etree.XMLParser(**XML_PARSER))
     except etree.XMLSyntaxError as err:
         raise ScenarioError(f"malformed XML: {err.msg}", path=path, line=err.lineno) from None
+    refuse_dtd(root, path)
+    return root
+
+
+def refuse_dtd(root: Any, path: Path | str) -> None:
+    """A DOCTYPE could declare entities, which are never expanded (a reference would vanish): refuse it."""
+    if root.getroottree().docinfo.doctype:
+        raise ScenarioError("a DOCTYPE is not allowed: mjnav never reads DTDs or expands entities",
+                            path=path, line=1)
 
 
 def _with_overrides(scn: Scenario, overrides: dict[str, str] | None) -> Scenario:
@@ -408,7 +419,7 @@ class _Parser:
             return ""
         if len(el.attrib):
             raise self.error("takes no attributes (its children are MJCF)", el, next(iter(el.attrib)))
-        el = etree.fromstring(etree.tostring(el))  # a copy: include paths are made absolute below
+        el = copy.deepcopy(el)  # a copy (lines kept, entities refused already): include paths are made absolute
         for include in el.iter("include"):
             self.include(include)
         for replicate in el.iter("replicate"):
@@ -423,17 +434,34 @@ class _Parser:
         path = self.base_dir / file
         if not resources.is_file(path):
             raise self.error(f"included file not found: {path}", el, "file")
-        el.set("file", str(path.resolve()))
+        path = path.resolve()
+        el.set("file", str(path))
+        included = self.included_root(path, el)
+        outer = _copies(el)
+        for replicate in included.iter("replicate"):
+            self.check_copies(replicate, outer, el)
+        if next(included.iter("include"), None) is not None:
+            raise self.error(f"{path} includes another file; an included file must not include others", el, "file")
 
-    def check_copies(self, el: Any) -> None:
-        copies = 1
-        for replicate in (el, *el.iterancestors("replicate")):
-            text = replicate.get("count", "1").strip()
-            copies *= int(text) if text.isascii() and text.isdigit() else 1  # MuJoCo judges the rest
+    def included_root(self, path: Path, el: Any) -> Any:
+        """The included MJCF, read as the scenario is (no DTD, no entities), errors at the <include>."""
+        try:
+            root = etree.parse(str(path), etree.XMLParser(**XML_PARSER)).getroot()
+            refuse_dtd(root, path)
+        except (OSError, etree.XMLSyntaxError) as err:
+            raise self.error(f"cannot read the included file {path}: {err}", el, "file") from None
+        except ScenarioError as err:
+            raise self.error(f"included file {path}: {err.message}", el, "file") from None
+        return root
+
+    def check_copies(self, el: Any, outer: int = 1, at: Any = None) -> None:
+        """`outer`: the copies the include holding `el` is in (`at`, where the error is reported)."""
+        copies = outer * _copies(el)
         if copies > MAX_WORLD_COPIES:
-            raise self.error(f"nested <replicate> elements make {copies} copies; at most {MAX_WORLD_COPIES} "
+            inside = "" if at is None else f" (line {el.sourceline} of the included file)"
+            raise self.error(f"nested <replicate> elements make {copies} copies{inside}; at most {MAX_WORLD_COPIES} "
                              "(mjnav.constants.MAX_WORLD_COPIES: each copy is a body or geom MuJoCo builds)",
-                             el, "count")
+                             el if at is None else at, "count" if at is None else "file")
 
     # -- robots ----------------------------------------------------------------------------
 
@@ -523,9 +551,10 @@ class _Parser:
     def robot_body(self, values: dict[str, Any], el: Any) -> RobotBody:
         model = Path(values["model"])
         if not model.is_absolute():
-            model = (self.base_dir / model).resolve()
-        if not resources.is_file(model):
+            model = self.base_dir / model
+        if not resources.is_file(model):  # a symlink loop is not a file either
             raise self.error(f"robot model file not found: {model}", el, "model")
+        model = model.resolve()
         if values["track_width"] / 2 + WHEEL_HALF_WIDTH > values["body_radius"]:
             raise self.error(
                 f"the wheels (track_width {values['track_width']:g} m) must fit inside the body "
@@ -725,6 +754,18 @@ class _Line:
 
     sourceline: int | None
     tag: str
+
+
+def _copies(el: Any) -> int:
+    """Copies MuJoCo makes of `el` through the <replicate> elements holding it (itself included)."""
+    copies = 1
+    for replicate in (el, *el.iterancestors("replicate")):
+        if replicate.tag != "replicate":
+            continue
+        text = replicate.get("count", "1").strip()
+        if re.fullmatch(r"\+?[0-9]{1,30}", text):  # MuJoCo reads "+1000000" too; it judges the rest
+            copies *= int(text)
+    return copies
 
 
 def _describe(el: Any) -> str:
