@@ -222,3 +222,26 @@ def test_a_route_grid_too_large_to_hold_is_refused_before_allocating():
 
     with pytest.raises(ValueError, match=r"about 6.* GB of memory, more than 2000000 cells .*coarser route_resolution"):
         routes.build_grid(obstacles.empty(), np.array([-5.0, -3.0]), np.array([5.0, 3.0]), 0.2, 0.0025)
+
+
+# -- 3. accepted but silently wrong --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("world, shown", [("hello", "'hello'"), ("<![CDATA[x]]>", "'x'"),
+                                          ('<geom size="1" pos="0 5 0"/>tail', "'tail'"),
+                                          ('<body pos="0 5 0">inner<geom size="1"/></body>', "'inner'")])
+def test_text_or_cdata_in_the_world_is_refused(world, shown):
+    with pytest.raises(ScenarioError, match="text is not allowed in <world>") as info:
+        scenario.loads(scenario_xml(TWO, world=world))
+    assert info.value.line == 6 and shown in info.value.message
+
+
+def test_a_deprecated_sensing_radius_beside_a_sensor_radius_is_refused_not_guessed():
+    with pytest.warns(FutureWarning), pytest.raises(ScenarioError, match="set twice") as info:
+        scenario.loads(scenario_xml(TWO, controller='sensing_radius="0.4"', sensor='radius="2"'))
+    assert info.value.line == 4 and info.value.attribute == "sensing_radius" and "line 5" in info.value.message
+    with pytest.warns(FutureWarning), pytest.raises(ScenarioError, match="set twice"):
+        scenario.loads(scenario_xml('<robot name="a" pos="-1 0" goal="1 0" sensing_radius="0.4">'
+                                    '<sensor radius="2"/></robot>'))
+    with pytest.warns(FutureWarning):  # alone, the old place still holds
+        assert scenario.loads(scenario_xml(TWO, controller='sensing_radius="0.4"')).robots[0].sensor.radius == 0.4

@@ -400,6 +400,9 @@ class _Parser:
         for key, (text, src, src_key) in moved.items():
             if key not in params:
                 raise self.error(f"the {stype!r} sensor has no attribute {key!r}", src, src_key)
+            if el is not None and key in el.attrib:  # which one holds would be a guess
+                raise self.error(f"set twice: here (deprecated) and as <sensor {key}> on line {el.sourceline}; "
+                                 f"keep only the <sensor> one", src, src_key)
             values[key] = self.parse(params[key], text, src, src_key)
         values = self.attributes(el, params, values)
         values["type"] = stype
@@ -419,12 +422,21 @@ class _Parser:
             return ""
         if len(el.attrib):
             raise self.error("takes no attributes (its children are MJCF)", el, next(iter(el.attrib)))
+        self.refuse_text(el)
         el = copy.deepcopy(el)  # a copy (lines kept, entities refused already): include paths are made absolute
         for include in el.iter("include"):
             self.include(include)
         for replicate in el.iter("replicate"):
             self.check_copies(replicate)
         return "".join(etree.tostring(child, encoding="unicode") for child in el)
+
+    def refuse_text(self, world: Any) -> None:
+        """Text or CDATA in <world> would be dropped by MuJoCo without a word (MJCF holds no text)."""
+        for el in world.iter():
+            for text, holder in ((el.text, el), *((child.tail, el) for child in el)):
+                if (text or "").strip():
+                    raise self.error(f"text is not allowed in <world> ({_shown(text)}): MJCF is elements and "
+                                     "attributes only, and MuJoCo would ignore it", holder)
 
     def include(self, el: Any) -> None:
         """An MJCF <include> in <world>: its file is relative to the scenario, as every path is."""
