@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import platform
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
@@ -25,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from mjnav.params import identifier
 from mjnav.probes import Field
 from mjnav.spec import MoverSpec
 
@@ -208,7 +210,23 @@ def _dataset(group: Any, name: str, array: np.ndarray, info: Field) -> None:
 def load_recording(path: str | Path) -> Recording:
     """A recording saved by `Recording.save`, with every array as stored (dtype and shape)."""
     with _open(Path(path)) as h5:
-        return _read(h5)
+        try:
+            recording = _read(h5)
+        except (KeyError, OSError, TypeError, ValueError) as err:  # h5py's errors for missing or damaged parts
+            raise RecordingError(f"{path}: a damaged or truncated recording ({err})") from None
+    _check_read(Path(path), recording)
+    return recording
+
+
+def _check_read(path: Path, rec: Recording) -> None:
+    """What readers rely on: outputs are named after the scenario, times step by the control period."""
+    if problem := identifier(rec.scenario):
+        raise RecordingError(f"{path}: the recorded scenario name {problem}")
+    if not (math.isfinite(rec.control_period) and rec.control_period > 0):
+        raise RecordingError(f"{path}: the recorded control_period must be a number > 0, got {rec.control_period}")
+    pose = rec.arrays.get("pose")
+    if rec.complete and pose is not None and not np.isfinite(pose).all():
+        raise RecordingError(f"{path}: a complete recording whose poses are not all finite: it is damaged")
 
 
 def load_metrics(path: str | Path) -> dict[str, Any]:
@@ -228,7 +246,11 @@ def _open(path: Path) -> Iterator[Any]:
     if not h5py.is_hdf5(path):
         raise RecordingError(f"{path}: not an mjnav recording (expected HDF5; .npz recordings of mjnav "
                              f"before the self-describing format cannot be read: run the scene again)")
-    with h5py.File(path, "r") as h5:
+    try:
+        h5 = h5py.File(path, "r")
+    except OSError as err:
+        raise RecordingError(f"{path}: a damaged or truncated recording ({err})") from None
+    with h5:
         _check_format(path, h5.attrs)
         yield h5
 
@@ -237,6 +259,8 @@ def _check_format(path: Path, attrs: Any) -> None:
     if attrs.get("format") != FORMAT:
         raise RecordingError(f"{path}: an HDF5 file, but not an mjnav recording (no format={FORMAT!r})")
     version = int(attrs["format_version"])
+    if version < 1:
+        raise RecordingError(f"{path}: recording format {version} does not exist (versions start at 1)")
     if version > FORMAT_VERSION:
         raise RecordingError(f"{path}: recording format {version} is newer than this mjnav reads "
                              f"({FORMAT_VERSION}): upgrade mjnav")

@@ -245,3 +245,55 @@ def test_a_deprecated_sensing_radius_beside_a_sensor_radius_is_refused_not_guess
                                     '<sensor radius="2"/></robot>'))
     with pytest.warns(FutureWarning):  # alone, the old place still holds
         assert scenario.loads(scenario_xml(TWO, controller='sensing_radius="0.4"')).robots[0].sensor.radius == 0.4
+
+
+# -- 4. recordings are checked before anything is named after them or drawn from them ------------
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    import mjnav
+
+    out = tmp_path_factory.mktemp("rec")
+    mjnav.Simulation(mjnav.load_scenario(SWAP), world="unicycle", duration=0.2).run().recording.save(out / "r.h5")
+    return out / "r.h5"
+
+
+def _tampered(recorded, tmp_path, change):
+    import shutil
+
+    import h5py
+
+    path = tmp_path / "t.h5"
+    shutil.copy(recorded, path)
+    with h5py.File(path, "r+") as h5:
+        change(h5)
+    return path
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda h5: h5.attrs.__setitem__("scenario", "../../x"), "recorded scenario name must be a plain name"),
+    (lambda h5: h5.attrs.__setitem__("format_version", 0), "recording format 0 does not exist"),
+    (lambda h5: h5.attrs.__setitem__("format_version", -1), "recording format -1 does not exist"),
+    (lambda h5: h5.attrs.__setitem__("control_period", 0.0), "control_period must be a number > 0"),
+    (lambda h5: h5["arrays/pose"].__setitem__((0, 0, 0), float("nan")), "poses are not all finite"),
+])
+def test_plot_and_replay_refuse_a_tampered_recording_and_write_nothing(recorded, tmp_path, capsys, monkeypatch,
+                                                                        change, words):
+    path = _tampered(recorded, tmp_path, change)
+    (tmp_path / "out").mkdir()
+    monkeypatch.chdir(tmp_path / "out")
+    for argv in (["plot", path, "-o", tmp_path / "out"], ["replay", path]):
+        code, errors = cli(capsys, *argv)
+        assert code == 2 and words in errors[0]
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["out", "t.h5"]
+
+
+def test_a_truncated_recording_is_a_clear_error(recorded, tmp_path, capsys):
+    path = tmp_path / "cut.h5"
+    data = recorded.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    for argv in (["plot", path, "-o", tmp_path], ["replay", path, "--video", tmp_path / "v.mp4"]):
+        code, errors = cli(capsys, *argv)
+        assert code == 2 and str(path) in errors[0]
+        assert "damaged or truncated" in errors[0] or "not an mjnav" in errors[0]
