@@ -264,26 +264,22 @@ def _decider():
     return Decider(_settings(s), own_bounds(s.robots[0].body))
 
 
-def test_face_to_face_the_higher_id_gives_way_until_the_swing_can_pass():
-    """Touching face to face at rest, robot 1 (the higher id) gives way and robot 0 does not; once
-    started it keeps giving way while the pair's slack is below the swing's reach (`Settings.swing_slack`),
-    which a decider without that memory does not: without the band it backs off a touch and drives in
-    again, the chatter that froze three robots among the pillars for 19 s."""
+def test_face_to_face_the_higher_id_gives_way_and_both_swing_right_once_they_can_pass():
+    """Touching face to face at rest no turn of the aim passes: robot 1 (the higher id) gives way and
+    robot 0 does not. A touch apart again, each finds a turn that clears the other and both take it
+    to their right (the same passing side for both), and neither gives way."""
     from mjnav.controllers.ma_clf_qp_next.aim import GIVE_WAY
 
     decider = _decider()
     reach = float(decider.settings.swing_slack(decider.bounds)[0])
-    decisions, _ = decider.decide(_pair(SAFETY_RADIUS, (0.0, np.pi)))
+    decider.decide(_pair(SAFETY_RADIUS, (0.0, np.pi)))
     assert list(decider.memory.yielding_to) == [-1, 0]
-    apart = _pair(SAFETY_RADIUS + reach / 2, (0.0, np.pi))
-    decisions, _ = decider.decide(apart)
-    assert decider.memory.yielding_to[1] == 0 and decisions.aim_rule[1] == GIVE_WAY
-    assert decisions.v[1] < 0  # backing away (a decider without the memory holds still here)
-    fresh = _decider()
-    fresh.decide(apart)
-    assert fresh.memory.yielding_to[1] == -1
-    decider.decide(_pair(SAFETY_RADIUS + 2 * reach, (0.0, np.pi)))
-    assert decider.memory.yielding_to[1] == -1
+    observations = _pair(SAFETY_RADIUS + reach / 2, (0.0, np.pi))
+    decisions, _ = decider.decide(observations)
+    assert list(decider.memory.yielding_to) == [-1, -1]
+    assert list(decisions.aim_rule) == [GIVE_WAY, GIVE_WAY]
+    decisions, _ = _decider().decide(observations)  # from rest: both turn right
+    assert decisions.omega[0] < 0 and decisions.omega[1] < 0
 
 
 def test_a_robot_alongside_is_not_in_the_way_one_ahead_is():

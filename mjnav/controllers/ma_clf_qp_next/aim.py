@@ -6,20 +6,20 @@ The safety rows never depend on the aim: a rule can only change where a robot wa
 
 - `route` (the static-map planner): on a map with obstacles, the carrot of a cost-to-go field
   round them (`mjnav.routes`).
-- `give_way` (the liveness rule): the right-hand rule with a deterministic priority. As the slack
-  to an agent in the way (what both robots of a pair compute alike: `filter.agents`) falls below
-  what a robot needs to turn a quarter turn while both close at top speed, its aim swings right, up
-  to a quarter turn, as far as the map and the braking discs it touches leave room for. When the
-  braking discs of a pair touch, the robot of lower priority gives way, and goes on giving way until
-  the pair's slack is back at the swing's reach: it gets off the line of a moving robot, and backs
-  away from a stopped one in the direction that loosens its touching constraints (right and back
-  first). Priority: the robot in front of a queue goes first (one behind the other's heading
-  yields), face to face (or with the heading unknown) the lower index. Movers have the way over
-  every robot, and a robot on its goal gives way to robots of its kind coming at it: both get off
-  the line of the one with the way (`off_lines`). A deadlock is an equilibrium of attraction to the
-  goal and the rows (Grover et al.); the priority breaks its symmetry, the right turn makes the
-  passing side the same for everyone (as the right-hand rule of Zhou et al.'s buffered Voronoi
-  cells does).
+- `give_way` (the liveness rule): the right-hand rule with a deterministic priority. A robot whose
+  straight drive at top speed would come nearer an agent than the pair's room allows (the collision
+  cone of a velocity obstacle, Fiorini and Shiller 1998) turns its aim by the least angle that
+  clears every agent and the map, right first, left only where no right turn up to a quarter turn
+  clears (`swing`). A robot no turn clears is in a deadlock (an equilibrium of the attraction to
+  the goal and the rows, Grover et al.), and only then the priority decides: when the braking
+  discs of a pair touch, the robot of lower priority gives way, and goes on giving way until the
+  pair's slack is back at the swing's reach: it gets off the line of a moving robot, and backs away
+  from a stopped one in the direction that loosens its touching constraints (right and back first).
+  Priority: the robot in front of a queue goes first (one behind the other's heading yields), face
+  to face (or with the heading unknown) the lower index. Movers have the way over every robot, and
+  a robot on its goal gives way to robots of its kind coming at it: both get off the line of the
+  one with the way (`off_lines`). The right turn first makes the passing side the same for both of
+  a pair met head on (as the right-hand rule of Zhou et al.'s buffered Voronoi cells does).
 - `slide_along_obstacles`: held against an obstacle the aim pulls into, the aim slides along it.
 """
 
@@ -97,8 +97,8 @@ def give_way(ctx: Context, aim: Aim) -> None:
     in_front = np.einsum("nkj,nj->nk", a.normal, toward) < 0
     touching = a.valid & (a.slack <= s.touch_slack[:, None])
     closeness = np.where(a.valid, np.clip(1.0 - a.slack / s.swing_slack(ctx.bounds)[:, None], 0.0, 1.0), 0.0)
-    swing(ctx, aim, toward, dist, in_front & in_the_way(ctx, toward, dist, velocity), closeness, touching)
-    yields = giving_way(ctx, in_front, behind, touching, closeness)
+    passes = swing(ctx, aim, toward, dist, velocity, touching)
+    yields = giving_way(ctx, in_front, behind, touching, closeness, ~passes)
     speed = np.linalg.norm(velocity, axis=2)
     moving = speed > (s.braking * s.period)[:, None]
     back_away(ctx, aim, yields & ~moving, touching)
@@ -116,58 +116,68 @@ def _direction(obs: Observations, target: np.ndarray) -> tuple[np.ndarray, np.nd
     return to_aim / np.maximum(dist, 1e-9)[:, None], dist
 
 
-def in_the_way(ctx: Context, toward: np.ndarray, dist: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-    """(n, k) agents nearer than the aim that a robot driving straight at it at top speed would pass
-    nearer than the pair's slack allows (d - s: r plus both braking discs plus the estimate's error)
-    while they keep their velocity; one beside the path, or moving away at top speed, is passed as it is."""
-    a, s = ctx.agents, ctx.settings
-    offset = a.centre - ctx.obs.pose[:, None, :2]
+# turns of the aim tried, in order: right first, the least first, then left (counter-clockwise positive)
+SWINGS = np.radians(np.concatenate([-np.arange(0.0, 91.0, 7.5), np.arange(7.5, 91.0, 7.5)]))
+
+
+def swing(ctx: Context, aim: Aim, toward: np.ndarray, dist: np.ndarray, velocity: np.ndarray,
+          touching: np.ndarray) -> np.ndarray:
+    """The right-hand rule; returns (n,) whether each robot's aim passes every agent.
+
+    The aim turns by the least angle in `SWINGS` (right first) whose straight drive at top speed
+    clears every agent nearer than the aim by the pair's room d - s (r, both braking discs and the
+    estimate's error: `filter.agents`) while the agents keep their velocity, and that the map leaves
+    free. Where none clears, the aim takes the least blocked turn that does not press into a
+    touching disc (or stays), and the robot is stuck: `giving_way` decides who goes."""
+    obs, a, s = ctx.obs, ctx.agents, ctx.settings
+    position = obs.pose[:, :2]
+    offset = a.centre - position[:, None, :]
     distance = np.linalg.norm(offset, axis=2)
-    relative = (s.max_speed[:, None] * toward)[:, None, :] - velocity
-    meet = np.clip(np.einsum("nkj,nkj->nk", offset, relative) / np.maximum(
-        np.einsum("nkj,nkj->nk", relative, relative), 1e-12), 0.0, None)
-    miss = np.linalg.norm(offset - relative * meet[..., None], axis=2)
-    result: np.ndarray = (distance < dist[:, None]) & (miss < distance - np.maximum(a.slack, 0.0))
+    room = distance - np.maximum(a.slack, 0.0)
+    near = a.valid & (distance < dist[:, None])
+    c, sn = np.cos(SWINGS), np.sin(SWINGS)
+    heading = np.stack([c[None] * toward[:, None, 0] - sn[None] * toward[:, None, 1],
+                        sn[None] * toward[:, None, 0] + c[None] * toward[:, None, 1]], axis=-1)  # (n, K, 2)
+    relative = s.max_speed[:, None, None, None] * heading[:, :, None, :] - velocity[:, None]  # (n, K, k, 2)
+    meet = np.clip(np.einsum("nkj,nmkj->nmk", offset, relative)
+                   / np.maximum(np.einsum("nmkj,nmkj->nmk", relative, relative), 1e-12), 0.0, None)
+    miss = np.linalg.norm(offset[:, None] - relative * meet[..., None], axis=3)
+    margin = np.where(near[:, None], miss - room[:, None], np.inf).min(axis=2, initial=np.inf)  # (n, K)
+    clear = margin > 0  # touching (margin 0 at best) is not passing
+    # none clear: the least blocked (the least turn of equals) that does not press into a touching disc
+    presses = np.any(touching[:, None] & (np.einsum("nkj,nmj->nmk", a.normal, heading) < 0), axis=2)
+    best = np.argmax(np.where(presses, -np.inf, margin), axis=1)
+    fallback = ~clear.any(axis=1) & ~presses[np.arange(len(best)), best]
+    clear[np.arange(len(best)), best] |= fallback
+    maps = knows_obstacles(obs)
+    passes = margin[:, 0] > 0
+    for robot in np.flatnonzero(~passes):
+        tried = np.flatnonzero(clear[robot])
+        targets = position[robot] + dist[robot] * heading[robot, tried]
+        if maps[robot]:
+            ok = free_all(ctx, int(robot), targets)
+            tried, targets = tried[ok], targets[ok]
+        if len(tried):
+            aim.target[robot], aim.rule[robot] = targets[0], GIVE_WAY
+            passes[robot] = margin[robot, tried[0]] > 0
+    result: np.ndarray = passes
     return result
 
 
-def swing(ctx: Context, aim: Aim, toward: np.ndarray, dist: np.ndarray, ahead: np.ndarray, closeness: np.ndarray,
-          touching: np.ndarray) -> None:
-    """The aim swings right by (pi / 2) (1 - s / W) for the tightest agent in the way, s the pair's
-    slack and W the slack at which a robot closing on it at both top speeds still has time to turn a
-    quarter turn before their stopping discs meet (`Settings.swing_slack`): as far right as the map
-    and the agents its braking disc touches leave room for (the full swing, half of it, or none; a
-    swing into a touching disc only presses against it)."""
-    obs, a = ctx.obs, ctx.agents
-    position = obs.pose[:, :2]
-    weight = np.where(ahead, closeness, 0.0).max(axis=1, initial=0.0)
-    rows = np.flatnonzero(weight > 0)
-    span = dist[rows]
-    turn = -np.pi / 2 * weight[rows]
-    aim.target[rows] = position[rows] + span[:, None] * rotated(toward[rows], turn)
-    aim.rule[rows] = GIVE_WAY
-    for row in np.flatnonzero((knows_obstacles(obs) | touching.any(axis=1))[rows]):
-        robot = int(rows[row])
-        for fraction in (1.0, 0.5, 0.0):
-            heading = rotate(toward[robot], fraction * turn[row])
-            target = position[robot] + span[row] * heading
-            presses = np.any(a.normal[robot, touching[robot]] @ heading < 0)
-            if fraction == 0.0 or (free(ctx, robot, target) and not presses):
-                break
-        aim.target[robot] = target
-
-
 def giving_way(ctx: Context, in_front: np.ndarray, behind: np.ndarray, touching: np.ndarray,
-               closeness: np.ndarray) -> np.ndarray:
+               closeness: np.ndarray, stuck: np.ndarray) -> np.ndarray:
     """(n, k) the robot each one gives way to (at most one), remembered in `Memory.yielding_to`.
 
+    Only a robot the swing cannot pass (`stuck`, (n,)) gives way: there the rows and the attraction
+    to the goal are in equilibrium (a deadlock, Grover et al.), and the priority decides who goes.
     It starts when the braking discs touch and the other, in front, has priority: the one in front of
     a queue goes first (this robot is behind the other's heading); face to face, or with its heading
-    unknown, the lower id. Once started it goes on until the pair's slack is back at the swing's reach
-    W (where the swing alone passes it) or the other is no longer in front: without the band a robot
-    backs off a touch, drives in again and chatters at the touching slack."""
+    unknown, the lower id. Once started it goes on while the robot is stuck, until the pair's slack is
+    back at the swing's reach W or the other is no longer in front: without the band a robot backs
+    off a touch, drives in again and chatters at the touching slack."""
     obs, a = ctx.obs, ctx.agents
     first = behind | (obs.neighbor_ids < obs.robot_ids[:, None])  # an unknown heading: the ids
+    in_front = in_front & stuck[:, None]
     starts = in_front & a.shares & touching & first
     remembered = a.valid & (obs.neighbor_ids == ctx.state.yielding_to[:, None])
     kept = remembered & in_front & a.shares & (closeness > 0)
@@ -278,12 +288,6 @@ def knows_obstacles(obs: Observations) -> np.ndarray:
     return result
 
 
-def rotated(vectors: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """(n, 2) each vector turned by its angle (counter-clockwise)."""
-    c, s = np.cos(angles), np.sin(angles)
-    return np.column_stack([c * vectors[:, 0] - s * vectors[:, 1], s * vectors[:, 0] + c * vectors[:, 1]])
-
-
 def rotate(vector: np.ndarray, angle: float) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     return np.array([c * vector[0] - s * vector[1], s * vector[0] + c * vector[1]])
@@ -304,6 +308,25 @@ def free(ctx: Context, i: int, target: np.ndarray) -> bool:
             if known.distance(points).min() < min(clearance, here):
                 return False
     return True
+
+
+def free_all(ctx: Context, i: int, targets: np.ndarray) -> np.ndarray:
+    """(m,) `free` for each of m targets of robot i at once."""
+    if not len(targets):
+        return np.zeros(0, dtype=bool)
+    start, clearance = ctx.obs.pose[i, :2], ctx.settings.clearance[i]
+    offset = targets - start
+    length = np.maximum(np.linalg.norm(offset, axis=1), 1e-9)
+    reach = np.minimum(length, float(ctx.settings.swing_reach[i]))
+    count = int(np.ceil(2 * reach.max(initial=0.0) / clearance))
+    steps = np.arange(1, count + 1) * (clearance / 2)
+    points = start + (np.minimum(steps[None], reach[:, None])[..., None] * (offset / length[:, None])[:, None])
+    ok = np.ones(len(targets), dtype=bool)
+    for known in (ctx.obs.static_map[i], ctx.obs.obstacles[i]):
+        if known is not None and len(known):
+            here = float(known.distance(start[None])[0])
+            ok &= known.distance(points.reshape(-1, 2)).reshape(len(targets), -1).min(axis=1) >= min(clearance, here)
+    return ok
 
 
 AIM_RULES: tuple[Callable[[Context, Aim], None], ...] = (route, give_way, slide_along_obstacles)
