@@ -267,7 +267,7 @@ def _decider():
 def test_face_to_face_the_higher_id_gives_way_and_both_swing_right_once_they_can_pass():
     """Touching face to face at rest no turn of the aim passes: robot 1 (the higher id) gives way and
     robot 0 does not. A touch apart again, each finds a turn that clears the other and both take it
-    to their right (the same passing side for both), and neither gives way."""
+    to their right (the same passing side for both); robot 1 remembers it gave way (the band)."""
     from mjnav.controllers.ma_clf_qp_next.aim import GIVE_WAY
 
     decider = _decider()
@@ -276,7 +276,7 @@ def test_face_to_face_the_higher_id_gives_way_and_both_swing_right_once_they_can
     assert list(decider.memory.yielding_to) == [-1, 0]
     observations = _pair(SAFETY_RADIUS + reach / 2, (0.0, np.pi))
     decisions, _ = decider.decide(observations)
-    assert list(decider.memory.yielding_to) == [-1, -1]
+    assert list(decider.memory.yielding_to) == [-1, 0]
     assert list(decisions.aim_rule) == [GIVE_WAY, GIVE_WAY]
     decisions, _ = _decider().decide(observations)  # from rest: both turn right
     assert decisions.omega[0] < 0 and decisions.omega[1] < 0

@@ -98,7 +98,7 @@ def give_way(ctx: Context, aim: Aim) -> None:
     touching = a.valid & (a.slack <= s.touch_slack[:, None])
     closeness = np.where(a.valid, np.clip(1.0 - a.slack / s.swing_slack(ctx.bounds)[:, None], 0.0, 1.0), 0.0)
     passes = swing(ctx, aim, toward, dist, velocity, touching)
-    yields = giving_way(ctx, in_front, behind, touching, closeness, ~passes)
+    yields = giving_way(ctx, in_front, behind, touching, closeness) & ~passes[:, None]
     speed = np.linalg.norm(velocity, axis=2)
     moving = speed > (s.braking * s.period)[:, None]
     back_away(ctx, aim, yields & ~moving, touching)
@@ -165,19 +165,19 @@ def swing(ctx: Context, aim: Aim, toward: np.ndarray, dist: np.ndarray, velocity
 
 
 def giving_way(ctx: Context, in_front: np.ndarray, behind: np.ndarray, touching: np.ndarray,
-               closeness: np.ndarray, stuck: np.ndarray) -> np.ndarray:
-    """(n, k) the robot each one gives way to (at most one), remembered in `Memory.yielding_to`.
+               closeness: np.ndarray) -> np.ndarray:
+    """(n, k) the robot each one would give way to (at most one), remembered in `Memory.yielding_to`;
+    `give_way` lets only a robot the swing cannot pass act on it.
 
-    Only a robot the swing cannot pass (`stuck`, (n,)) gives way: there the rows and the attraction
-    to the goal are in equilibrium (a deadlock, Grover et al.), and the priority decides who goes.
     It starts when the braking discs touch and the other, in front, has priority: the one in front of
     a queue goes first (this robot is behind the other's heading); face to face, or with its heading
-    unknown, the lower id. Once started it goes on while the robot is stuck, until the pair's slack is
-    back at the swing's reach W or the other is no longer in front: without the band a robot backs
-    off a touch, drives in again and chatters at the touching slack."""
+    unknown, the lower id. Once started it is remembered until the pair's slack is back at the swing's
+    reach W or the other is no longer in front, through the steps where the robot can pass too: a
+    robot that gives way, finds a way for a step and is stuck again goes on giving way (without the
+    band it backs off a touch, drives in again and chatters at the touching slack; forgetting it the
+    moment a way clears left four robots of the doorway short of their goals)."""
     obs, a = ctx.obs, ctx.agents
     first = behind | (obs.neighbor_ids < obs.robot_ids[:, None])  # an unknown heading: the ids
-    in_front = in_front & stuck[:, None]
     starts = in_front & a.shares & touching & first
     remembered = a.valid & (obs.neighbor_ids == ctx.state.yielding_to[:, None])
     kept = remembered & in_front & a.shares & (closeness > 0)
