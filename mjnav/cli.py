@@ -22,7 +22,7 @@ from mjnav.spec import ScenarioError
 from mjnav.worlds.mujoco import warnings_to_stderr
 
 if TYPE_CHECKING:
-    from mjnav.render import VideoOptions
+    from mjnav.render import VideoOptions, VideoRecorder
     from mjnav.simulation import Result, Simulation
 
 EXIT_BAD_INPUT = 2
@@ -276,15 +276,18 @@ def _run(args: argparse.Namespace) -> int:
     sim = mjnav.Simulation(scn, world=args.world, duration=args.duration)
     plan = _plan_outputs(args, sim)
     status, stopped = 0, None
+    video = _video_recorder(sim, plan, options)
     with _sigterm_interrupts(), warnings_to_stderr():
         try:
-            result = _simulate(sim, args, plan, options)
+            result = _simulate(sim, args, video)
         except RunStopped as stop:
             result, status, stopped = stop.result, EXIT_BAD_INPUT, stop.reason
         except RunInterrupted as stop:
             result, status, stopped = stop.result, EXIT_SIGNAL + stop.signum, stop.reason
     print(metrics.table(result.metrics))
     written = _write_outputs(result, plan)
+    if video is not None:
+        written = _report_video(video, plan) and written
     if stopped is not None:
         _error(f"{stopped}; what was recorded until then is kept, marked incomplete")
     return status or (0 if written else EXIT_BAD_INPUT)
@@ -323,27 +326,41 @@ def _sigterm_interrupts() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
-def _simulate(sim: Simulation, args: argparse.Namespace, plan: _Outputs, options: VideoOptions) -> Result:
-    from mjnav.observers import ProgressBar
+def _video_recorder(sim: Simulation, plan: _Outputs, options: VideoOptions) -> VideoRecorder | None:
     from mjnav.render import VideoRecorder
+
+    return None if plan.video is None else VideoRecorder(sim.scene, plan.video, options)
+
+
+def _simulate(sim: Simulation, args: argparse.Namespace, video: VideoRecorder | None) -> Result:
+    from mjnav.observers import ProgressBar
     from mjnav.simulation import Observer
 
     observers: list[Observer] = [] if args.quiet else [ProgressBar()]
-    if plan.video is None:
+    if video is None:
         return sim.run(seed=args.seed, observers=observers)
-    with VideoRecorder(sim.scene, plan.video, options) as video:  # closed cleanly however the run ends
+    with video:  # closed cleanly however the run ends; a video that cannot be written stops nothing else
         return sim.run(seed=args.seed, observers=[*observers, video])
 
 
+def _report_video(video: VideoRecorder, plan: _Outputs) -> bool:
+    if video.error is None:
+        print(f"video: {_replaced(video.path, plan)}")
+        return True
+    _error(f"cannot write the video to {video.path}: {video.error}; the file is left as it was")
+    return False
+
+
 def _write_outputs(result: Result, plan: _Outputs) -> bool:
-    """Write the metrics and the recording, each on its own (one failing keeps the other); True if all went."""
+    """Write the recording, then the metrics, each on its own (one failing keeps the other); True if all went.
+
+    The recording comes first: it holds the metrics too, so a kill between the two leaves a whole recording
+    and no metrics file, never a metrics file that says `complete` beside no recording."""
     report = dict(result.metrics, sensed_fraction=metrics.sensed_fraction(result.recording))
     writers: list[tuple[str, Path | None, Callable[[Path], Path]]] = [
-        ("metrics", plan.metrics, functools.partial(metrics.write_json, report)),
         ("recording", plan.recording, functools.partial(result.recording.save, metrics=report)),
+        ("metrics", plan.metrics, functools.partial(metrics.write_json, report)),
     ]
-    if plan.video is not None:
-        print(f"video: {_replaced(plan.video, plan)}")
     ok = True
     for label, path, write in writers:
         if path is None:
@@ -378,7 +395,12 @@ def _plot(args: argparse.Namespace) -> int:
 
     recording = mjnav.load_recording(args.recording)
     obstacles = replay.obstacles_of(recording) if recording.run is not None else None
-    for path in plots.recording_plots(recording, args.output or args.recording.parent, obstacles):
+    folder = args.output or args.recording.parent
+    try:
+        paths = plots.recording_plots(recording, folder, obstacles)
+    except OSError as err:
+        raise outputs.OutputError(f"-o {folder}: cannot write the plots: {err.strerror or err}") from None
+    for path in paths:
         print(f"plot: {path}")
     return 0
 
@@ -437,8 +459,7 @@ def _fidelity(args: argparse.Namespace) -> int:
             print(fidelity.table(rows))
             payload, plot = fidelity.without_traces(rows), functools.partial(plots.fidelity_report, rows)
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(payload, indent=2) + "\n")
+        outputs.write_text(args.json, json.dumps(payload, indent=2) + "\n")
         print(f"json: {args.json}")
     if args.plot is not None:
         print(f"plot: {plot(args.plot)}")
@@ -450,8 +471,7 @@ def _export(args: argparse.Namespace) -> int:
     replaces = outputs.check(args.output, "-o", outputs.inputs(scn))
     scene = compose.compile_scene(scn)
     try:
-        args.output.parent.mkdir(parents=True, exist_ok=True)
-        args.output.write_text(scene.to_xml())
+        outputs.write_text(args.output, scene.to_xml())
     except OSError as err:
         raise outputs.OutputError(f"-o {args.output}: cannot write: {err.strerror or err}") from None
     print(f"wrote {args.output}" + (" (replaced the existing file)" if replaces else ""))

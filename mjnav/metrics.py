@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from mjnav.controllers.base import SOLVED
+from mjnav.outputs import write_text
 from mjnav.recording import Recording
 
 VIOLATION_TOLERANCE = 0.01  # m: a pair violates safety when closer than r - 1 cm
@@ -89,11 +90,9 @@ def _float(value: float) -> float:
 
 
 def write_json(metrics: dict[str, Any], path: str | Path) -> Path:
-    """Strict JSON: a non-finite number (no pair ever measured, nothing to wait for) is written as null."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_finite(metrics), indent=2, allow_nan=False) + "\n")
-    return path
+    """Strict JSON: a non-finite number (no pair ever measured, nothing to wait for) is written as null.
+    Written whole or not at all (`outputs.write_text`)."""
+    return write_text(path, json.dumps(_finite(metrics), indent=2, allow_nan=False) + "\n")
 
 
 def _finite(value: Any) -> Any:

@@ -1,13 +1,16 @@
-"""Output paths, checked before a run so that nothing fails (or overwrites an input) after it.
+"""Output paths, checked before a run so that nothing fails (or overwrites an input) after it, and written whole.
 
 An output may replace an existing file of its own (the CLI says so when it does), but never
-one of the run's inputs: the scenario file or a robot model.
+one of the run's inputs: the scenario file or a robot model. Every output is written to a temporary
+file beside it and renamed over it once complete (`replacing`): a partial file never bears its name.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Iterable
+import tempfile
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from mjnav.spec import Scenario
@@ -70,3 +73,61 @@ def _existing_ancestor(path: Path) -> Path:
 
 def _limit(path: Path, name: str) -> int:
     return os.pathconf(_existing_ancestor(path), name)
+
+
+# -- writing: whole files or none ---------------------------------------------------------------
+
+TEMP_MARK = ".partial"  # in the hidden temporary name of a file being written: .<stem>.<random>.partial<suffix>
+_STEM_KEPT = 64  # characters of the target's stem kept in a temporary name (a long target's stays within NAME_MAX)
+
+
+@contextlib.contextmanager
+def replacing(path: str | Path) -> Iterator[Path]:
+    """A fresh temporary file beside `path` to write; when the block ends without error it is synced and renamed
+    over `path` (`os.replace`), else removed.
+
+    A reader never finds a partial file under the name: until the rename it holds the previous file (or nothing),
+    and a failed write (a full disk, a signal) leaves it as it was. The temporary name is unique and created anew
+    (`mkstemp`: O_CREAT | O_EXCL, so a symlink planted there is never followed), so two writers of one target never
+    share it: the last to finish wins, whole. It keeps the target's suffix, for writers that choose the format by it.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem[:_STEM_KEPT]}.",
+                                    suffix=f"{TEMP_MARK}{path.suffix}")
+    temp = Path(name)
+    try:
+        os.fchmod(handle, _new_file_mode())
+        os.close(handle)
+        yield temp
+        _sync(temp)
+        os.replace(temp, path)
+    except BaseException:
+        temp.unlink(missing_ok=True)
+        raise
+    with contextlib.suppress(OSError):  # the rename's entry; the file itself is whole already
+        _sync(path.parent)
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    """Write `text` (UTF-8) to `path` whole or not at all (`replacing`)."""
+    path = Path(path)
+    with replacing(path) as temp:
+        temp.write_text(text, encoding="utf-8")
+    return path
+
+
+def _new_file_mode() -> int:
+    """The mode `open` would give a new file (0o666 less the umask): mkstemp's own is 0o600."""
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def _sync(path: Path) -> None:
+    """Flush a file (or a folder's entries) to the disk, so a full disk fails here and not after the rename."""
+    handle = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(handle)
+    finally:
+        os.close(handle)

@@ -18,14 +18,18 @@ from matplotlib.figure import Figure
 from mjnav.colors import robot_colors
 from mjnav.metrics import VIOLATION_TOLERANCE
 from mjnav.obstacles import Obstacles
+from mjnav.outputs import replacing
 from mjnav.recording import Recording
 
 
 def _save(fig: Figure, path: str | Path) -> Path:
+    """Write the figure as PNG whole or not at all (`outputs.replacing`), and close it."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        with replacing(path) as temp:
+            fig.savefig(temp, dpi=110, format="png")
+    finally:
+        plt.close(fig)
     return path
 
 

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from mjnav.outputs import replacing
 from mjnav.params import identifier
 from mjnav.probes import Field
 from mjnav.spec import MoverSpec
@@ -135,19 +136,16 @@ class Recording:
         return dense
 
     def save(self, path: str | Path, metrics: Mapping[str, Any] | None = None) -> Path:
-        """Write the recording (and the run's `metrics`, when given) to one HDF5 file."""
+        """Write the recording (and the run's `metrics`, when given) to one HDF5 file, whole or not at all
+        (`outputs.replacing`: a failed or interrupted save leaves the previous file and no partial one)."""
         import h5py
 
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        partial = path.with_name(f"{path.name}.partial")  # a failed save leaves no half-written file
-        try:
-            with h5py.File(partial, "w") as h5:
-                self._write(h5, metrics)
-        except BaseException:
-            partial.unlink(missing_ok=True)
-            raise
-        return partial.replace(path)
+        # through a Python file: a failed write (a full disk) is a plain OSError, where HDF5's own driver fails
+        # in its destructors (and has crashed the interpreter)
+        with replacing(path) as temp, open(temp, "w+b") as file, h5py.File(file, "w") as h5:
+            self._write(h5, metrics)
+        return path
 
     def _write(self, h5: Any, metrics: Mapping[str, Any] | None) -> None:
         self._write_head(h5, metrics)

@@ -16,8 +16,9 @@ import contextlib
 import copy
 import itertools
 import time as clock
+import warnings
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,9 +31,10 @@ import numpy as np
 from mjnav.colors import robot_colors
 from mjnav.compose import CompiledScene
 from mjnav.movers import MoverTrack, states
+from mjnav.outputs import replacing
 from mjnav.overlay import Overlay, Projection, ortho_fovy
 from mjnav.probes import sensed_pairs
-from mjnav.simulation import Observer, Simulation, StepState
+from mjnav.simulation import Observer, RunInterrupted, RunStopped, Simulation, StepState
 from mjnav.worlds import MujocoWorld
 
 TRAIL_SECONDS = 6.0
@@ -253,6 +255,7 @@ class VideoRecorder(Observer):
         self.path, self.options = Path(path), options
         self.playback = Playback(scene, options)
         self.render_s = 0.0
+        self.error: Exception | None = None  # why the video could not be written (the run went on without it)
 
     @property
     def frames(self) -> int:
@@ -270,29 +273,54 @@ class VideoRecorder(Observer):
         self._write(self.playback.finish)
 
     def _write(self, frames: Callable[[], list[np.ndarray]]) -> None:
+        if self.error is not None:
+            return
         start = clock.perf_counter()
         for frame in frames():
-            self._writer.add_image(frame)
+            try:
+                self._writer.add_image(frame)
+            except (OSError, RuntimeError) as err:  # a full disk, ffmpeg gone: the run goes on without a video
+                self._failed(err)
+                break
         self.render_s += clock.perf_counter() - start
+
+    def _failed(self, err: Exception) -> None:
+        self.error = err
+        warnings.warn(f"cannot write the video {self.path}: {err}; the run goes on without it", stacklevel=2)
 
     def __enter__(self) -> VideoRecorder:
         with contextlib.ExitStack() as stack:  # a renderer that fails to start closes the writer
-            self._writer = stack.enter_context(contextlib.closing(open_video(self.path, self.options)))
+            self._writer = stack.enter_context(video_file(self.path, self.options))
             stack.enter_context(self.playback)
             self._open = stack.pop_all()
         return self
 
-    def __exit__(self, *exc: Any) -> None:
-        self._open.__exit__(*exc)  # each closed even if the other fails to
+    def __exit__(self, kind: type[BaseException] | None, value: BaseException | None, tb: Any) -> None:
+        """Each closed even if the other fails to. The video replaces `path` when it is whole: the run ended, or
+        stopped early with its partial result (`RunStopped`, `RunInterrupted`: the video shows the run so far);
+        after any other error, or a failed write, `path` is left as it was."""
+        kept = kind is None or issubclass(kind, RunStopped | RunInterrupted)
+        if self.error is None and kept:
+            try:
+                self._open.__exit__(None, None, None)
+            except (OSError, RuntimeError) as err:  # the encoder failed at the end: nothing replaced
+                self._failed(err)
+            return
+        failure = value if value is not None else self.error
+        assert failure is not None
+        with contextlib.suppress(OSError, RuntimeError):  # the run's own error (or the write's) is the one told
+            self._open.__exit__(type(failure), failure, failure.__traceback__)
 
 
-def open_video(path: Path, options: VideoOptions) -> mediapy.VideoWriter:
-    """An open mp4 writer for frames of the options' size and rate."""
+@contextlib.contextmanager
+def video_file(path: Path, options: VideoOptions) -> Iterator[mediapy.VideoWriter]:
+    """An open mp4 writer for frames of the options' size and rate. It writes a temporary file that replaces
+    `path` once the block ends without error and the encoder has finished (`outputs.replacing`); after an
+    error `path` is left as it was."""
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
-    path.parent.mkdir(parents=True, exist_ok=True)
-    writer = mediapy.VideoWriter(path, shape=(options.height, options.width), fps=options.fps)
-    writer.__enter__()
-    return writer
+    with replacing(path) as temp, mediapy.VideoWriter(temp, shape=(options.height, options.width),
+                                                      fps=options.fps) as writer:
+        yield writer
 
 
 def _render_model(model: mujoco.MjModel, options: VideoOptions) -> mujoco.MjModel:

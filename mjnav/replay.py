@@ -16,7 +16,7 @@ from mjnav import obstacles, resources
 from mjnav.compose import CompiledScene, compile_scene, compile_world
 from mjnav.obstacles import Obstacles
 from mjnav.recording import Recording, RecordingError
-from mjnav.render import Playback, Sample, VideoOptions, open_video
+from mjnav.render import Playback, Sample, VideoOptions, video_file
 from mjnav.scenario.parser import loads
 from mjnav.spec import Scenario
 
@@ -65,7 +65,8 @@ def replay(recording: Recording, path: str | Path, options: VideoOptions | None 
     options = options or VideoOptions()
     count = 0
     # closing the frames too: a failed write closes the renderer now, not when collected
-    with closing(open_video(Path(path), options)) as writer, closing(frames(recording, options)) as stream:
+    # a failed replay leaves an existing video at `path` as it was (`render.video_file`)
+    with video_file(Path(path), options) as writer, closing(frames(recording, options)) as stream:
         for frame in stream:
             writer.add_image(frame)
             count += 1

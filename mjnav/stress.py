@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from tabulate import tabulate
 
-from mjnav import config, parallel, resources
+from mjnav import config, outputs, parallel, resources
 from mjnav.scenario.parser import loads
 from mjnav.spec import Scenario
 
@@ -202,9 +202,8 @@ def table(summary: Sequence[dict[str, Any]], fmt: str = "simple") -> str:
 
 
 def write_json(rows: Sequence[dict[str, Any]], summary: Sequence[dict[str, Any]], path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"summary": list(summary), "runs": list(rows)}, indent=2) + "\n")
-    return path
+    """Every run and the summary as JSON, written whole or not at all (`outputs.write_text`)."""
+    return outputs.write_text(path, json.dumps({"summary": list(summary), "runs": list(rows)}, indent=2) + "\n")
 
 
 MAX_SEEDS = 100_000  # seeds of one suite or sweep: each is at least one run

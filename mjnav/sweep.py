@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from mjnav import parallel, resources
+from mjnav import outputs, parallel, resources
 from mjnav.recording import SUFFIX as RECORDING_SUFFIX
 from mjnav.worlds.mujoco import warnings_to_stderr
 
@@ -140,12 +140,14 @@ def summarise(table: pd.DataFrame, keys: Sequence[str]) -> pd.DataFrame:
 
 
 def write(table: pd.DataFrame, summary: pd.DataFrame, out: Path) -> dict[str, Path]:
-    """runs.csv, runs.parquet and summary.csv in `out`."""
-    out.mkdir(parents=True, exist_ok=True)
+    """runs.csv, runs.parquet and summary.csv in `out`, each whole or not at all (`outputs.replacing`)."""
     paths = {kind: out / name for kind, name in TABLE_FILES.items()}
-    table.to_csv(paths["runs"], index=False)
-    table.to_parquet(paths["parquet"], index=False)
-    summary.to_csv(paths["summary"], index=False)
+    with outputs.replacing(paths["runs"]) as temp:
+        table.to_csv(temp, index=False)
+    with outputs.replacing(paths["parquet"]) as temp:
+        table.to_parquet(temp, index=False)
+    with outputs.replacing(paths["summary"]) as temp:
+        summary.to_csv(temp, index=False)
     return paths
 
 

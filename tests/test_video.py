@@ -1,5 +1,7 @@
 """A rendered video decodes with the expected size and frame count, replays exactly and can be read."""
 
+import contextlib
+
 import numpy as np
 import pytest
 
@@ -113,7 +115,7 @@ def test_a_renderer_that_fails_to_start_closes_the_video_writer(monkeypatch, tmp
     def no_renderer(self):
         raise RuntimeError("no EGL")
 
-    monkeypatch.setattr(render, "open_video", lambda path, options: Writer())
+    monkeypatch.setattr(render, "video_file", lambda path, options: contextlib.closing(Writer()))
     monkeypatch.setattr(Playback, "__enter__", no_renderer)
     scene = compose.compile_scene(scenario.load(constants.SCENES_DIR / "swap_2.xml"))
     with pytest.raises(RuntimeError, match="no EGL"), VideoRecorder(scene, tmp_path / "x.mp4"):
