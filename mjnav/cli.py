@@ -4,18 +4,17 @@ stress | doctor`."""
 from __future__ import annotations
 
 import argparse
-import contextlib
 import functools
 import signal
 import sys
 import warnings
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import mjnav
-from mjnav import compose, config, constants, metrics, outputs, parallel, resources
+from mjnav import compose, config, constants, metrics, outputs, parallel, resources, stops
 from mjnav.recording import SUFFIX as RECORDING_SUFFIX
 from mjnav.registry import load_plugin
 from mjnav.spec import ScenarioError
@@ -277,20 +276,31 @@ def _run(args: argparse.Namespace) -> int:
     plan = _plan_outputs(args, sim)
     status, stopped = 0, None
     video = _video_recorder(sim, plan, options)
-    with _sigterm_interrupts(), warnings_to_stderr():
+    with stops.handled() as signals, warnings_to_stderr():
         try:
-            result = _simulate(sim, args, video)
+            result = _simulate(sim, args, video, signals)
         except RunStopped as stop:
             result, status, stopped = stop.result, EXIT_BAD_INPUT, stop.reason
         except RunInterrupted as stop:
             result, status, stopped = stop.result, EXIT_SIGNAL + stop.signum, stop.reason
+        signals.disarm()  # a signal from here on waits for the outputs
+        written, lines = _write_outputs(result, plan)
     print(metrics.table(result.metrics))
-    written = _write_outputs(result, plan)
+    print("\n".join(lines))
     if video is not None:
         written = _report_video(video, plan) and written
     if stopped is not None:
         _error(f"{stopped}; what was recorded until then is kept, marked incomplete")
-    return status or (0 if written else EXIT_BAD_INPUT)
+    return status or _late_signal(signals) or (0 if written else EXIT_BAD_INPUT)
+
+
+def _late_signal(signals: stops.Stops) -> int:
+    """128 + a signal that came once the run was over (it waited for the outputs), else 0."""
+    if signals.received is None:
+        return 0
+    print(f"mjnav: {signal.Signals(signals.received).name} came while the outputs were written; they are whole",
+          file=sys.stderr)
+    return EXIT_SIGNAL + signals.received
 
 
 def _plan_outputs(args: argparse.Namespace, sim: Simulation) -> _Outputs:
@@ -311,32 +321,18 @@ def _plan_outputs(args: argparse.Namespace, sim: Simulation) -> _Outputs:
     return _Outputs(video, recording, args.metrics, replaces)
 
 
-@contextlib.contextmanager
-def _sigterm_interrupts() -> Iterator[None]:
-    """SIGTERM interrupts a run as Ctrl-C does (partial results are written), then the old handler returns."""
-    from mjnav.simulation import Terminated
-
-    def terminate(signum: int, frame: Any) -> None:
-        raise Terminated(signum)
-
-    previous = signal.signal(signal.SIGTERM, terminate)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def _video_recorder(sim: Simulation, plan: _Outputs, options: VideoOptions) -> VideoRecorder | None:
     from mjnav.render import VideoRecorder
 
     return None if plan.video is None else VideoRecorder(sim.scene, plan.video, options)
 
 
-def _simulate(sim: Simulation, args: argparse.Namespace, video: VideoRecorder | None) -> Result:
+def _simulate(sim: Simulation, args: argparse.Namespace, video: VideoRecorder | None,
+              signals: stops.Stops) -> Result:
     from mjnav.observers import ProgressBar
     from mjnav.simulation import Observer
 
-    observers: list[Observer] = [] if args.quiet else [ProgressBar()]
+    observers: list[Observer] = [signals] if args.quiet else [signals, ProgressBar()]  # signals: closed first
     if video is None:
         return sim.run(seed=args.seed, observers=observers)
     with video:  # closed cleanly however the run ends; a video that cannot be written stops nothing else
@@ -351,8 +347,9 @@ def _report_video(video: VideoRecorder, plan: _Outputs) -> bool:
     return False
 
 
-def _write_outputs(result: Result, plan: _Outputs) -> bool:
-    """Write the recording, then the metrics, each on its own (one failing keeps the other); True if all went.
+def _write_outputs(result: Result, plan: _Outputs) -> tuple[bool, list[str]]:
+    """Write the recording, then the metrics, each on its own (one failing keeps the other); True if all went,
+    and the lines that say where they went (printed once they have).
 
     The recording comes first: it holds the metrics too, so a kill between the two leaves a whole recording
     and no metrics file, never a metrics file that says `complete` beside no recording."""
@@ -361,16 +358,16 @@ def _write_outputs(result: Result, plan: _Outputs) -> bool:
         ("recording", plan.recording, functools.partial(result.recording.save, metrics=report)),
         ("metrics", plan.metrics, functools.partial(metrics.write_json, report)),
     ]
-    ok = True
+    ok, lines = True, []
     for label, path, write in writers:
         if path is None:
             continue
         try:
-            print(f"{label}: {_replaced(write(path), plan)}")
+            lines.append(f"{label}: {_replaced(write(path), plan)}")
         except OSError as err:
             _error(f"cannot write the {label} to {path}: {err.strerror or err}")
             ok = False
-    return ok
+    return ok, lines
 
 
 def _replaced(path: Path, plan: _Outputs) -> str:
@@ -494,7 +491,8 @@ def _stress(args: argparse.Namespace) -> int:
     seeds = [0] if args.quick else args.seeds
     noise = {"off": [False], "on": [True], "both": [False, True]}[args.noise]
     total = len(families) * len(seeds) * len(noise) * len(args.controllers)
-    with tqdm(total=total, unit="run", leave=False) as bar:
+    # a signal stops every run and its workers at once (nothing is written: exit 128 + its number)
+    with stops.handled(), tqdm(total=total, unit="run", leave=False) as bar:
         def advance(row: dict[str, Any]) -> None:
             bar.set_description(f"{row['family']} seed {row['seed']}")
             bar.update()
@@ -519,21 +517,31 @@ def _sweep(args: argparse.Namespace) -> int:
         outputs.check(out / table_file, "--out", outputs.inputs(scn))
     items = sweep.runs(args.scene, args.set, args.seeds, world=args.world, duration=args.duration, out=out)
     keys = [key for key, _ in args.set]
-    with tqdm(total=len(items), unit="run", leave=False) as bar:
-        def advance(row: dict[str, Any]) -> None:
-            bar.set_description(" ".join(f"{k}={row[k]}" for k in (*keys, "seed")))
-            bar.update()
+    interrupted: sweep.Interrupted | None = None
+    with stops.handled() as signals:
+        with tqdm(total=len(items), unit="run", leave=False) as bar:
+            def advance(row: dict[str, Any]) -> None:
+                bar.set_description(" ".join(f"{k}={row[k]}" for k in (*keys, "seed")))
+                bar.update()
 
-        table = sweep.run_sweep(items, workers=args.workers, backend=args.backend, progress=advance,
-                                ray_address=args.ray_address)
-    summary = sweep.summarise(table, keys)
+            try:
+                table = sweep.run_sweep(items, workers=args.workers, backend=args.backend, progress=advance,
+                                        ray_address=args.ray_address)
+            except sweep.Interrupted as stop:  # the workers are stopped: the tables hold the finished runs
+                table, interrupted = stop.table, stop
+        signals.disarm()  # a signal from here on waits for the tables
+        summary = sweep.summarise(table, keys)
+        written = sweep.write(table, summary, out)
     print(sweep.text_table(summary, keys))
     for _, row in table[table["error"] != ""].iterrows():
         print(f"mjnav: failed run ({', '.join(f'{k}={row[k]}' for k in (*keys, 'seed'))}): {row['error']}",
               file=sys.stderr)
-    for kind, path in sweep.write(table, summary, out).items():
+    for kind, path in written.items():
         print(f"{kind}: {path}")
-    return 1 if (table["error"] != "").any() else 0
+    if interrupted is not None:
+        _error(f"interrupted by {signal.Signals(interrupted.signum).name}: {interrupted}; the tables hold those")
+        return EXIT_SIGNAL + interrupted.signum
+    return _late_signal(signals) or (1 if (table["error"] != "").any() else 0)
 
 
 def _schema(args: argparse.Namespace) -> int:

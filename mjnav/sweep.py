@@ -101,16 +101,37 @@ def _file_name(scenario: str, run: SweepRun) -> str:
 def run_sweep(items: Sequence[SweepRun], *, workers: int = 2, backend: str = "process",
               progress: Callable[[dict[str, Any]], None] | None = None,
               ray_address: str | None = None) -> pd.DataFrame:
-    """Every run, in parallel; the result table in the order of `items`."""
+    """Every run, in parallel; the result table in the order of `items`. Interrupted (Ctrl-C, `mjnav.stops`), it
+    stops every run at once and raises `Interrupted` with the table of those that finished."""
     try:
-        import pandas as pd
+        import pandas  # noqa: F401
     except ImportError:
         raise ValueError("sweeps need pandas and pyarrow: pip install 'mjnav[sweep]'") from None
 
-    rows = parallel.run_all(execute, items, workers=workers, backend=backend, progress=progress,
-                            ray_address=ray_address)
-    table = pd.DataFrame(rows, columns=list(dict.fromkeys(key for row in rows for key in row)))
-    for key, _ in items[0].point if items else ():
+    try:
+        rows = parallel.run_all(execute, items, workers=workers, backend=backend, progress=progress,
+                                ray_address=ray_address)
+    except parallel.Interrupted as stop:
+        raise Interrupted(_table(items, stop.rows), len(items), stop.signum) from None
+    return _table(items, rows)
+
+
+class Interrupted(KeyboardInterrupt):
+    """A sweep interrupted by `signum`: `table` holds the runs that finished, of `total`."""
+
+    def __init__(self, table: pd.DataFrame, total: int, signum: int) -> None:
+        super().__init__(f"{len(table)} of {total} runs finished")
+        self.table, self.total, self.signum = table, total, signum
+
+
+def _table(items: Sequence[SweepRun], rows: list[dict[str, Any]]) -> pd.DataFrame:
+    import pandas as pd
+
+    # the row's own columns first (an interrupted sweep may have finished none)
+    point = [key for key, _ in items[0].point] if items else []
+    head = ["scene", *point, "seed", "error", "recording"]
+    table = pd.DataFrame(rows, columns=list(dict.fromkeys([*head, *(key for row in rows for key in row)])))
+    for key in point:
         table[key] = _numbers(table[key])
     return table.reindex(columns=[*table.columns, *(m for m in METRICS if m not in table)])
 
