@@ -74,7 +74,9 @@ def _parser() -> argparse.ArgumentParser:
     out.add_argument("--no-video", action="store_true", help="do not render a video")
     run.add_argument("--out", type=Path, help="directory for the recording (<scenario>.h5, with the metrics)")
     run.add_argument("--metrics", type=Path, help="write the metrics as JSON to this file")
-    run.add_argument("--duration", type=_duration, help="simulated seconds (overrides the scenario)")
+    run.add_argument("--duration", type=_duration,
+                     help="simulated seconds (overrides the scenario); the run stops at the last whole control "
+                          "period not beyond it")
     run.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco",
                      help="MuJoCo physics (default) or ideal unicycles (no video)")
     run.add_argument("--seed", type=_seed, help="seed of the run's randomness (default: the scenario's)")

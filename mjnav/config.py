@@ -26,7 +26,8 @@ def seed_range(value: int) -> str | None:
 
 SCENARIO_PARAMS: dict[str, Param] = {
     "name": plain_name("scenario name (defaults to the file name); outputs are named after it"),
-    "duration": Param("float", 60.0, "simulated time limit", positive, unit="s"),
+    "duration": Param("float", 60.0, "simulated time limit: the run stops at the last whole control period not "
+                      "beyond it (at least one period)", positive, unit="s"),
     "seed": seed("seed for anything random in the scenario", 0),
 }
 

@@ -15,7 +15,7 @@ class ProgressBar(Observer):
         self.bar: tqdm | None = None
 
     def on_reset(self, sim: Simulation) -> None:
-        self.bar = tqdm(total=round(sim.duration, 6), unit="sim s", leave=self.leave, mininterval=0.5,
+        self.bar = tqdm(total=round(sim.end_time, 6), unit="sim s", leave=self.leave, mininterval=0.5,
                         bar_format="{desc} {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s "
                                    "[{elapsed}<{remaining}]", desc=sim.scenario.name)
 

@@ -52,9 +52,15 @@ class Probe:
         return {}
 
 
+def control_periods(duration: float, period: float) -> int:
+    """Whole control periods a run of `duration` simulates: it stops at the last one not beyond the duration
+    (within a nanosecond a period, so 0.3 s at 10 Hz is three)."""
+    return math.floor(duration / period + 1e-9)
+
+
 def control_steps(duration: float, period: float) -> int:
     """Control steps a run of `duration` records, its first state included."""
-    return math.ceil(duration / period - 1e-9) + 1
+    return control_periods(duration, period) + 1
 
 
 class PerStep(Probe):

@@ -31,7 +31,7 @@ from mjnav.compose import CompiledScene, compile_scene
 from mjnav.constants import MAX_RECORDING_BYTES
 from mjnav.controllers import Controller, make_controller
 from mjnav.controllers.base import Decisions, GroupDecider, Observations
-from mjnav.probes import Arrival, PerStep, Probe, control_steps, default_probes
+from mjnav.probes import Arrival, PerStep, Probe, control_periods, control_steps, default_probes
 from mjnav.recording import SUFFIX as RECORDING_SUFFIX
 from mjnav.recording import Recording, RunInfo, versions
 from mjnav.sensing import Sensing
@@ -127,7 +127,12 @@ class Result:
 
 
 class Simulation:
-    """A scenario running in a world ("mujoco" physics or "unicycle" ideal robots)."""
+    """A scenario running in a world ("mujoco" physics or "unicycle" ideal robots).
+
+    `duration` (default: the scenario's) is honoured exactly: the run stops at the last whole control period not
+    beyond it (`end_time`; 0.55 s at 10 Hz runs 0.5 s), and its recording and metrics say the time simulated
+    (`sim_s`). A duration shorter than one control period is an error that names the least.
+    """
 
     def __init__(self, scenario: Scenario, *, world: str = "mujoco", duration: float | None = None,
                  observers: Sequence[Observer] = (), scene: CompiledScene | None = None,
@@ -154,13 +159,18 @@ class Simulation:
     def _check_recording(self, own_duration: bool) -> None:
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"duration must be a finite number of seconds > 0, got {self.duration}")
+        period = self.scenario.control_period
         needed = self.recording_bytes()
-        if needed <= MAX_RECORDING_BYTES:
+        if control_periods(self.duration, period) < 1:
+            message = (f"shorter than one control period (1/{self.scenario.control_rate:g} Hz = {period:g} s): "
+                       f"at least {period:g} s")
+        elif needed > MAX_RECORDING_BYTES:
+            message = (f"the recording of {self.n_robots} robots over {self.duration:g} s at "
+                       f"{self.scenario.control_rate:g} Hz would need {needed / GIB:.3g} GiB, more than "
+                       f"{MAX_RECORDING_BYTES / GIB:g} GiB (mjnav.constants.MAX_RECORDING_BYTES: it is allocated "
+                       "before the run starts); shorten the run or lower the control rate")
+        else:
             return
-        message = (f"the recording of {self.n_robots} robots over {self.duration:g} s at "
-                   f"{self.scenario.control_rate:g} Hz would need {needed / GIB:.3g} GiB, more than "
-                   f"{MAX_RECORDING_BYTES / GIB:g} GiB (mjnav.constants.MAX_RECORDING_BYTES: it is allocated "
-                   "before the run starts); shorten the run or lower the control rate")
         scn = self.scenario
         if own_duration and scn.duration_option is not None:
             raise ScenarioError(message, path=option_source(scn.path, scn.duration_option), element="scenario",
@@ -226,11 +236,18 @@ class Simulation:
         return self.world.time if self._started else 0.0
 
     @property
+    def end_time(self) -> float:
+        """When the run ends unless every robot arrives first: the last whole control period not beyond
+        `duration`."""
+        period = self.scenario.control_period
+        return control_periods(self.duration, period) * period
+
+    @property
     def done(self) -> bool:
-        """Every robot has arrived, or the time is up."""
+        """Every robot has arrived, or the time is up (`end_time`: no period goes beyond the duration)."""
         if not self._started:
             return False
-        return bool(self.reached.all()) or self.world.time >= self.duration - 1e-9
+        return bool(self.reached.all()) or self.world.time >= self.end_time - self.scenario.control_period / 2
 
     def step(self) -> StepState:
         """One control period: sense, decide, actuate, then the physics steps of the period."""
