@@ -41,6 +41,7 @@ MAX_ROBOTS = 10_000  # robots in a scenario: the largest the scaling benchmark r
 MAX_MOVERS = 1_000  # movers in a scenario: each is a MuJoCo body and a sensed agent
 MAX_PILLARS = 10_000  # pillars of one <pillars> field: each is a static geom the routes plan around
 MAX_WORLD_COPIES = 10_000  # copies nested <replicate> elements in <world> make of one element
+MAX_MOVER_RADIUS = 2.0  # m: a mover is an agent the robots sense and pass (a person, a cart, a robot)
 MAX_RECORDING_BYTES = 4 << 30  # the recording is preallocated for the whole run before it starts
 
 MOVING = 0.05  # m/s: an agent slower than this counts as standing (controller rules, passages)

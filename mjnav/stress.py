@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -20,7 +21,7 @@ from tabulate import tabulate
 
 from mjnav import config, outputs, parallel, resources
 from mjnav.scenario.parser import loads
-from mjnav.spec import Scenario
+from mjnav.spec import Scenario, ScenarioWarning
 
 NOISE = 'position_noise="0.02" velocity_noise="0.05" latency="1" dropout="0.05"'  # the declared bounds
 
@@ -143,7 +144,10 @@ def scenario_of(run: Run) -> Scenario:
     rng = np.random.default_rng([run.seed, sum(map(ord, run.family))])
     text = family.build(rng, NOISE if run.noise else "")
     overrides = {"controller.type": run.controller} if run.controller else None
-    return loads(text, base_dir=resources.scenes_dir(), name=f"{run.family}[seed={run.seed}]", overrides=overrides)
+    with warnings.catch_warnings():  # movers crossing the field (pillars_movers) are what the family tests
+        warnings.filterwarnings("ignore", "passes within", ScenarioWarning)
+        return loads(text, base_dir=resources.scenes_dir(), name=f"{run.family}[seed={run.seed}]",
+                     overrides=overrides)
 
 
 def execute(run: Run) -> dict[str, Any]:

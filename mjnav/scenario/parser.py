@@ -24,9 +24,9 @@ from lxml import etree
 from scipy.spatial import cKDTree
 
 from mjnav import config, resources
-from mjnav.constants import MAX_MOVERS, MAX_ROBOTS, MAX_WORLD_COPIES, WHEEL_HALF_WIDTH
+from mjnav.constants import MAX_MOVER_RADIUS, MAX_MOVERS, MAX_ROBOTS, MAX_WORLD_COPIES, WHEEL_HALF_WIDTH
 from mjnav.controllers import CONTROLLERS
-from mjnav.params import Param, plain_name, positive
+from mjnav.params import Param, in_range, plain_name, positive
 from mjnav.scenario.generators import GENERATORS, Keepout, Layout, Placement, seeded_rng
 from mjnav.sensors import SENSORS
 from mjnav.spec import (
@@ -55,9 +55,11 @@ ROBOT_OWN = {
     "yaw": Param("float", None, "start heading; default: facing the goal", unit="rad"),
     "goal": Param("vec2", None, "goal position x y", unit="m"),
 }
+_MOVER_RADIUS = in_range(0, MAX_MOVER_RADIUS, "mjnav.constants.MAX_MOVER_RADIUS: a person, a cart, a robot")
 MOVER_OWN = {
     "name": plain_name("mover name (its MuJoCo body's)"),
-    "radius": Param("float", 0.25, "body radius", positive, unit="m"),
+    "radius": Param("float", 0.25, f"body radius, at most {MAX_MOVER_RADIUS:g} m",
+                    lambda value: positive(value) or _MOVER_RADIUS(value), unit="m"),
     "speed": Param("float", 0.5, "speed along the path", positive, unit="m/s"),
     "path": Param("str", None, "waypoints 'x y; x y; ...'", unit="m"),
     "loop": Param("bool", True, "return to the first waypoint and go on"),
@@ -250,6 +252,8 @@ class _Parser:
         movers = tuple(self.movers(sections.get("movers"), robots))
         if robots and defaults is not None:
             self.check_fleet(robots, movers, defaults.controller["rate"])
+            for mover in movers:
+                self.attempt(None, self.check_mover_path, mover, robots)
         world_el = sections.get("world")
         world_xml = self.attempt("", self.world_xml, world_el)
         if self.errors:
@@ -675,6 +679,25 @@ class _Parser:
             raise self.error("needs at least one waypoint 'x y'", el, "path")
         return tuple(self.parse(point, p, el, "path") for p in parts)
 
+    def check_mover_path(self, mover: MoverSpec, robots: tuple[RobotSpec, ...]) -> None:
+        """A mover may not start on a robot (an error); a path through a robot's start is warned of (the robot
+        may be gone when the mover comes), both at the mover's line."""
+        starts = np.array([r.start for r in robots], dtype=float)
+        reach = mover.radius + np.array([r.body.body_radius for r in robots])
+        where = _Line(mover.line, "mover")
+        first = np.linalg.norm(starts - np.array(mover.path[0]), axis=1)
+        if (hit := np.flatnonzero(first < reach)).size:
+            raise self.error(f"mover {mover.name!r} starts on robot {robots[hit[0]].name!r} (centres "
+                             f"{first[hit[0]]:.3g} m apart, less than the two radii {reach[hit[0]]:.3g} m)",
+                             where, "path")
+        gap = _path_distance(mover.path, mover.loop, starts)
+        if (hit := np.flatnonzero(gap < reach)).size:
+            warnings.warn_explicit(
+                f"{self.path}:{mover.line}: <mover name={mover.name!r}> attribute 'path': passes within "
+                f"{gap[hit[0]]:.3g} m of the start of robot {robots[hit[0]].name!r} (less than the two radii "
+                f"{reach[hit[0]]:.3g} m)" + (f", and near {hit.size - 1} other robots' starts" if hit.size > 1 else ""),
+                ScenarioWarning, str(self.path), mover.line or 0)
+
     # -- whole-scenario checks ---------------------------------------------------------------
 
     def check_robots(self, robots: tuple[RobotSpec, ...], el: Any) -> None:
@@ -795,3 +818,15 @@ def _tag(el: Any) -> str:
 def _shown(text: str, limit: int = 30) -> str:
     text = text.strip()
     return repr(text if len(text) <= limit else text[:limit] + "...")
+
+
+def _path_distance(path: tuple[tuple[float, float], ...], loop: bool, points: np.ndarray) -> np.ndarray:
+    """(n,) each point's distance to a mover's path (its segments, the closing one too when it loops)."""
+    corners = np.array(path, dtype=float)
+    ends = np.roll(corners, -1, axis=0) if loop else corners[1:]
+    best: np.ndarray = np.linalg.norm(points - corners[0], axis=1)
+    for a, b in zip(corners, ends, strict=False):  # one segment at a time: n points, never n x k
+        span = b - a
+        t = np.clip((points - a) @ span / max(float(span @ span), 1e-300), 0.0, 1.0)
+        best = np.minimum(best, np.linalg.norm(points - (a + t[:, None] * span), axis=1))
+    return best
