@@ -78,7 +78,7 @@ def _limit(path: Path, name: str) -> int:
 # -- writing: whole files or none ---------------------------------------------------------------
 
 TEMP_MARK = ".partial"  # in the hidden temporary name of a file being written: .<stem>.<random>.partial<suffix>
-_STEM_KEPT = 64  # characters of the target's stem kept in a temporary name (a long target's stays within NAME_MAX)
+_STEM_KEPT = 200  # characters of the target's stem kept in a temporary name (a long target's stays within NAME_MAX)
 
 
 @contextlib.contextmanager

@@ -6,7 +6,8 @@ each as it finishes.
 A signal that interrupts the calling process (KeyboardInterrupt: Ctrl-C, or `mjnav.stops`) stops every run at once:
 the runs not started are dropped, the worker processes are stopped (none is left behind), and `Interrupted` carries
 the rows of the runs that finished. Workers ignore SIGINT, SIGHUP and SIGQUIT (the terminal sends them to every
-process of the group; the caller decides), and a SIGTERM unwinds the worker's run, so its temporary files go.
+process of the group; the caller decides) and end at once on SIGTERM; an output a stopped worker was writing is
+only ever a temporary file (`mjnav.outputs.replacing`), which the caller may remove (`mjnav.sweep` does).
 """
 
 from __future__ import annotations
@@ -19,8 +20,7 @@ from typing import Any, TypeVar
 
 Item = TypeVar("Item")
 BACKENDS = ("process", "ray")
-STOP_WAIT_S = 5.0  # a stopped worker's time to unwind before it is killed
-_busy = False  # in a worker: a run is under way
+STOP_WAIT_S = 5.0  # a stopped worker's time to end before it is killed
 
 
 class Interrupted(KeyboardInterrupt):
@@ -67,7 +67,7 @@ def _in_processes(function: Callable[[Item], dict[str, Any]], items: Sequence[It
     futures: dict[Future[dict[str, Any]], int] = {}
     try:
         for k, item in enumerate(items):
-            futures[pool.submit(_run_one, function, item)] = k
+            futures[pool.submit(function, item)] = k
         for future in as_completed(futures):
             rows[futures[future]] = future.result()
             done(rows[futures[future]])
@@ -85,7 +85,7 @@ def _in_processes(function: Callable[[Item], dict[str, Any]], items: Sequence[It
 
 
 def _stop(pool: ProcessPoolExecutor) -> None:
-    """Drop the runs not started and stop the workers now: SIGTERM (the run unwinds), then SIGKILL."""
+    """Drop the runs not started and stop the workers now: SIGTERM, then SIGKILL."""
     processes = list((pool._processes or {}).values())  # the executor has no public way to stop its workers
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
@@ -98,30 +98,11 @@ def _stop(pool: ProcessPoolExecutor) -> None:
 
 
 def _worker_signals() -> None:
-    """In a worker: the caller decides on SIGINT, SIGHUP and SIGQUIT; SIGTERM stops the worker."""
+    """In a worker: the caller decides on SIGINT, SIGHUP and SIGQUIT; SIGTERM ends the worker at once (an exception
+    raised at any point of its run could land in a destructor and be swallowed)."""
     for signum in (signal.SIGINT, signal.SIGHUP, signal.SIGQUIT):
         signal.signal(signum, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _worker_stop)
-
-
-def _worker_stop(signum: int, frame: Any) -> None:
-    from mjnav.simulation import Terminated
-
-    if _busy:
-        raise Terminated(signum)  # the run unwinds (a recording being saved removes its temporary file)
-    os._exit(128 + signum)
-
-
-def _run_one(function: Callable[[Item], dict[str, Any]], item: Item) -> dict[str, Any]:
-    """`function(item)` in a worker; a SIGTERM in it ends the worker once the run has unwound."""
-    global _busy
-    _busy = True
-    try:
-        return function(item)
-    except KeyboardInterrupt as err:
-        os._exit(128 + _signum(err))
-    finally:
-        _busy = False
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _on_ray(function: Callable[[Item], dict[str, Any]], items: Sequence[Item], workers: int,

@@ -112,8 +112,18 @@ def run_sweep(items: Sequence[SweepRun], *, workers: int = 2, backend: str = "pr
         rows = parallel.run_all(execute, items, workers=workers, backend=backend, progress=progress,
                                 ray_address=ray_address)
     except parallel.Interrupted as stop:
+        _remove_partial(items)
         raise Interrupted(_table(items, stop.rows), len(items), stop.signum) from None
     return _table(items, rows)
+
+
+def _remove_partial(items: Sequence[SweepRun]) -> None:
+    """The temporary recordings of runs whose workers were stopped as they saved (`outputs.replacing`)."""
+    for item in items:
+        if item.out is not None:
+            pattern = f".*{_file_name('', item)}.*{outputs.TEMP_MARK}{RECORDING_SUFFIX}"
+            for path in Path(item.out).glob(pattern):
+                path.unlink(missing_ok=True)
 
 
 class Interrupted(KeyboardInterrupt):

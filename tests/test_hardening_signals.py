@@ -126,3 +126,17 @@ def test_a_signal_stops_a_sweep_at_once_and_keeps_the_finished_runs(tmp_path, si
     time.sleep(1)
     assert sorted(p.name for p in (out / "runs").iterdir()) == files  # nobody writes on
     assert {line.split(",")[4].rsplit("/", 1)[1] for line in runs} <= set(files) and leftovers(out) == []
+
+
+def test_a_stopped_sweep_removes_the_temporary_recordings_of_its_runs(tmp_path):
+    from mjnav import sweep
+
+    runs_dir = tmp_path / "sweep" / "runs"
+    runs_dir.mkdir(parents=True)
+    items = sweep.runs(SWAP, [("horizon", "0.3")], [1], out=tmp_path / "sweep")
+    mine = runs_dir / ".swap_2__horizon=0.3__seed1.k2j4h1x0.partial.h5"
+    others = [runs_dir / ".swap_2__horizon=0.3__seed11.k2j4h1x0.partial.h5", runs_dir / "swap_2__horizon=0.3__seed1.h5"]
+    for path in (mine, *others):
+        path.write_text("")
+    sweep._remove_partial(items)
+    assert not mine.exists() and all(path.exists() for path in others)
