@@ -308,7 +308,7 @@ def test_a_lone_mujoco_robot_at_10_hz_reaches_its_goal():
 def test_the_compiled_loops_command_exactly_what_their_python_source_does(monkeypatch):
     """The filter's and the decider's loops (`mjnav.jit`) are their only implementation: compiled, they
     command exactly what their Python source does, step by step (movers, walls, sensor noise)."""
-    from mjnav.controllers.ma_clf_qp_next import decider
+    from mjnav.controllers.ma_clf_qp_next import aim, decider
     from mjnav.controllers.ma_clf_qp_next import settings as settings_module
 
     def commands():
@@ -320,7 +320,8 @@ def test_the_compiled_loops_command_exactly_what_their_python_source_does(monkey
     compiled = commands()
     for module, names in ((safety, ("maximum", "minimum", "sign", "_motion", "_piece", "_pieces", "_rows", "_agents")),
                           (settings_module, ("disc_radius_compiled",)),
-                          (decider, ("maximum", "minimum", "_clf_row", "_ease_and_scale", "_within_box"))):
+                          (decider, ("maximum", "minimum", "_clf_row", "_ease_and_scale", "_within_box")),
+                          (aim, ("_swing_margins",))):
         for name in names:
             monkeypatch.setattr(module, name, getattr(module, name).py_func)
     assert np.array_equal(commands(), compiled)

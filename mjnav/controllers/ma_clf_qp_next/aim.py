@@ -25,11 +25,13 @@ The safety rows never depend on the aim: a rule can only change where a robot wa
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from mjnav import jit
 from mjnav.controllers.base import Observations
 from mjnav.controllers.ma_clf_qp_next.filter import Agents
 from mjnav.controllers.ma_clf_qp_next.settings import Settings, stopping_radius
@@ -131,37 +133,67 @@ def swing(ctx: Context, aim: Aim, toward: np.ndarray, dist: np.ndarray, velocity
     touching disc (or stays), and the robot is stuck: `giving_way` decides who goes."""
     obs, a, s = ctx.obs, ctx.agents, ctx.settings
     position = obs.pose[:, :2]
-    offset = a.centre - position[:, None, :]
-    distance = np.linalg.norm(offset, axis=2)
-    room = distance - np.maximum(a.slack, 0.0)
-    near = a.valid & (distance < dist[:, None])
-    c, sn = np.cos(SWINGS), np.sin(SWINGS)
-    heading = np.stack([c[None] * toward[:, None, 0] - sn[None] * toward[:, None, 1],
-                        sn[None] * toward[:, None, 0] + c[None] * toward[:, None, 1]], axis=-1)  # (n, K, 2)
-    relative = s.max_speed[:, None, None, None] * heading[:, :, None, :] - velocity[:, None]  # (n, K, k, 2)
-    meet = np.clip(np.einsum("nkj,nmkj->nmk", offset, relative)
-                   / np.maximum(np.einsum("nmkj,nmkj->nmk", relative, relative), 1e-12), 0.0, None)
-    miss = np.linalg.norm(offset[:, None] - relative * meet[..., None], axis=3)
-    margin = np.where(near[:, None], miss - room[:, None], np.inf).min(axis=2, initial=np.inf)  # (n, K)
+    n, turns = len(obs), len(SWINGS)
+    heading, margin, presses = np.empty((n, turns, 2)), np.empty((n, turns)), np.empty((n, turns), dtype=np.bool_)
+    _swing_margins(position, a.centre, a.slack, a.valid, a.normal, touching, toward, dist, velocity, s.max_speed,
+                   np.cos(SWINGS), np.sin(SWINGS), heading, margin, presses)
     clear = margin > 0  # touching (margin 0 at best) is not passing
     # none clear: the least blocked (the least turn of equals) that does not press into a touching disc
-    presses = np.any(touching[:, None] & (np.einsum("nkj,nmj->nmk", a.normal, heading) < 0), axis=2)
     best = np.argmax(np.where(presses, -np.inf, margin), axis=1)
     fallback = ~clear.any(axis=1) & ~presses[np.arange(len(best)), best]
     clear[np.arange(len(best)), best] |= fallback
     maps = knows_obstacles(obs)
     passes = margin[:, 0] > 0
-    for robot in np.flatnonzero(~passes):
+    plain = np.flatnonzero(~passes & ~maps & clear.any(axis=1))  # the first clear turn: nothing else to check
+    first = np.argmax(clear[plain], axis=1)
+    aim.target[plain], aim.rule[plain] = position[plain] + dist[plain, None] * heading[plain, first], GIVE_WAY
+    passes[plain] = margin[plain, first] > 0
+    for robot in np.flatnonzero(~passes & maps):  # the first clear turn the map leaves free
         tried = np.flatnonzero(clear[robot])
         targets = position[robot] + dist[robot] * heading[robot, tried]
-        if maps[robot]:
-            ok = free_all(ctx, int(robot), targets)
-            tried, targets = tried[ok], targets[ok]
+        ok = free_all(ctx, int(robot), targets)
+        tried, targets = tried[ok], targets[ok]
         if len(tried):
             aim.target[robot], aim.rule[robot] = targets[0], GIVE_WAY
             passes[robot] = margin[robot, tried[0]] > 0
     result: np.ndarray = passes
     return result
+
+
+def _swing_margins(position: np.ndarray, centre: np.ndarray, slack: np.ndarray, valid: np.ndarray, normal: np.ndarray,
+                   touching: np.ndarray, toward: np.ndarray, dist: np.ndarray, velocity: np.ndarray,
+                   max_speed: np.ndarray, cos: np.ndarray, sin: np.ndarray, heading: np.ndarray, margin: np.ndarray,
+                   presses: np.ndarray) -> None:
+    """`swing`'s turns robot by robot, into heading (n, K, 2), margin (n, K) and presses (n, K): the
+    least of miss - room over the agents nearer than the aim for a straight drive at top speed
+    along each turn, and whether the turn heads into a touching disc. A robot whose aim passes
+    (margin > 0 unturned) gets only that turn: the others are never read."""
+    for i in range(position.shape[0]):
+        for t in range(cos.shape[0]):
+            hx = cos[t] * toward[i, 0] - sin[t] * toward[i, 1]
+            hy = sin[t] * toward[i, 0] + cos[t] * toward[i, 1]
+            heading[i, t, 0], heading[i, t, 1] = hx, hy
+            least, pressed = math.inf, False
+            for k in range(centre.shape[1]):
+                if not valid[i, k]:
+                    continue
+                ox, oy = centre[i, k, 0] - position[i, 0], centre[i, k, 1] - position[i, 1]
+                distance = math.sqrt(ox * ox + oy * oy)
+                pressed = pressed or (touching[i, k] and normal[i, k, 0] * hx + normal[i, k, 1] * hy < 0)
+                if distance >= dist[i]:
+                    continue
+                rx, ry = max_speed[i] * hx - velocity[i, k, 0], max_speed[i] * hy - velocity[i, k, 1]
+                meet = (ox * rx + oy * ry) / max(rx * rx + ry * ry, 1e-12)
+                meet = meet if meet > 0 else 0.0
+                mx, my = ox - rx * meet, oy - ry * meet
+                least = min(least, math.sqrt(mx * mx + my * my) - (distance - max(slack[i, k], 0.0)))
+            margin[i, t], presses[i, t] = least, pressed
+            if t == 0 and least > 0:
+                margin[i, 1:], presses[i, 1:] = -math.inf, True
+                break
+
+
+_swing_margins = jit.njit(_swing_margins)
 
 
 def giving_way(ctx: Context, in_front: np.ndarray, behind: np.ndarray, touching: np.ndarray,
