@@ -321,7 +321,7 @@ def test_the_compiled_loops_command_exactly_what_their_python_source_does(monkey
     for module, names in ((safety, ("maximum", "minimum", "sign", "_motion", "_piece", "_pieces", "_rows", "_agents")),
                           (settings_module, ("disc_radius_compiled",)),
                           (decider, ("maximum", "minimum", "_clf_row", "_ease_and_scale", "_within_box")),
-                          (aim, ("_swing_margins",))):
+                          (aim, ("maximum", "minimum", "_relations", "_swing_margins"))):
         for name in names:
             monkeypatch.setattr(module, name, getattr(module, name).py_func)
     assert np.array_equal(commands(), compiled)

@@ -33,7 +33,7 @@ import numpy as np
 
 from mjnav import jit
 from mjnav.controllers.base import Observations
-from mjnav.controllers.ma_clf_qp_next.filter import Agents
+from mjnav.controllers.ma_clf_qp_next.filter import Agents, maximum, minimum
 from mjnav.controllers.ma_clf_qp_next.settings import Settings, stopping_radius
 from mjnav.routes import Route
 from mjnav.spec import FleetBounds
@@ -92,23 +92,46 @@ def give_way(ctx: Context, aim: Aim) -> None:
     to a robot of higher priority when the braking discs touch, keep off the lines of those with the way."""
     obs, a, s = ctx.obs, ctx.agents, ctx.settings
     toward, dist = _direction(obs, aim.target)
-    velocity = np.where(np.isfinite(obs.neighbor_velocities), obs.neighbor_velocities, 0.0)
     theirs = np.stack([np.cos(obs.neighbor_headings), np.sin(obs.neighbor_headings)], axis=-1)
-    along_theirs = np.einsum("nkj,nkj->nk", a.normal, theirs)  # NaN heading (movers, unknown): both False
-    facing_me, behind = along_theirs > 0, along_theirs < 0
-    in_front = np.einsum("nkj,nj->nk", a.normal, toward) < 0
-    touching = a.valid & (a.slack <= s.touch_slack[:, None])
-    closeness = np.where(a.valid, np.clip(1.0 - a.slack / s.swing_slack(ctx.bounds)[:, None], 0.0, 1.0), 0.0)
+    n, k = a.valid.shape
+    velocity, closeness, speed = np.empty((n, k, 2)), np.empty((n, k)), np.empty((n, k))
+    facing_me, behind, in_front, touching, moving = (np.empty((n, k), dtype=np.bool_) for _ in range(5))
+    _relations(a.normal, theirs, toward, a.valid, a.slack, s.touch_slack, s.swing_slack(ctx.bounds),
+               obs.neighbor_velocities, s.braking * s.period, velocity, closeness, speed, facing_me, behind, in_front,
+               touching, moving)
     passes = swing(ctx, aim, toward, dist, velocity, touching)
     yields = giving_way(ctx, in_front, behind, touching, closeness) & ~passes[:, None]
-    speed = np.linalg.norm(velocity, axis=2)
-    moving = speed > (s.braking * s.period)[:, None]
     back_away(ctx, aim, yields & ~moving, touching)
     movers = a.valid & ~a.shares & np.isnan(obs.neighbor_headings) & moving
     # a robot on its goal has nowhere to go: every robot coming at it within the swing's reach has the way
     coming = on_goal(s, obs)[:, None] & a.shares & facing_me & (closeness > 0)
     line = np.where((coming & ~moving)[..., None], theirs, velocity)
     off_lines(ctx, aim, movers | (yields & moving) | coming, line, speed)
+
+
+def _relations(normal: np.ndarray, theirs: np.ndarray, toward: np.ndarray, valid: np.ndarray, slack: np.ndarray,
+               touch: np.ndarray, reach: np.ndarray, sensed_velocity: np.ndarray, still: np.ndarray,
+               velocity: np.ndarray, closeness: np.ndarray, speed: np.ndarray, facing_me: np.ndarray,
+               behind: np.ndarray, in_front: np.ndarray, touching: np.ndarray, moving: np.ndarray) -> None:
+    """`give_way`'s view of each sensed agent (n, k), robot by robot: its velocity (unknown: 0), speed and
+    whether it moves (faster than `still`, what braking sheds in a period), whether it heads at this
+    robot or away (a NaN heading, movers and unknown: neither), whether it is in front (against the aim),
+    whether the braking discs touch, and how close the pair's slack is to the swing's reach (0-1)."""
+    for i in range(valid.shape[0]):
+        for j in range(valid.shape[1]):
+            vx, vy = sensed_velocity[i, j, 0], sensed_velocity[i, j, 1]
+            vx, vy = (vx if math.isfinite(vx) else 0.0), (vy if math.isfinite(vy) else 0.0)
+            velocity[i, j, 0], velocity[i, j, 1] = vx, vy
+            speed[i, j] = math.sqrt(vx * vx + vy * vy)
+            moving[i, j] = speed[i, j] > still[i]
+            along = normal[i, j, 0] * theirs[i, j, 0] + normal[i, j, 1] * theirs[i, j, 1]
+            facing_me[i, j], behind[i, j] = along > 0, along < 0
+            in_front[i, j] = normal[i, j, 0] * toward[i, 0] + normal[i, j, 1] * toward[i, 1] < 0
+            touching[i, j] = valid[i, j] and slack[i, j] <= touch[i]
+            closeness[i, j] = minimum(maximum(1.0 - slack[i, j] / reach[i], 0.0), 1.0) if valid[i, j] else 0.0
+
+
+_relations = jit.njit(_relations)
 
 
 def _direction(obs: Observations, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
