@@ -32,6 +32,11 @@ def build_robot(body: RobotBody, rgba: tuple[float, float, float] | None = None,
                 lookahead: float | None = None) -> mujoco.MjSpec:
     """A fresh robot spec sized for `body` (its own copy: attach it once)."""
     spec = load_spec(body.model)
+    extra = scene_parts(spec)
+    if extra:
+        raise RobotModelError(f"{body.model}: a robot model holds the robot alone (its worldbody only the "
+                              f"{C.BASE_BODY!r} body), this one also has {', '.join(extra)}: a scene file? "
+                              "mjnav adds the floor and light itself, and obstacles belong in <world>")
     missing = missing_parts(spec, lookahead is not None)
     if missing:
         raise RobotModelError(f"{body.model}: not a diffdrive model mjnav can size: it lacks {'; '.join(missing)}")
@@ -41,6 +46,15 @@ def build_robot(body: RobotBody, rgba: tuple[float, float, float] | None = None,
     if lookahead is not None:
         spec.site(C.LOOKAHEAD_SITE).pos[0] = lookahead
     return spec
+
+
+def scene_parts(spec: mujoco.MjSpec) -> list[str]:
+    """What the model's worldbody holds besides the robot's base body: a scene's floor, lights, cameras, more."""
+    world = spec.worldbody
+    parts = [(kind, item) for kind in ("geom", "light", "camera", "site", "frame")
+             for item in getattr(world, f"{kind}s")]
+    parts += [("body", item) for item in world.bodies if item.name != C.BASE_BODY]
+    return [f"a {kind} {item.name!r}" if item.name else f"a {kind}" for kind, item in parts]
 
 
 def missing_parts(spec: mujoco.MjSpec, lookahead: bool) -> list[str]:

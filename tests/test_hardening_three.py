@@ -1,0 +1,40 @@
+"""Issue 26, hardening round two, what remained: each class closed at its root, with a clear error."""
+
+import pytest
+from conftest import MODEL, scenario_xml
+
+from mjnav.cli import main
+
+TWO = '<robot name="a" pos="-1 0" goal="1 0"/><robot name="b" pos="1 0" goal="-1 0"/>'
+
+
+def cli(capsys, *argv):
+    """Exit status and the `mjnav: error:` lines of `mjnav argv` (never a traceback)."""
+    code = main([str(a) for a in argv])
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return code, [line for line in err.splitlines() if line.startswith("mjnav: error:")]
+
+
+def with_model(model) -> str:
+    return scenario_xml(TWO).replace(f'model="{MODEL}"', f'model="{model}"')
+
+
+# -- a robot model is a robot ------------------------------------------------------------------
+
+
+def test_a_scene_file_as_robot_model_is_refused_naming_the_file(write_scene, capsys):
+    scene_file = MODEL.parent / "scene.xml"
+    path = write_scene(with_model(scene_file))
+    code, errors = cli(capsys, "validate", path)
+    assert code == 2 and errors[0].startswith(f"mjnav: error: {path}:8: <robot name='a'> attribute 'model': "
+                                              f"{scene_file}: a robot model holds the robot alone")
+    assert "a geom 'floor', a light: a scene file?" in errors[0]
+
+
+def test_a_robot_model_with_a_second_body_is_refused(write_scene, capsys):
+    text = MODEL.read_text().replace("</worldbody>", '<body name="stowaway"><freejoint/><geom size="0.1"/></body>'
+                                     "</worldbody>")
+    model = write_scene(text, "robot.xml")
+    code, errors = cli(capsys, "validate", write_scene(with_model(model)))
+    assert code == 2 and "also has a body 'stowaway'" in errors[0]
