@@ -31,7 +31,7 @@ EXIT_SIGNAL = 128  # + the signal's number, as a shell reports a process a signa
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), warnings_to_stderr():  # no MUJOCO_LOG.TXT in the working directory
         warnings.showwarning = _show_warning
         try:
             for module in args.plugin:

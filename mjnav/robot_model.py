@@ -7,6 +7,7 @@ exactly what the scenario asked for.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -14,7 +15,7 @@ from typing import Any
 import mujoco
 
 from mjnav import constants as C
-from mjnav.spec import RobotBody
+from mjnav.spec import RobotBody, ScenarioWarning
 
 
 class RobotModelError(Exception):
@@ -22,10 +23,21 @@ class RobotModelError(Exception):
 
 
 def load_spec(path: Path) -> mujoco.MjSpec:
+    """The model's spec; MuJoCo's warnings while reading it join the error or become ScenarioWarnings (its own
+    handler would write MUJOCO_LOG.TXT into the working directory)."""
+    messages: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(messages.append)
     try:
-        return mujoco.MjSpec.from_file(str(path))
+        spec = mujoco.MjSpec.from_file(str(path))
     except Exception as err:  # MuJoCo raises ValueError with its parser's message
-        raise RobotModelError(f"{path}: cannot load robot model: {err}") from None
+        said = "".join(f" (MuJoCo: {m.strip()})" for m in messages)
+        raise RobotModelError(f"{path}: cannot load robot model: {err}{said}") from None
+    finally:
+        mujoco.set_mju_user_warning(previous)
+    for message in messages:
+        warnings.warn(f"{path}: MuJoCo: {message.strip()}", ScenarioWarning, stacklevel=2)
+    return spec
 
 
 def build_robot(body: RobotBody, rgba: tuple[float, float, float] | None = None,

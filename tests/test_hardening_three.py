@@ -1,8 +1,11 @@
 """Issue 26, hardening round two, what remained: each class closed at its root, with a clear error."""
 
+from pathlib import Path
+
 import pytest
 from conftest import MODEL, scenario_xml
 
+from mjnav import robot_model
 from mjnav.cli import main
 
 TWO = '<robot name="a" pos="-1 0" goal="1 0"/><robot name="b" pos="1 0" goal="-1 0"/>'
@@ -38,3 +41,13 @@ def test_a_robot_model_with_a_second_body_is_refused(write_scene, capsys):
     model = write_scene(text, "robot.xml")
     code, errors = cli(capsys, "validate", write_scene(with_model(model)))
     assert code == 2 and "also has a body 'stowaway'" in errors[0]
+
+
+def test_a_robot_model_that_is_not_mjcf_is_refused_and_leaves_no_mujoco_log(write_scene, tmp_path, capsys,
+                                                                            monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, errors = cli(capsys, "validate", write_scene(with_model("/etc/passwd")))
+    assert code == 2 and "a robot model is an MJCF file ending in .xml, got 'passwd'" in errors[0]
+    with pytest.raises(robot_model.RobotModelError, match="cannot load robot model.*MuJoCo: Must provide extension"):
+        robot_model.load_spec(Path("/etc/passwd"))
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

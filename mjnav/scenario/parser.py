@@ -570,6 +570,8 @@ class _Parser:
             model = self.base_dir / model
         if not resources.is_file(model):  # a symlink loop is not a file either
             raise self.error(f"robot model file not found: {model}", el, "model")
+        if model.suffix.lower() != ".xml":  # MuJoCo picks its decoder by the suffix
+            raise self.error(f"a robot model is an MJCF file ending in .xml, got {model.name!r}", el, "model")
         model = model.resolve()
         if values["track_width"] / 2 + WHEEL_HALF_WIDTH > values["body_radius"]:
             raise self.error(
