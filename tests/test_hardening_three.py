@@ -7,6 +7,7 @@ from conftest import MODEL, scenario_xml
 
 from mjnav import robot_model
 from mjnav.cli import main
+from mjnav.constants import MAX_ROBOTS
 
 TWO = '<robot name="a" pos="-1 0" goal="1 0"/><robot name="b" pos="1 0" goal="-1 0"/>'
 
@@ -51,3 +52,15 @@ def test_a_robot_model_that_is_not_mjcf_is_refused_and_leaves_no_mujoco_log(writ
     with pytest.raises(robot_model.RobotModelError, match="cannot load robot model.*MuJoCo: Must provide extension"):
         robot_model.load_spec(Path("/etc/passwd"))
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+# -- resources: counted before anything is built ---------------------------------------------------
+
+
+def test_explicit_robots_count_against_the_robot_limit(write_scene, capsys):
+    rows = "".join(f'<robot name="r{k}" pos="{k} 0" goal="{k} 5"/>\n' for k in range(MAX_ROBOTS + 1))
+    path = write_scene(scenario_xml(rows))
+    code, errors = cli(capsys, "validate", path)
+    line = 8 + MAX_ROBOTS
+    assert code == 2 and errors == [f"mjnav: error: {path}:{line}: <robot name='r{MAX_ROBOTS}'>: more than "
+                                    f"{MAX_ROBOTS} robots in the scenario (mjnav.constants.MAX_ROBOTS)"]

@@ -495,14 +495,20 @@ class _Parser:
         robots: list[RobotSpec] = []
         geoms: list[StaticGeom] = []
         keepouts: list[Keepout] = []
+        explicit = [child for child in el if child.tag == "robot"]
+        if len(explicit) > MAX_ROBOTS:  # counted before any is parsed
+            self.errors.append(self.too_many(explicit[MAX_ROBOTS], None))
+            return (), geoms
         for index, child in enumerate(el):
             if child.tag == "robot":
+                if len(robots) >= MAX_ROBOTS:
+                    self.errors.append(self.too_many(child, None))
+                    break
                 robots.extend(self.attempt([], self.robot, child, index, defaults))
             elif child.tag in GENERATORS:
                 layout, settings = self.attempt((Layout(), defaults), self.generated, child, index, defaults, keepouts)
                 if len(robots) + len(layout.robots) > MAX_ROBOTS:
-                    self.errors.append(self.error(f"more than {MAX_ROBOTS} robots in the scenario "
-                                                  "(mjnav.constants.MAX_ROBOTS)", child, "count"))
+                    self.errors.append(self.too_many(child, "count"))
                     break
                 robots.extend(self.attempt([], self.make_robots, child, layout.robots, settings))
                 geoms.extend(dataclasses.replace(g, line=child.sourceline, element=child.tag) for g in layout.geoms)
@@ -512,6 +518,9 @@ class _Parser:
                 self.errors.append(self.error(f"unknown element{did_you_mean(child.tag, makers)}; <robots> holds "
                                               f"{', '.join(makers)}", child))
         return tuple(robots), geoms
+
+    def too_many(self, el: Any, attribute: str | None) -> ScenarioError:
+        return self.error(f"more than {MAX_ROBOTS} robots in the scenario (mjnav.constants.MAX_ROBOTS)", el, attribute)
 
     def split_overrides(self, el: Any, own: dict[str, Param]) -> dict[str, dict[str, str]]:
         """Sort an element's attributes into its own, body, goal, controller and moved sensor ones."""
