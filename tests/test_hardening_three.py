@@ -5,9 +5,10 @@ from pathlib import Path
 import pytest
 from conftest import MODEL, scenario_xml
 
-from mjnav import robot_model
+from mjnav import robot_model, scenario
 from mjnav.cli import main
 from mjnav.constants import MAX_ROBOTS
+from mjnav.spec import ScenarioError
 
 TWO = '<robot name="a" pos="-1 0" goal="1 0"/><robot name="b" pos="1 0" goal="-1 0"/>'
 
@@ -64,3 +65,20 @@ def test_explicit_robots_count_against_the_robot_limit(write_scene, capsys):
     line = 8 + MAX_ROBOTS
     assert code == 2 and errors == [f"mjnav: error: {path}:{line}: <robot name='r{MAX_ROBOTS}'>: more than "
                                     f"{MAX_ROBOTS} robots in the scenario (mjnav.constants.MAX_ROBOTS)"]
+
+
+FLEX = '<flexcomp name="fx" type="grid" count="200 200 200" spacing="0.01 0.01 0.01" pos="5 5 1" dim="3"/>'
+
+
+@pytest.mark.parametrize("world, included, attribute", [
+    (FLEX, None, "count"),
+    ('<include file="inc.xml"/>', FLEX, "file"),
+    ('<replicate count="20" offset="1 0 0"><flexcomp type="grid" count="30 30 1" dim="2"/></replicate>', None,
+     "count"),
+])
+def test_a_flexcomp_counts_its_points_against_the_copy_limit(write_scene, world, included, attribute):
+    if included is not None:
+        write_scene(f"<mujoco>{included}</mujoco>", "inc.xml")
+    with pytest.raises(ScenarioError, match="<flexcomp count> makes [0-9]+ copies") as info:
+        scenario.load(write_scene(scenario_xml(TWO, world=world)))
+    assert info.value.line == 6 and info.value.attribute == attribute

@@ -68,6 +68,8 @@ MOVER_OWN = {
 # never processed); these keep it so and drop what a scenario has no use for.
 XML_PARSER = {"remove_comments": True, "remove_pis": True, "resolve_entities": False, "no_network": True,
               "huge_tree": False}
+# MJCF elements whose `count` makes that many bodies, geoms or flex vertices of one element (MAX_WORLD_COPIES)
+MANIFOLD = ("replicate", "flexcomp", "composite")
 XSI = "{http://www.w3.org/2001/XMLSchema-instance}"
 Overridden = dict[str, tuple[str, str]]  # attribute -> (element it was set on, "KEY=VALUE" as given)
 
@@ -430,8 +432,8 @@ class _Parser:
         el = copy.deepcopy(el)  # a copy (lines kept, entities refused already): include paths are made absolute
         for include in el.iter("include"):
             self.include(include)
-        for replicate in el.iter("replicate"):
-            self.check_copies(replicate)
+        for many in el.iter(*MANIFOLD):
+            self.check_copies(many)
         return "".join(etree.tostring(child, encoding="unicode") for child in el)
 
     def refuse_text(self, world: Any) -> None:
@@ -454,8 +456,8 @@ class _Parser:
         el.set("file", str(path))
         included = self.included_root(path, el)
         outer = _copies(el)
-        for replicate in included.iter("replicate"):
-            self.check_copies(replicate, outer, el)
+        for many in included.iter(*MANIFOLD):
+            self.check_copies(many, outer, el)
         if next(included.iter("include"), None) is not None:
             raise self.error(f"{path} includes another file; an included file must not include others", el, "file")
 
@@ -475,8 +477,9 @@ class _Parser:
         copies = outer * _copies(el)
         if copies > MAX_WORLD_COPIES:
             inside = "" if at is None else f" (line {el.sourceline} of the included file)"
-            raise self.error(f"nested <replicate> elements make {copies} copies{inside}; at most {MAX_WORLD_COPIES} "
-                             "(mjnav.constants.MAX_WORLD_COPIES: each copy is a body or geom MuJoCo builds)",
+            what = "nested <replicate> elements make" if el.tag == "replicate" else f"<{el.tag} count> makes"
+            raise self.error(f"{what} {copies} copies{inside}; at most {MAX_WORLD_COPIES} (mjnav.constants."
+                             "MAX_WORLD_COPIES: each copy is a body, geom or flex vertex MuJoCo builds)",
                              el if at is None else at, "count" if at is None else "file")
 
     # -- robots ----------------------------------------------------------------------------
@@ -803,14 +806,15 @@ class _Line:
 
 
 def _copies(el: Any) -> int:
-    """Copies MuJoCo makes of `el` through the <replicate> elements holding it (itself included)."""
+    """Copies MuJoCo makes of `el` (a flexcomp's or composite's points) through the <replicate> elements holding
+    it (itself included)."""
     copies = 1
-    for replicate in (el, *el.iterancestors("replicate")):
-        if replicate.tag != "replicate":
+    for many in (el, *el.iterancestors("replicate")):
+        if many.tag not in MANIFOLD:
             continue
-        text = replicate.get("count", "1").strip()
-        if re.fullmatch(r"\+?[0-9]{1,30}", text):  # MuJoCo reads "+1000000" too; it judges the rest
-            copies *= int(text)
+        counts = many.get("count", "1").split()
+        if all(re.fullmatch(r"\+?[0-9]{1,30}", n) for n in counts):  # MuJoCo reads "+1000000" too; it judges the rest
+            copies *= math.prod(int(n) for n in counts)
     return copies
 
 
