@@ -1,13 +1,16 @@
 """Issue 26, hardening round two, what remained: each class closed at its root, with a clear error."""
 
+import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import MODEL, scenario_xml
 
 from mjnav import robot_model, scenario
 from mjnav.cli import main
 from mjnav.constants import MAX_ROBOTS
+from mjnav.scenario import generators
 from mjnav.spec import ScenarioError
 
 TWO = '<robot name="a" pos="-1 0" goal="1 0"/><robot name="b" pos="1 0" goal="-1 0"/>'
@@ -50,7 +53,7 @@ def test_a_robot_model_that_is_not_mjcf_is_refused_and_leaves_no_mujoco_log(writ
     monkeypatch.chdir(tmp_path)
     code, errors = cli(capsys, "validate", write_scene(with_model("/etc/passwd")))
     assert code == 2 and "a robot model is an MJCF file ending in .xml, got 'passwd'" in errors[0]
-    with pytest.raises(robot_model.RobotModelError, match="cannot load robot model.*MuJoCo: Must provide extension"):
+    with pytest.raises(robot_model.RobotModelError, match=r"cannot load robot model.*MuJoCo: Must provide extension"):
         robot_model.load_spec(Path("/etc/passwd"))
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
@@ -79,6 +82,29 @@ FLEX = '<flexcomp name="fx" type="grid" count="200 200 200" spacing="0.01 0.01 0
 def test_a_flexcomp_counts_its_points_against_the_copy_limit(write_scene, world, included, attribute):
     if included is not None:
         write_scene(f"<mujoco>{included}</mujoco>", "inc.xml")
-    with pytest.raises(ScenarioError, match="<flexcomp count> makes [0-9]+ copies") as info:
+    with pytest.raises(ScenarioError, match=r"<flexcomp count> makes [0-9]+ copies") as info:
         scenario.load(write_scene(scenario_xml(TWO, world=world)))
     assert info.value.line == 6 and info.value.attribute == attribute
+
+
+def test_a_crowded_pillar_field_fails_at_once_naming_the_pillars(write_scene, capsys):
+    path = write_scene(scenario_xml('<pillars count="30" pillars="500" half_size="15.2" seed="7"/>'))
+    started = time.perf_counter()
+    code, errors = cli(capsys, "validate", path)
+    assert time.perf_counter() - started < 10  # 28 s when every point had 200 x 500 draws against every other
+    assert code == 2 and errors == [f"mjnav: error: {path}:8: <pillars> attribute 'pillars': cannot place 500 points "
+                                    "1.3 m apart in the area; make the area larger or the pillars or pillar_spacing "
+                                    "smaller"]
+
+
+def test_scattered_points_are_those_drawn_one_at_a_time():
+    low, high = np.array([-3.0, -3.0]), np.array([3.0, 3.0])
+    rng, again = np.random.default_rng(5), np.random.default_rng(5)
+    points = generators.scatter(rng, 20, 0.8, low, high, [generators.Keepout((0.0, 0.0), 0.5)], 0.2)
+    expected = []
+    while len(expected) < 20:
+        p = again.uniform(low, high)
+        if all(np.linalg.norm(np.array(expected).reshape(-1, 2) - p, axis=1) >= 0.8) and np.linalg.norm(p) >= 0.7:
+            expected.append(p)
+    assert np.array_equal(points, np.round(np.array(expected), 3))
+    assert rng.random() == again.random()  # the generator is left where one draw at a time leaves it

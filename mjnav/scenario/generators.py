@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import abc
 import math
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -121,29 +122,75 @@ class Line(Generator):
         return Layout(robots)
 
 
-MAX_DRAWS = 200  # tries per point before a field is declared too crowded
+MAX_DRAWS = 200  # tries per point of a field, on average, before it is declared too crowded
 
 
 def scatter(rng: np.random.Generator, count: int, spacing: float, low: np.ndarray, high: np.ndarray,
-            keepouts: list[Keepout], clearance: float) -> np.ndarray:
-    """`count` uniform points in the box, `spacing` apart and `clearance` clear of the keep-outs."""
-    crowded = ValueError(f"count: cannot place {count} points {spacing:g} m apart in the area; "
-                         "make the area larger or the count or min_spacing smaller")
+            keepouts: list[Keepout], clearance: float, names: tuple[str, str] = ("count", "min_spacing")) -> np.ndarray:
+    """`count` uniform points in the box, `spacing` apart and `clearance` clear of the keep-outs, drawn one at a
+    time; at most MAX_DRAWS * count draws in all, each judged against the points of its neighbouring cells only,
+    so a crowded field fails in a bounded time. `names`: the count's and the spacing's attributes, for the error."""
+    crowded = ValueError(f"{names[0]}: cannot place {count} points {spacing:g} m apart in the area; "
+                         f"make the area larger or the {names[0]} or {names[1]} smaller")
     if count > _room(spacing, low, high):
         raise crowded
-    points = np.empty((count, 2))
-    centres = np.array([k.center for k in keepouts]).reshape(-1, 2)
-    reach = np.array([k.radius + clearance for k in keepouts])
-    for k in range(count):
-        for _draw in range(MAX_DRAWS * max(count, 1)):
-            p = rng.uniform(low, high)
-            if np.all(np.linalg.norm(points[:k] - p, axis=1) >= spacing) and \
-                    np.all(np.linalg.norm(centres - p, axis=1) >= reach):
-                points[k] = p
+    placed = _Cells(spacing)
+    blocked = _Cells(max((k.radius + clearance for k in keepouts), default=0.0) or 1.0)
+    for k in keepouts:
+        blocked.add(*k.center, k.radius + clearance)
+    points: list[tuple[float, float]] = []
+    for x, y in _uniform(rng, low, high, MAX_DRAWS * count, lambda: len(points) == count):
+        if all(_distance(px - x, py - y) >= spacing for px, py, _ in placed.near(x, y)) and \
+                all(_distance(cx - x, cy - y) >= reach for cx, cy, reach in blocked.near(x, y)):
+            points.append((x, y))
+            placed.add(x, y, spacing)
+    if len(points) < count:
+        raise crowded
+    return np.round(np.array(points).reshape(-1, 2), 3)  # millimetre grid, as a file would hold
+
+
+def _uniform(rng: np.random.Generator, low: np.ndarray, high: np.ndarray, most: int,
+             done: Callable[[], bool], batch: int = 1024) -> Iterator[tuple[float, float]]:
+    """Points `rng.uniform(low, high)` would give one call at a time, drawn a batch at a time; the generator
+    is left as if only those taken had been drawn."""
+    taken = 0
+    while taken < most and not done():
+        state = rng.bit_generator.state
+        size = min(batch, most - taken)
+        block = rng.uniform(low, high, size=(size, 2)).tolist()
+        used = 0
+        for x, y in block:
+            if done():
                 break
-        else:
-            raise crowded
-    return np.round(points, 3)  # millimetre grid, as a file would hold
+            used += 1
+            yield x, y
+        taken += used
+        if used < size:
+            rng.bit_generator.state = state
+            rng.uniform(low, high, size=(used, 2))
+            return
+
+
+def _distance(dx: float, dy: float) -> float:
+    return math.sqrt(dx * dx + dy * dy)  # as np.linalg.norm rounds it: layouts stay as they were
+
+
+class _Cells:
+    """Points by square cell: every point closer than `size` to (x, y) is in its cell or the 8 around it."""
+
+    def __init__(self, size: float) -> None:
+        self.size = size * (1 + 1e-9)  # a hair wider, so that rounding never hides a neighbour
+        self.cells: dict[tuple[int, int], list[tuple[float, float, float]]] = {}
+
+    def key(self, x: float, y: float) -> tuple[int, int]:
+        return math.floor(x / self.size), math.floor(y / self.size)
+
+    def add(self, x: float, y: float, reach: float) -> None:
+        self.cells.setdefault(self.key(x, y), []).append((x, y, reach))
+
+    def near(self, x: float, y: float) -> list[tuple[float, float, float]]:
+        i, j = self.key(x, y)
+        return [p for di in (-1, 0, 1) for dj in (-1, 0, 1) for p in self.cells.get((i + di, j + dj), ())]
 
 
 def _room(spacing: float, low: np.ndarray, high: np.ndarray) -> float:
@@ -209,7 +256,8 @@ class Pillars(Generator):
         edge = half - 1.0  # pillars keep a metre from the border, robots 0.4 m
         if edge <= 0:
             raise ValueError("half_size: must exceed 1 m (pillars keep 1 m from the border)")
-        pillars = scatter(rng, values["pillars"], values["pillar_spacing"], centre - edge, centre + edge, [], 0.0)
+        pillars = scatter(rng, values["pillars"], values["pillar_spacing"], centre - edge, centre + edge, [], 0.0,
+                          ("pillars", "pillar_spacing"))
         # pillars are keep-outs of radius 0: `clearance` is measured from their centres
         keep = keepouts + [Keepout((float(x), float(y)), 0.0) for x, y in pillars]
         low, high = centre - (half - 0.4), centre + (half - 0.4)
