@@ -410,15 +410,16 @@ def _validate(args: argparse.Namespace) -> int:
     for path in args.scenes:
         try:
             scn = mjnav.load_scenario(path)
-            scene = compose.compile_scene(scn)
-            mjnav.Simulation(scn, scene=scene)  # checks what the run would allocate
+            size = compose.check_scene(scn)
+            mjnav.Simulation(scn)  # checks what the run would allocate
         except (ScenarioError, ValueError) as err:
             _error(err)
             failed += 1
             continue
-        m = scene.model
-        print(f"{path}: ok: {len(scn.robots)} robots, {m.nbody} bodies, {m.ngeom} geoms, "
-              f"{m.nu} actuators, control {scn.control_rate:g} Hz / physics {1 / scn.timestep:g} Hz")
+        built = "" if size.build_s is None else f"; building it takes about {size.build_s:.0f} s (one robot of " \
+            "each kind built)"
+        print(f"{path}: ok: {len(scn.robots)} robots, {size.bodies} bodies, {size.geoms} geoms, "
+              f"{size.actuators} actuators, control {scn.control_rate:g} Hz / physics {1 / scn.timestep:g} Hz{built}")
     return EXIT_BAD_INPUT if failed else 0
 
 

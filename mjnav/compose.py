@@ -7,7 +7,8 @@ sized by `robot_model.build_robot` and attached at its start pose under the pref
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -18,7 +19,7 @@ from mjnav import obstacles
 from mjnav.colors import robot_colors
 from mjnav.params import MAX_MAGNITUDE
 from mjnav.robot_model import RobotModelError, build_robot
-from mjnav.spec import MoverSpec, Scenario, ScenarioError, StaticGeom
+from mjnav.spec import MoverSpec, RobotBody, RobotSpec, Scenario, ScenarioError, StaticGeom
 
 INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
@@ -95,6 +96,47 @@ def compile_scene(scenario: Scenario) -> CompiledScene:
         raise ScenarioError(f"MuJoCo cannot compile the scene: {err}", path=scenario.path) from None
     check_placements(scenario, model)
     return CompiledScene(scenario, spec, model, _index(model, scenario), _mover_index(model, scenario))
+
+
+@dataclass(frozen=True)
+class SceneSize:
+    """What the compiled scene holds; `build_s` the estimated time to build it when it was not built."""
+
+    bodies: int
+    geoms: int
+    actuators: int
+    build_s: float | None = None
+
+
+def check_scene(scenario: Scenario) -> SceneSize:
+    """Every check `compile_scene` makes, without building a fleet larger than VALIDATE_BUILDS_UP_TO: the world,
+    the movers and one robot of each kind (model, sizes, look-ahead) are built, and every robot's placement is
+    checked against that world; the sizes are counted and the build time estimated."""
+    robots = scenario.robots
+    if len(robots) <= C.VALIDATE_BUILDS_UP_TO:
+        model = compile_scene(scenario).model
+        return SceneSize(model.nbody, model.ngeom, model.nu)
+    kinds = {_kind(r): r for r in reversed(robots)}
+    sample = compile_scene(replace(scenario, robots=tuple(kinds.values()))).model
+    check_placements(scenario, sample)
+    parts = {key: _parts(sample, robot.name) for key, robot in kinds.items()}
+    extra = [parts[_kind(r)] for r in robots if kinds[_kind(r)] is not r]
+    bodies, geoms, actuators = (getattr(sample, n) + sum(p[i] for p in extra)
+                                for i, n in enumerate(("nbody", "ngeom", "nu")))
+    return SceneSize(bodies, geoms, actuators, C.BUILD_S_PER_ROBOT_SQUARED * len(robots) ** 2)
+
+
+def _kind(robot: RobotSpec) -> tuple[RobotBody, Any]:
+    return robot.body, robot.controller.params.get("lookahead")
+
+
+def _parts(model: mujoco.MjModel, name: str) -> tuple[int, int, int]:
+    """Bodies, geoms and actuators of the robot `name` in `model`."""
+    def count(kind: mujoco.mjtObj, n: int) -> int:
+        return sum((mujoco.mj_id2name(model, kind, i) or "").startswith(f"{name}/") for i in range(n))
+
+    return (count(mujoco.mjtObj.mjOBJ_BODY, model.nbody), count(mujoco.mjtObj.mjOBJ_GEOM, model.ngeom),
+            count(mujoco.mjtObj.mjOBJ_ACTUATOR, model.nu))
 
 
 def compile_world(scenario: Scenario) -> mujoco.MjModel:

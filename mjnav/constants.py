@@ -42,6 +42,8 @@ MAX_MOVERS = 1_000  # movers in a scenario: each is a MuJoCo body and a sensed a
 MAX_PILLARS = 10_000  # pillars of one <pillars> field: each is a static geom the routes plan around
 MAX_WORLD_COPIES = 10_000  # copies nested <replicate> elements in <world> make of one element
 MAX_MOVER_RADIUS = 2.0  # m: a mover is an agent the robots sense and pass (a person, a cart, a robot)
+VALIDATE_BUILDS_UP_TO = 500  # robots `mjnav validate` builds whole; a larger fleet is checked one robot of each kind
+BUILD_S_PER_ROBOT_SQUARED = 25 / 2000**2  # MuJoCo 4's model building is quadratic: about 25 s for 2000 robots here
 MAX_RECORDING_BYTES = 4 << 30  # the recording is preallocated for the whole run before it starts
 
 MOVING = 0.05  # m/s: an agent slower than this counts as standing (controller rules, passages)

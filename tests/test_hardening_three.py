@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from conftest import MODEL, scenario_xml
 
-from mjnav import robot_model, scenario
+from mjnav import compose, robot_model, scenario
 from mjnav.cli import main
 from mjnav.constants import MAX_ROBOTS
 from mjnav.scenario import generators
@@ -108,3 +108,34 @@ def test_scattered_points_are_those_drawn_one_at_a_time():
             expected.append(p)
     assert np.array_equal(points, np.round(np.array(expected), 3))
     assert rng.random() == again.random()  # the generator is left where one draw at a time leaves it
+
+
+MIXED = ('<circle count="8" radius="3"/><line count="3" from="-6 -1" to="-6 1" shift="12 0" body_radius="0.12"/>'
+         '<robot name="far" pos="0 6" goal="0 8"/>')
+
+
+def test_a_large_fleet_is_checked_from_one_robot_of_each_kind(monkeypatch):
+    scn = scenario.loads(scenario_xml(MIXED, world='<geom type="box" size="0.2 0.2 0.2" pos="0 -6 0.2"/>'))
+    whole = compose.compile_scene(scn).model
+    assert compose.check_scene(scn) == compose.SceneSize(whole.nbody, whole.ngeom, whole.nu)
+    monkeypatch.setattr(compose.C, "VALIDATE_BUILDS_UP_TO", 1)
+    size = compose.check_scene(scn)
+    assert (size.bodies, size.geoms, size.actuators) == (whole.nbody, whole.ngeom, whole.nu)
+    assert size.build_s == pytest.approx(compose.C.BUILD_S_PER_ROBOT_SQUARED * 12**2)
+
+
+def test_a_large_fleet_still_has_every_placement_checked(monkeypatch):
+    scn = scenario.loads(scenario_xml(MIXED, world='<geom name="w" type="box" size="0.5 0.5 0.2" pos="0 8 0.2"/>'))
+    monkeypatch.setattr(compose.C, "VALIDATE_BUILDS_UP_TO", 1)
+    with pytest.raises(ScenarioError, match="robot 'far' has its goal inside obstacle geom 'w'"):
+        compose.check_scene(scn)
+
+
+def test_validate_answers_a_fleet_of_thousands_in_seconds_with_the_build_time(write_scene, capsys):
+    path = write_scene(scenario_xml('<circle count="3000" radius="400"/>'))
+    started = time.perf_counter()
+    code = main(["validate", str(path)])
+    assert time.perf_counter() - started < 30  # building the model took minutes
+    out = capsys.readouterr().out
+    assert code == 0 and "3000 robots, 9001 bodies, 15001 geoms, 6000 actuators" in out
+    assert "building it takes about 56 s (one robot of each kind built)" in out
