@@ -30,7 +30,8 @@ def compute(rec: Recording) -> dict[str, Any]:
         "scenario": rec.scenario,
         "n_robots": n,
         "n_reached": int(reached.sum()),
-        "success_rate": float(reached.mean()),
+        # success: the robot reached its goal and never touched another robot, an obstacle or a mover
+        "success_rate": float((reached & ~touched(rec)).mean()),
         "collisions": len(rec.contact_pairs),
         "safety_violations": int(np.sum(pair_gap < pair_radius - VIOLATION_TOLERANCE)),
         # None when no pair ever came within the tracked range (`probes.Separation`)
@@ -61,6 +62,15 @@ def compute(rec: Recording) -> dict[str, Any]:
         # versions, seed, settings, scenario name and text hash, start time (None: a recording assembled by hand)
         PROVENANCE: rec.run.provenance(rec.scenario) if rec.run is not None else None,
     }
+
+
+def touched(rec: Recording) -> np.ndarray:
+    """(n,) robots that touched another robot, an obstacle or a mover at any time of the run."""
+    hit = np.zeros(rec.n_robots, dtype=bool)
+    hit[np.asarray(rec.contact_pairs, dtype=int).ravel()] = True
+    for pairs in (rec.obstacle_contact_pairs, rec.mover_contact_pairs):
+        hit[np.asarray(pairs, dtype=int).reshape(-1, 2)[:, 0]] = True
+    return hit
 
 
 def waiting_time(rec: Recording) -> np.ndarray:

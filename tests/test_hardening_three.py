@@ -1,13 +1,15 @@
 """Issue 26, hardening round two, what remained: each class closed at its root, with a clear error."""
 
+import json
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from conftest import MODEL, scenario_xml
 
-from mjnav import compose, robot_model, scenario
+from mjnav import compose, metrics, robot_model, scenario
 from mjnav.cli import main
 from mjnav.constants import MAX_ROBOTS
 from mjnav.scenario import generators
@@ -139,3 +141,20 @@ def test_validate_answers_a_fleet_of_thousands_in_seconds_with_the_build_time(wr
     out = capsys.readouterr().out
     assert code == 0 and "3000 robots, 9001 bodies, 15001 geoms, 6000 actuators" in out
     assert "building it takes about 56 s (one robot of each kind built)" in out
+
+
+# -- metrics that agree with each other ------------------------------------------------------------
+
+
+def test_a_robot_that_touched_anything_is_not_a_success():
+    rec = SimpleNamespace(n_robots=4, contact_pairs=np.array([[0, 1]]), obstacle_contact_pairs=np.array([[2, 7]]),
+                          mover_contact_pairs=np.zeros((0, 2)))
+    assert metrics.touched(rec).tolist() == [True, True, True, False]
+
+
+def test_a_run_with_contacts_is_not_called_a_success(tmp_path, capsys):
+    """Sensor radius 0.35 with r = 0.3: both robots arrive, but they touched on the way."""
+    code = main(["run", "swap_2", "--set", "sensor.radius=0.35", "--no-video", "--quiet", "--out", str(tmp_path),
+                 "--metrics", str(tmp_path / "m.json")])
+    report = json.loads((tmp_path / "m.json").read_text())
+    assert code == 0 and (report["n_reached"], report["collisions"], report["success_rate"]) == (2, 1, 0.0)
