@@ -1,8 +1,13 @@
 """A seeded mutator over the shipped scenes, and a harness that runs its cases like a new user would.
 
-Each case is a mutated scenario file (attribute values, elements, raw bytes, robot models) and
-sometimes mutated command-line options; it goes through `mjnav validate` and, when that
-accepts it, a short `mjnav run`. Cases run in worker processes with an address-space limit
+Each case is a mutated scenario file and sometimes mutated command-line options; it goes through
+`mjnav validate` and, when that accepts it, a short `mjnav run` (in the ideal world when validate did
+not build the fleet: above VALIDATE_BUILDS_UP_TO robots MuJoCo's model takes minutes to build, by
+design). Mutations change attribute values, XML structure (elements removed, duplicated, moved or
+copied into others: a <mover> inside a <robot>), names (MJCF and path payloads, duplicates), the
+MJCF of <world> and of included files (flexcomp, replicate, huge counts, unbounded geoms), counts
+near the limits (thousands of robots, crowded pillar fields), robot models (broken, scene files,
+not MJCF) and bytes. Cases run in worker processes with an address-space limit
 (`resource.setrlimit(RLIMIT_AS)`) and a per-case time limit, and each ends in one outcome:
 
     clean      exit status 2 with "mjnav: error:" (or an argparse usage error)
@@ -159,11 +164,19 @@ def _broken_model(root: Any, elements: list[Any], rng: random.Random, workdir: P
         "renamed wheel joint": lambda m: m.find(".//joint[@name='wheel_left']").set("name", "wl"),
         "no chassis": lambda m: _remove(m, ".//geom[@name='chassis']"),
         "no actuator": lambda m: _remove(m, ".//actuator/*"),
+        "a scene file": lambda m: m.find("worldbody").extend(
+            etree.fromstring('<wrap><geom name="floor" type="plane" size="0 0 1"/><light/></wrap>')),
+        "a second free body": lambda m: m.find("worldbody").append(
+            etree.fromstring('<body name="stowaway"><freejoint/><geom size="0.1"/></body>')),
     }
-    what = rng.choice(tuple(breaks))
-    breaks[what](model)
-    path = workdir / f"model_{rng.randrange(1 << 30)}.xml"
-    path.write_bytes(etree.tostring(model))
+    what = rng.choice((*breaks, "not MJCF"))
+    if what == "not MJCF":
+        path = workdir / f"model_{rng.randrange(1 << 30)}.{rng.choice(('txt', 'xml', 'obj'))}"
+        path.write_text("root:x:0:0:root:/root:/bin/bash\n")
+    else:
+        breaks[what](model)
+        path = workdir / f"model_{rng.randrange(1 << 30)}.xml"
+        path.write_bytes(etree.tostring(model))
     defaults = root.find("robot_defaults")
     if defaults is None:
         defaults = etree.SubElement(root, "robot_defaults")
@@ -181,6 +194,98 @@ def _path_name(root: Any, elements: list[Any], rng: random.Random, workdir: Path
     return f"name={name!r}"
 
 
+def _move_element(root: Any, elements: list[Any], rng: random.Random, workdir: Path) -> str:
+    """An element moved (or copied) into another: a <mover> inside a <robot>, a <robots> inside <world>."""
+    el = rng.choice(elements[1:])
+    hosts = [h for h in elements if h is not el and el not in h.iterancestors() and h not in el.iter()]
+    if not hosts:
+        return "nothing"
+    host = rng.choice(hosts)
+    copy = rng.random() < 0.5
+    host.append(etree.fromstring(etree.tostring(el)) if copy else el)
+    return f"<{el.tag}> {'copied' if copy else 'moved'} into <{host.tag}>"
+
+
+INJECTED = 'x" type="sphere" size="0.1"/><body name="evil"><freejoint/><geom size="0.1"/></body><geom name="'
+NAMES = (
+    INJECTED, 'a"', "a/b", "../x", "a b", "-a", "é", "a" * 101, "", "x'/><geom size='1", "&amp;", "a..b",
+    "floor", "world", "r0", "m0", "a\tb", "\u202e", "name/chassis",
+)
+NAMED = ("robot", "mover", "circle", "line", "random", "pillars")
+
+
+def _names(root: Any, elements: list[Any], rng: random.Random, workdir: Path) -> str:
+    """A robot, mover or generator name (a prefix) holding MJCF or path text, or every robot of one name."""
+    named = [el for el in elements if el.tag in NAMED]
+    if not named:
+        return "nothing"
+    if rng.random() < 0.2:
+        for el in named:
+            if el.tag in ("robot", "mover"):
+                el.set("name", "twin")
+        return "every robot and mover named 'twin'"
+    el = rng.choice(named)
+    key = "name" if el.tag in ("robot", "mover") else "prefix"
+    value = rng.choice(NAMES)
+    el.set(key, value)
+    return f"<{el.tag} {key}={value[:20]!r}>"
+
+
+MJCF = (
+    '<flexcomp name="fx" type="grid" count="200 200 200" spacing="0.01 0.01 0.01" pos="5 5 1" dim="3"/>',
+    '<replicate count="20"><flexcomp type="grid" count="30 30 1" dim="2" pos="9 9 1"/></replicate>',
+    '<replicate count="+1000000"><geom type="sphere" size="0.01" pos="0 9 0"/></replicate>',
+    '<replicate count="100" offset="0.1 0 0"><replicate count="101" offset="0 0.1 0">'
+    '<geom type="sphere" size="0.01" pos="9 9 0"/></replicate></replicate>',
+    '<composite type="particle" count="100 100 100" spacing="0.01"><geom size="0.001"/></composite>',
+    '<geom type="box" size="0.1 0.1 0.1" pos="inf 0 0"/>', '<geom type="box" size="1e300 1 1" pos="0 9 0"/>',
+    '<body name="loose" pos="9 9 1"><freejoint/><geom size="0.1"/></body>',
+    '<geom name="floor" type="plane" size="0 0 1"/>', '<include file="inc_other.xml"/>', "<light/><camera/>",
+)
+
+
+def _included_mjcf(root: Any, elements: list[Any], rng: random.Random, workdir: Path) -> str:
+    """MJCF in <world> that MuJoCo would blow up on (flexcomp, replicate, huge counts), directly or included."""
+    snippet = rng.choice(MJCF)
+    world = root.find("world")
+    if world is None:
+        world = etree.Element("world")
+        root.insert(0, world)
+    if rng.random() < 0.5:
+        path = workdir / f"inc_{rng.randrange(1 << 30)}.xml"
+        head = '<!DOCTYPE mujoco [<!ENTITY x "y">]>' if rng.random() < 0.1 else ""
+        path.write_text(f"{head}<mujoco>{snippet}</mujoco>")
+        world.append(etree.Element("include", file=str(path)))
+        return f"included {snippet[:40]}"
+    world.append(etree.fromstring(f"<wrap>{snippet}</wrap>")[0])
+    return f"<world> + {snippet[:40]}"
+
+
+def _crowd(root: Any, elements: list[Any], rng: random.Random, workdir: Path) -> str:
+    """Counts near and past the limits: thousands of robots, explicit or generated, a crowded pillar field."""
+    robots = root.find("robots")
+    if robots is None:
+        robots = etree.SubElement(root, "robots")
+    choice = rng.randrange(4)
+    if choice == 0:
+        count = rng.choice((600, 3000, 10_001))
+        etree.SubElement(robots, "circle", count=str(count), radius=str(count * 0.15), center="0 200")
+        return f"<circle count={count}>"
+    if choice == 1:
+        count = rng.choice((1000, 5000, 10_001))
+        name = rng.choice(("dup", None))
+        for k in range(count):
+            etree.SubElement(robots, "robot", name=name or f"x{k}", pos=f"{k * 0.5} 300", goal=f"{k * 0.5} 302")
+        return f"{count} explicit robots" + (" of one name" if name else "")
+    if choice == 2:
+        pillars, half = rng.choice(((500, "15.2"), (500, "5"), (2000, "30"), (10_000, "60")))
+        etree.SubElement(robots, "pillars", count="10", pillars=str(pillars), half_size=half, center="0 -200")
+        return f"<pillars pillars={pillars} half_size={half}>"
+    count = rng.choice((3000, 10_000))
+    etree.SubElement(robots, "random", count=str(count), area="-300 400 300 700")
+    return f"<random count={count}>"
+
+
 def _remove(model: Any, xpath: str) -> None:
     for el in model.findall(xpath):
         el.getparent().remove(el)
@@ -189,7 +294,8 @@ def _remove(model: Any, xpath: str) -> None:
 MUTATIONS: dict[str, Callable[[Any, list[Any], random.Random, Path], str]] = {
     "set": _set_attribute, "set2": _set_attribute, "drop": _drop_attribute, "child": _add_child,
     "remove": _remove_element, "duplicate": _duplicate_element, "model": _broken_model, "name": _path_name,
-    "bytes": lambda *_: "raw bytes",
+    "bytes": lambda *_: "raw bytes", "move": _move_element, "names": _names, "mjcf": _included_mjcf,
+    "crowd": _crowd,
 }
 
 ATTACKS = (
@@ -353,8 +459,10 @@ def serve(memory_limit: int) -> None:
     for line in sys.stdin:
         request = json.loads(line)
         os.chdir(request["cwd"])
-        answer = {"kind": "accepted"}
+        answer: dict[str, Any] = {"kind": "accepted"}
         for command in request["commands"]:
+            if answer.get("unbuilt") and command[0] == "run":  # its MuJoCo model takes minutes to build, by design
+                command = [*command, "--world", "unicycle"]
             answer = _command(command)
             if answer["kind"] != "accepted":
                 break
@@ -362,12 +470,12 @@ def serve(memory_limit: int) -> None:
         answers.flush()
 
 
-def _command(argv: list[str]) -> dict[str, str]:
+def _command(argv: list[str]) -> dict[str, Any]:
     from mjnav.cli import main
 
-    err = io.StringIO()
+    out, err = io.StringIO(), io.StringIO()
     try:
-        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             code = main(argv)
     except SystemExit as exit_:
         code = exit_.code if isinstance(exit_.code, int) else 1
@@ -377,7 +485,7 @@ def _command(argv: list[str]) -> dict[str, str]:
         return {"kind": "traceback", "detail": traceback.format_exc(limit=-3)}
     message = err.getvalue()
     if code == 0:
-        return {"kind": "accepted"}
+        return {"kind": "accepted", "unbuilt": "building it takes about" in out.getvalue()}
     if code == 2 and ("mjnav: error:" in message or "usage:" in message):
         return {"kind": "clean", "detail": message.strip().splitlines()[-1][:300]}
     return {"kind": "traceback", "detail": f"exit status {code}: {message[-300:]}"}
