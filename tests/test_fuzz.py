@@ -22,3 +22,11 @@ def test_mutated_scenarios_give_clean_errors_or_are_accepted():
                 for o in outcomes if o.kind in fuzz.FAILURES]
     assert not failures, "\n".join(failures[:10])
     assert tally["clean"] > CASES // 3 and tally["accepted"] > CASES // 10  # the mutator reaches both sides
+
+
+def test_the_mutator_reaches_structure_names_included_mjcf_and_counts(tmp_path):
+    made = list(fuzz.cases(300, 0, tmp_path))
+    kinds = {case.mutation.split(":")[0] for case in made}
+    assert kinds == set(fuzz.MUTATIONS)
+    assert any(c.mutation.startswith("move:") and c.mutation.endswith("into <robot>") for c in made)
+    assert any(c.mutation.startswith("mjcf: included") for c in made) and list(tmp_path.glob("inc_*.xml"))
