@@ -158,3 +158,12 @@ def test_a_run_with_contacts_is_not_called_a_success(tmp_path, capsys):
                  "--metrics", str(tmp_path / "m.json")])
     report = json.loads((tmp_path / "m.json").read_text())
     assert code == 0 and (report["n_reached"], report["collisions"], report["success_rate"]) == (2, 1, 0.0)
+
+
+def test_thousands_of_robots_of_one_name_are_a_duplicate_error_before_any_build(write_scene, capsys, monkeypatch):
+    monkeypatch.setattr(compose, "compile_scene", lambda scn: pytest.fail("built"))
+    rows = "".join(f'<robot name="twin" pos="{k} 0" goal="{k} 5"/>\n' for k in range(5000))
+    path = write_scene(scenario_xml(rows))
+    code, errors = cli(capsys, "validate", path)
+    assert code == 2 and errors[0] == f"mjnav: error: {path}:9: <robot> attribute 'name': duplicate " \
+                                      "robot name 'twin'"
