@@ -268,11 +268,11 @@ def _crowd(root: Any, elements: list[Any], rng: random.Random, workdir: Path) ->
         robots = etree.SubElement(root, "robots")
     choice = rng.randrange(4)
     if choice == 0:
-        count = rng.choice((600, 3000, 10_001))
+        count = rng.choice((600, 10_001))  # past VALIDATE_BUILDS_UP_TO, past MAX_ROBOTS
         etree.SubElement(robots, "circle", count=str(count), radius=str(count * 0.15), center="0 200")
         return f"<circle count={count}>"
     if choice == 1:
-        count = rng.choice((1000, 5000, 10_001))
+        count = rng.choice((600, 5000, 10_001))
         name = rng.choice(("dup", None))
         for k in range(count):
             etree.SubElement(robots, "robot", name=name or f"x{k}", pos=f"{k * 0.5} 300", goal=f"{k * 0.5} 302")
@@ -281,7 +281,7 @@ def _crowd(root: Any, elements: list[Any], rng: random.Random, workdir: Path) ->
         pillars, half = rng.choice(((500, "15.2"), (500, "5"), (2000, "30"), (10_000, "60")))
         etree.SubElement(robots, "pillars", count="10", pillars=str(pillars), half_size=half, center="0 -200")
         return f"<pillars pillars={pillars} half_size={half}>"
-    count = rng.choice((3000, 10_000))
+    count = rng.choice((600, 10_001))
     etree.SubElement(robots, "random", count=str(count), area="-300 400 300 700")
     return f"<random count={count}>"
 
