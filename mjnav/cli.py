@@ -74,12 +74,12 @@ def _parser() -> argparse.ArgumentParser:
     out.add_argument("--no-video", action="store_true", help="do not render a video")
     run.add_argument("--out", type=Path, help="directory for the recording (<scenario>.h5, with the metrics)")
     run.add_argument("--metrics", type=Path, help="write the metrics as JSON to this file")
-    run.add_argument("--duration", type=_duration,
+    run.add_argument("--duration", type=_as_scenario("duration"),
                      help="simulated seconds (overrides the scenario); the run stops at the last whole control "
                           "period not beyond it")
     run.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco",
                      help="MuJoCo physics (default) or ideal unicycles (no video)")
-    run.add_argument("--seed", type=_seed, help="seed of the run's randomness (default: the scenario's)")
+    run.add_argument("--seed", type=_as_scenario("seed"), help="seed of the run's randomness (default: the scenario's)")
     _video_arguments(run)
     run.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], type=_setting,
                      help="override a scenario-wide setting, e.g. --set horizon=0.4 or --set sensor.radius=2 "
@@ -206,22 +206,15 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _duration(text: str) -> float:
-    """--duration, judged as the scenario's own duration attribute is."""
-    try:
-        value: float = config.SCENARIO_PARAMS["duration"].parse(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
-    return value
+def _as_scenario(name: str) -> Callable[[str], Any]:
+    """An option's type that judges it as the scenario's own attribute `name` is (--duration, --seed)."""
+    def parse(text: str) -> Any:
+        try:
+            return config.SCENARIO_PARAMS[name].parse(text)
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
 
-
-def _seed(text: str) -> int:
-    """--seed, judged as the scenario's own seed attribute is."""
-    try:
-        value: int = config.SCENARIO_PARAMS["seed"].parse(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(str(err)) from None
-    return value
+    return parse
 
 
 def _seeds(text: str) -> list[int]:

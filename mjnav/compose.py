@@ -27,8 +27,6 @@ INTEGRATORS = {
     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
     "rk4": mujoco.mjtIntegrator.mjINT_RK4,
 }
-# What lxml may do with the MJCF of <world> (as the scenario parser): no entities, no DTD, no network.
-SAFE_XML = {"resolve_entities": False, "no_network": True, "huge_tree": False, "load_dtd": False}
 _OPTION = mujoco.MjSpec().option
 OPTION_FIELDS = tuple(name for name in dir(_OPTION)
                       if not name.startswith("_") and not callable(getattr(_OPTION, name)))
@@ -240,7 +238,7 @@ def _wrap(worldbody: str) -> str:
     """The <world> children inside <mujoco><worldbody>: parsed as elements, so that text which is not whole
     elements (a stray '</worldbody>') fails as MJCF instead of escaping the worldbody."""
     try:
-        children = etree.fromstring(f"<worldbody>{worldbody}</worldbody>", etree.XMLParser(**SAFE_XML))
+        children = etree.fromstring(f"<worldbody>{worldbody}</worldbody>", etree.XMLParser(**C.SAFE_XML))
     except etree.XMLSyntaxError as err:
         raise ValueError(f"not well-formed MJCF elements: {err.msg}") from None
     root = etree.Element("mujoco")
@@ -264,7 +262,7 @@ def _failing_child_line(scenario: Scenario) -> int | None:
     if scenario.path is None or scenario.world_line is None:
         return None
     try:
-        root = etree.parse(str(scenario.path), etree.XMLParser(**SAFE_XML)).getroot()
+        root = etree.parse(str(scenario.path), etree.XMLParser(**C.SAFE_XML)).getroot()
     except (OSError, etree.XMLSyntaxError):  # changed since it was parsed: the whole is reported
         return None
     world = root.find("world")

@@ -24,7 +24,7 @@ from lxml import etree
 from scipy.spatial import cKDTree
 
 from mjnav import config, resources
-from mjnav.constants import MAX_MOVER_RADIUS, MAX_MOVERS, MAX_ROBOTS, MAX_WORLD_COPIES, WHEEL_HALF_WIDTH
+from mjnav.constants import MAX_MOVER_RADIUS, MAX_MOVERS, MAX_ROBOTS, MAX_WORLD_COPIES, SAFE_XML, WHEEL_HALF_WIDTH
 from mjnav.controllers import CONTROLLERS
 from mjnav.params import Param, in_range, plain_name, positive
 from mjnav.scenario.generators import GENERATORS, Keepout, Layout, Placement, seeded_rng
@@ -64,10 +64,8 @@ MOVER_OWN = {
     "path": Param("str", None, "waypoints 'x y; x y; ...'", unit="m"),
     "loop": Param("bool", True, "return to the first waypoint and go on"),
 }
-# lxml's defaults already refuse external entities, entity expansion bombs and XInclude (which is
-# never processed); these keep it so and drop what a scenario has no use for.
-XML_PARSER = {"remove_comments": True, "remove_pis": True, "resolve_entities": False, "no_network": True,
-              "huge_tree": False}
+# SAFE_XML, dropping what a scenario has no use for
+XML_PARSER = {**SAFE_XML, "remove_comments": True, "remove_pis": True}
 # MJCF elements whose `count` makes that many bodies, geoms or flex vertices of one element (MAX_WORLD_COPIES)
 MANIFOLD = ("replicate", "flexcomp", "composite")
 XSI = "{http://www.w3.org/2001/XMLSchema-instance}"
