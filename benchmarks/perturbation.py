@@ -1,6 +1,7 @@
 """Benchmark: how far a scene's outcome spreads when every start moves by a hair. Prints a table; asserts nothing.
 
     python benchmarks/perturbation.py SCENE [--runs 8] [--offset 1e-9] [--workers 2] [--world mujoco]
+        [--controller NAME]
 
 Many robots deciding on thresholds make a chaotic system: a nanometre at the start grows to metres
 within seconds (see README "Spread of outcomes"). A run's seed changes only what the scene leaves to
@@ -24,11 +25,11 @@ from mjnav.parallel import run_all
 KEYS = ("n_reached", "makespan", "mean_wait_s", "min_separation", "collisions", "safety_violations")
 
 
-def one(item: tuple[str, str, int, float]) -> dict[str, Any]:
+def one(item: tuple[str, str, int, float, str | None]) -> dict[str, Any]:
     import mjnav
 
-    scene, world, k, offset = item
-    scn = mjnav.load_scenario(scene)
+    scene, world, k, offset, controller = item
+    scn = mjnav.load_scenario(scene, None if controller is None else {"controller.type": controller})
     if k:
         shifts = np.random.default_rng(k).normal(0.0, offset, (len(scn.robots), 2))
         robots = tuple(dataclasses.replace(r, start=(r.start[0] + float(dx), r.start[1] + float(dy)))
@@ -50,8 +51,9 @@ def main() -> None:
     parser.add_argument("--offset", type=float, default=1e-9, help="standard deviation of the start offsets (m)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--world", default="mujoco", choices=("mujoco", "unicycle"))
+    parser.add_argument("--controller", help="run every robot with this controller instead of the scene's")
     args = parser.parse_args()
-    items = [(args.scene, args.world, k, args.offset) for k in range(args.runs)]
+    items = [(args.scene, args.world, k, args.offset, args.controller) for k in range(args.runs)]
     rows = run_all(one, items, workers=args.workers, progress=lambda row: print(f"run {row['run']} done", flush=True))
     print(tabulate(rows, headers="keys", tablefmt="github"))
     spans = [row["makespan"] for row in rows if row["makespan"] is not None]

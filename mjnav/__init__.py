@@ -47,6 +47,9 @@ def load(scene: str | Path | Scenario, overrides: dict[str, Any] | None = None, 
     from mjnav.simulation import Simulation
     from mjnav.spec import Scenario
 
+    if isinstance(scene, Scenario) and overrides:
+        raise TypeError("overrides apply to a scenario file or shipped name, which they are set on before validation; "
+                        "for a Scenario, give them to mjnav.load_scenario or use dataclasses.replace")
     spec = scene if isinstance(scene, Scenario) else load_scenario(scene, overrides)
     return Simulation(spec, world=world, duration=duration)
 

@@ -17,6 +17,7 @@ from lxml import etree
 from mjnav import constants as C
 from mjnav import obstacles
 from mjnav.colors import robot_colors
+from mjnav.controllers import controller_class
 from mjnav.params import MAX_MAGNITUDE
 from mjnav.robot_model import RobotModelError, build_robot
 from mjnav.spec import MoverSpec, RobotBody, RobotSpec, Scenario, ScenarioError, StaticGeom
@@ -79,7 +80,8 @@ def compile_scene(scenario: Scenario) -> CompiledScene:
     colors = robot_colors(len(scenario.robots))
     for k, robot in enumerate(scenario.robots):
         try:
-            child = build_robot(robot.body, colors[k], lookahead[k])
+            ramped = controller_class(robot.controller.type).profile(robot.controller.settings()) == "ramp"
+            child = build_robot(robot.body, colors[k], lookahead[k], ramped)
         except RobotModelError as err:
             raise ScenarioError(str(err), path=scenario.path, line=robot.line,
                                 element=f"robot name='{robot.name}'", attribute="model") from None

@@ -86,14 +86,14 @@ def passing_rho(clearance: float, safety_radius: float, avoid_lookahead: float) 
     return clearance + 0.5 * safety_radius + avoid_lookahead + MARGIN
 
 
-def passage_ahead(route: Route, position: np.ndarray, rho: float) -> Passage | None:
-    """The first narrow stretch along the route within LOOK_AHEAD; None if there is none."""
+def passage_ahead(route: Route, position: np.ndarray, rho: float, length: float = LOOK_AHEAD) -> Passage | None:
+    """The first narrow stretch along the route within `length`; None if there is none."""
     grid = route.grid
     node = grid.nearest_free(position)
     if node is None or not np.isfinite(route.cost[node]):
         return None
     labels, centroids = narrow_stretches(grid, rho)
-    path = np.array(route.path(node, LOOK_AHEAD))
+    path = np.array(route.path(node, length))
     on_path = labels.ravel()[path]
     if not on_path.any():
         return None
@@ -139,7 +139,7 @@ def waiting_point(route: Route, passage: Passage, rho: float) -> np.ndarray:
     return free
 
 
-def _in_stretch(grid: Grid, rho: float, passage: Passage, points: np.ndarray) -> np.ndarray:
+def in_stretch(grid: Grid, rho: float, passage: Passage, points: np.ndarray) -> np.ndarray:
     """(k,) whether each point stands in a cell of the passage's stretch."""
     cols, rows = np.round((points - grid.origin) / grid.resolution).astype(int).T
     on = (rows >= 0) & (rows < grid.shape[0]) & (cols >= 0) & (cols < grid.shape[1])
@@ -168,7 +168,7 @@ def yield_point(route: Route, position: np.ndarray, rho: float, others: np.ndarr
     others, velocities = others[known], np.nan_to_num(velocities[known])
     if passage.inside or len(others) == 0:  # it goes (`must_yield`)
         return True, None
-    if not must_yield(passage, position, others, velocities, _in_stretch(route.grid, rho, passage, others)):
+    if not must_yield(passage, position, others, velocities, in_stretch(route.grid, rho, passage, others)):
         return True, None
     return True, waiting_point(route, passage, rho)
 

@@ -41,8 +41,9 @@ def load_spec(path: Path) -> mujoco.MjSpec:
 
 
 def build_robot(body: RobotBody, rgba: tuple[float, float, float] | None = None,
-                lookahead: float | None = None) -> mujoco.MjSpec:
-    """A fresh robot spec sized for `body` (its own copy: attach it once)."""
+                lookahead: float | None = None, ramped: bool = False) -> mujoco.MjSpec:
+    """A fresh robot spec sized for `body` (its own copy: attach it once), its wheels ramped to each
+    command (`mjnav.actuation`) or not (`max_wheel_torque`)."""
     spec = load_spec(body.model)
     extra = scene_parts(spec)
     if extra:
@@ -52,7 +53,7 @@ def build_robot(body: RobotBody, rgba: tuple[float, float, float] | None = None,
     missing = missing_parts(spec, lookahead is not None)
     if missing:
         raise RobotModelError(f"{body.model}: not a diffdrive model mjnav can size: it lacks {'; '.join(missing)}")
-    _resize(spec, body)
+    _resize(spec, body, ramped)
     if rgba is not None:
         spec.geom(C.CHASSIS_GEOM).rgba = [*rgba, 1.0]
     if lookahead is not None:
@@ -89,7 +90,7 @@ def missing_parts(spec: mujoco.MjSpec, lookahead: bool) -> list[str]:
     return missing
 
 
-def _resize(spec: mujoco.MjSpec, body: RobotBody) -> None:
+def _resize(spec: mujoco.MjSpec, body: RobotBody, ramped: bool) -> None:
     R, L, rb, m = body.wheel_radius, body.track_width, body.body_radius, body.mass
     base = spec.body(C.BASE_BODY)
     base.pos = [0.0, 0.0, R]  # origin on the axle
@@ -122,7 +123,12 @@ def _resize(spec: mujoco.MjSpec, body: RobotBody) -> None:
         wheel.mass = wheel_mass
     wheel_spin = 2 * wheel_mass * R**2 / 5  # the ellipsoid (R, R, w) about its axle
     armature = max(float(spec.joint(name).armature) for name in C.WHEEL_JOINTS)
-    kv, torque = wheel_kv(body), max_wheel_torque(body, wheel_spin + armature)
+    offset = C.COM_X * rb
+    yaw_inertia = (base.inertia[2] + chassis_mass * offset**2  # about the axle's middle
+                   + 2 * wheel_mass * ((L / 2) ** 2 + (R**2 + C.WHEEL_HALF_WIDTH**2) / 5))
+    kv = wheel_kv(body)
+    torque = (max_wheel_torque(body, wheel_spin + armature, chassis_mass * offset, yaw_inertia) if ramped
+              else max_wheel_torque(body, wheel_spin + armature))
     for name in C.WHEEL_ACTUATORS:
         act = spec.actuator(name)
         act.set_to_velocity(kv=kv)
@@ -142,8 +148,23 @@ def wheel_kv(body: RobotBody) -> float:
     return body.mass * body.wheel_radius**2 / (2 * C.WHEEL_TIME_CONSTANT)
 
 
-def max_wheel_torque(body: RobotBody, wheel_inertia: float = 0.0) -> float:
-    """Torque per wheel that accelerates the robot at max_acceleration: half the robot's mass at the
-    rim, and the wheel's own spin inertia plus the joint's armature (kg m^2) turned at a / R."""
-    R = body.wheel_radius
-    return body.max_acceleration * (body.mass * R / 2 + wheel_inertia / R)
+def max_wheel_torque(body: RobotBody, wheel_inertia: float = 0.0, offset_moment: float = 0.0,
+                     yaw_inertia: float = 0.0) -> float:
+    """Torque per wheel that lets each wheel's rim accelerate at max_acceleration a in every state the
+    wheel-speed limit allows, so the robot follows any command within the controllers' wheel box.
+
+    With the chassis' centre of mass d behind the axle (offset_moment m_c d, kg m), the yaw inertia I
+    about the axle's middle (kg m^2), rim accelerations s_r, s_l and wheel speeds w_r, w_l, the right
+    wheel's ground force is (m / 4 + I / L^2) s_r + (m / 4 - I / L^2) s_l - m_c d omega R w_l / L (the
+    last term holds the centre of mass on its circle while the robot turns, |.| <= 2 m_c d v_max^2 / L^2;
+    the left's is its mirror). So tau = R (max(m / 2, 2 I / L^2) a + 2 m_c d v_max^2 / L^2) + J a / R,
+    J the wheel's spin inertia plus the joint's armature (`wheel_inertia`, kg m^2). Without the turning
+    term, a robot reversing a fast turn lags its command by several rad/s and drifts.
+
+    The turning term is for wheels whose speeds ramp at a (the "ramp" profile, `mjnav.actuation`: the
+    rate limit is the ramp's, the torque only has to deliver it). Wheels given each command at once
+    ("hold") have no limit but the torque, so theirs is the straight line's (offset_moment and
+    yaw_inertia 0), which holds a start from rest at a."""
+    R, L, a = body.wheel_radius, body.track_width, body.max_acceleration
+    rim_force = max(body.mass / 2, 2 * yaw_inertia / L**2) * a + 2 * offset_moment * body.max_speed**2 / L**2
+    return R * rim_force + wheel_inertia * a / R

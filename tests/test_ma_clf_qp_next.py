@@ -325,3 +325,27 @@ def test_the_compiled_loops_command_exactly_what_their_python_source_does(monkey
         for name in names:
             monkeypatch.setattr(module, name, getattr(module, name).py_func)
     assert np.array_equal(commands(), compiled)
+
+
+DOOR = ('<scenario duration="20"><controller type="ma-clf-qp-next"/><sensor radius="1.5"/><world>'
+        '<geom name="south" type="box" size="0.1 2 0.25" pos="0 -2.35 0.25"/>'
+        '<geom name="north" type="box" size="0.1 2 0.25" pos="0 2.35 0.25"/></world><robots>'
+        '<robot name="near" pos="-0.9 0" goal="3 0"/><robot name="far" pos="1.6 0.1" goal="-3 0"/></robots></scenario>')
+
+
+@pytest.mark.parametrize("rule", [True, False])
+def test_the_robot_farther_from_a_narrow_gap_lets_the_nearer_through_first(rule, monkeypatch):
+    """A gap too narrow for two to pass abreast at top speed is decided before either enters it: while
+    the robot nearer its middle goes through, the farther one keeps off its line, 0.6 m or more back
+    from the wall (0.64 m measured); without the passage priority it comes to 0.48 m (the test fails)."""
+    from mjnav.controllers.ma_clf_qp_next import aim
+
+    if not rule:
+        monkeypatch.setattr(aim, "passage_contenders", lambda ctx, theirs: (
+            np.zeros(ctx.agents.valid.shape, dtype=bool), np.zeros((len(ctx.obs), 2))))
+    result = run(scenario.loads(DOOR), world="unicycle")
+    pose = result.recording.pose
+    near_inside = np.abs(pose[:, 0, 0]) < 0.1  # between the wall's faces
+    assert near_inside.any()
+    assert (pose[near_inside, 1, 0].min() - 0.1 >= 0.6) == rule
+    assert result.metrics["success_rate"] == 1.0 and result.metrics["collisions"] == 0, result.metrics

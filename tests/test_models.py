@@ -74,11 +74,13 @@ def test_one_constraint_problem_moves_the_robots_as_islands_do():
     islands. The same motion, robots pushing each other and a wall included."""
     scene = _compiled(
         '<robot name="a" pos="0 0" yaw="0" goal="3 0"/><robot name="b" pos="0.25 0" yaw="3.14159" goal="-3 0"/>'
-        '<robot name="c" pos="1.5 1" yaw="1.5708" goal="1.5 3"/><robot name="d" pos="-1 -1" yaw="0.5" goal="2 2"/>',
+        '<robot name="c" pos="1.5 1.25" yaw="1.5708" goal="1.5 3"/><robot name="d" pos="-1 -1" yaw="0.5" goal="2 2"/>',
         world='<geom name="wall" type="box" size="1 0.1 0.2" pos="1.5 1.5 0.2"/>')
     m = scene.model
     assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_ISLAND
-    wheels = {"a": (10, 10), "b": (10, 10), "c": (12, 12), "d": (15, 9)}  # a and b head-on, c into the wall
+    # a and b head-on, c into the wall, each pushing with the wheels 1 rad/s behind their command: within the
+    # wheels' grip (at the torque cap a stalled wheel pushes at about the friction limit, where slipping is chaotic)
+    wheels = {"a": (1, 1), "b": (1, 1), "c": (1, 1), "d": (15, 9)}
 
     def positions(disableflags: int) -> np.ndarray:
         m.opt.disableflags = disableflags

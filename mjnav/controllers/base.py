@@ -250,11 +250,16 @@ class Controller(abc.ABC):
         self.period = period
         self.seed = seed  # for any randomness, so runs repeat exactly
 
+    @classmethod
+    def profile(cls, config: dict[str, Any]) -> str:
+        """How the wheels of a robot with this config reach a command (`mjnav.actuation.PROFILES`):
+        "hold" (at once, held for the period) or "ramp" (linearly over the period, to be there at its
+        end). The robot's MuJoCo model is built for it (`mjnav.robot_model.max_wheel_torque`)."""
+        return "hold"
+
     @property
     def wheel_profile(self) -> str:
-        """How the wheels reach a command (`mjnav.actuation.PROFILES`): "hold" (at once, held for the
-        period) or "ramp" (linearly over the period, to be there at its end)."""
-        return "hold"
+        return self.profile(self.config)
 
     @classmethod
     def check_robot(cls, robot: RobotSpec) -> tuple[str, str] | None:

@@ -19,8 +19,12 @@ The safety rows never depend on the aim: a rule can only change where a robot wa
   to face (or with the heading unknown) the lower index. Movers have the way over every robot, and
   a robot on its goal gives way to robots of its kind coming at it: both get off the line of the
   one with the way (`off_lines`). The right turn first makes the passing side the same for both of
-  a pair met head on (as the right-hand rule of Zhou et al.'s buffered Voronoi cells does).
-- `slide_along_obstacles`: held against an obstacle the aim pulls into, the aim slides along it.
+  a pair met head on (as the right-hand rule of Zhou et al.'s buffered Voronoi cells does). A stretch
+  of the route too narrow for two to pass abreast is decided before either robot enters it, by the
+  same priority and the same rule: the robot nearer its middle (or in it) has the way, and the other
+  gets off its line (`passage_contenders`).
+- `slide_along_obstacles`: held against an obstacle the aim pulls into, the aim slides along it;
+  pushed inside an obstacle's clearance, the aim points straight out of it.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mjnav import jit
+from mjnav import jit, passages
 from mjnav.controllers.base import Observations
 from mjnav.controllers.ma_clf_qp_next.filter import Agents, maximum, minimum
 from mjnav.controllers.ma_clf_qp_next.settings import Settings, stopping_radius
@@ -106,7 +110,43 @@ def give_way(ctx: Context, aim: Aim) -> None:
     # a robot on its goal has nowhere to go: every robot coming at it within the swing's reach has the way
     coming = on_goal(s, obs)[:, None] & a.shares & facing_me & (closeness > 0)
     line = np.where((coming & ~moving)[..., None], theirs, velocity)
-    off_lines(ctx, aim, movers | (yields & moving) | coming, line, speed)
+    contends, through = passage_contenders(ctx, theirs)
+    line = np.where(contends[..., None], -through[:, None, :], line)
+    off_lines(ctx, aim, movers | (yields & moving) | coming | contends, line, speed)
+
+
+def passage_contenders(ctx: Context, theirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n, k) the robots each one leaves the narrow stretch of its route ahead to, and (n, 2) its
+    way through that stretch: the priority of a passage too narrow for two to pass abreast at top
+    speed (the way across under 2 (clearance + r / 2 + b(v_max))), decided before either enters it.
+
+    A robot of the same kind contends for it from the other side when it stands in the stretch and
+    does not go this robot's way through, or when it is beyond the stretch's middle facing it; it has
+    the stretch first when it is in it, or nearer its middle (within both readings' error: the
+    lower id). The robot that has it not gets off its line (`off_lines`), as from any robot with the way."""
+    obs, a, s = ctx.obs, ctx.agents, ctx.settings
+    contends, through = np.zeros(a.valid.shape, dtype=bool), np.zeros((len(obs), 2))
+    for i, planned in enumerate(ctx.state.routes):
+        if planned is None or not s.route[i] or not planned.reachable(obs.pose[i, :2]):
+            continue
+        rho = float(s.clearance[i] + s.safety_radius[i] / 2 + s.disc(s.max_speed)[i])
+        ahead = passages.passage_ahead(planned, obs.pose[i, :2], rho, float(s.passage_lookahead[i]))
+        others = np.flatnonzero(a.valid[i] & a.shares[i])
+        if ahead is None or ahead.inside or not len(others):
+            continue
+        through[i] = ahead.direction
+        offset = a.centre[i, others] - ahead.middle
+        distance = np.linalg.norm(offset, axis=1)
+        inside = passages.in_stretch(planned.grid, rho, ahead, a.centre[i, others])
+        with_us = np.nan_to_num(obs.neighbor_velocities[i, others]) @ ahead.direction > s.braking[i] * s.period
+        facing = np.nan_to_num(np.sum(theirs[i, others] * -offset, axis=1)) > 0
+        beyond = (offset @ ahead.direction > 0) & facing
+        own = float(np.linalg.norm(obs.pose[i, :2] - ahead.middle))
+        tie = 2 * obs.position_error[i] + s.touch_slack[i]
+        lower = obs.neighbor_ids[i, others] < obs.robot_ids[i]
+        nearer = (distance < own - tie) | ((np.abs(distance - own) <= tie) & lower)
+        contends[i, others] = (inside & ~with_us) | (beyond & nearer)
+    return contends, through
 
 
 def _relations(normal: np.ndarray, theirs: np.ndarray, toward: np.ndarray, valid: np.ndarray, slack: np.ndarray,
@@ -312,14 +352,24 @@ def touched_obstacles(ctx: Context, i: int) -> list[tuple[np.ndarray, np.ndarray
 
 
 def slide_along_obstacles(ctx: Context, aim: Aim) -> None:
-    """A robot whose braking disc touches an obstacle while its aim pulls into it slides along the
-    obstacle instead: it aims along the tangent of the closest point, on the aim's side, one swing
-    reach on and out by the clearance plus its braking distance at top speed (where it can drive
-    at full speed again). The same equilibrium as with robots, broken the same way (Grover et al.)."""
+    """A robot pushed inside an obstacle's clearance (its row broken: model error, a push) aims
+    straight out of it, along the normal, a swing reach beyond the clearance: its rows let a stopped
+    robot speed up only where that takes its braking disc away from the obstacle (`filter`), so
+    facing out first is the way out. A robot whose braking disc touches an obstacle while its aim
+    pulls into it slides along the obstacle instead: it aims along the tangent of the closest point,
+    on the aim's side, one swing reach on and out by the clearance plus its braking distance at top
+    speed (where it can drive at full speed again). The same equilibrium as with robots, broken the
+    same way (Grover et al.)."""
     obs, s = ctx.obs, ctx.settings
     for i in np.flatnonzero(knows_obstacles(obs)):
         toward = aim.target[i] - obs.pose[i, :2]
-        pulled = [(point, out) for point, out in touched_obstacles(ctx, int(i)) if toward @ out < 0]
+        touched = touched_obstacles(ctx, int(i))
+        inside = [(point, out) for point, out in touched if np.linalg.norm(obs.pose[i, :2] - point) < s.clearance[i]]
+        if inside:  # its row is broken: out along the normal first, where driving restores it soonest
+            point, out = inside[0]
+            aim.target[i], aim.rule[i] = point + (s.clearance[i] + s.swing_reach[i]) * out, SLIDE
+            continue
+        pulled = [(point, out) for point, out in touched if toward @ out < 0]
         if not pulled:
             continue
         point, out = pulled[0]

@@ -31,10 +31,10 @@ class MaClfQpNext(Controller):
 
     PARAMS = PARAMS
 
-    @property
-    def wheel_profile(self) -> str:
+    @classmethod
+    def profile(cls, config: dict[str, Any]) -> str:
         """The filter's model (`filter`) is the ramp; the paper propagates held commands."""
-        return "hold" if self.config["preset"] == "paper" else "ramp"
+        return "hold" if config["preset"] == "paper" else "ramp"
 
     def __init__(self, body: RobotBody, config: dict[str, Any], period: float, seed: int = 0) -> None:
         super().__init__(body, config, period, seed)

@@ -198,6 +198,14 @@ class Settings:
         result: np.ndarray = self.disc(self.max_speed) + self.safety_radius
         return result
 
+    @functools.cached_property
+    def passage_lookahead(self) -> np.ndarray:
+        """How far along its route a robot looks for a narrow stretch: as far as it gets off the line of
+        a robot coming out of it at top speed (`aim.off_lines`: twice r and the braking distance at top
+        speed, and the swing reach)."""
+        result: np.ndarray = 2 * (self.safety_radius + stopping_radius(self.max_speed, self.braking)) + self.swing_reach
+        return result
+
     def route_resolution(self) -> np.ndarray:
         """Cell size of the route grid: half a body radius."""
         result: np.ndarray = self.body_radius / 2
