@@ -129,3 +129,30 @@ def test_a_full_speed_step_accelerates_at_the_declared_max_acceleration(robot):
     steps = slice(len(speeds) // 3, 2 * len(speeds) // 3)
     slope = np.polyfit(np.arange(len(speeds))[steps] * m.opt.timestep, speeds[steps], 1)[0]
     assert slope == pytest.approx(body.max_acceleration, rel=0.05)
+
+
+@pytest.mark.parametrize(("controller", "ramped"), [("ma-clf-qp-next", True), ("ma-clf-qp", False)])
+def test_ramped_wheels_follow_a_fast_turn_reversed_at_the_wheel_box_rate(controller, ramped):
+    """Reversing a spin at top speed on the ramp (each wheel a dt / R a period, `mjnav.actuation`) also
+    has to hold the centre of mass, 3 cm behind the axle, on its circle: the ramped robot's torque cap
+    covers it (`robot_model.max_wheel_torque`) and the wheels stay within 1 rad/s of the ramp; with the
+    straight line's cap (a held command's) they fall more than 3 rad/s behind."""
+    scn = scenario.loads(f'<scenario><controller type="{controller}"/><robots>'
+                         '<robot name="a" pos="0 0" goal="1 0"/></robots></scenario>')
+    m = compose.compile_scene(scn).model
+    d, body = mujoco.MjData(m), scn.robots[0].body
+    right, left = m.actuator("a/wheel_right"), m.actuator("a/wheel_left")
+    joints = [m.joint("a/wheel_right").dofadr[0], m.joint("a/wheel_left").dofadr[0]]
+    substeps = round(scn.control_period / m.opt.timestep)
+    step, top = body.max_acceleration * scn.control_period / body.wheel_radius, body.max_wheel_speed
+    wheels, lag = np.zeros(2), []
+    for target in [np.array([top, -top])] * 40 + [np.array([-top, top])] * 40:
+        end = np.clip(target, wheels - step, wheels + step)
+        slope = (end - wheels) / scn.control_period
+        for k in range(substeps):
+            ramp = wheels + slope * (k + 1) * m.opt.timestep
+            d.ctrl[right.id], d.ctrl[left.id] = ramp + constants.WHEEL_TIME_CONSTANT * slope
+            mujoco.mj_step(m, d)
+        wheels = end
+        lag.append(np.abs(d.qvel[joints] - wheels).max())
+    assert (max(lag) < 1.0) == ramped and (max(lag) > 3.0) == (not ramped), max(lag)
