@@ -10,19 +10,19 @@ The safety rows never depend on the aim: a rule can only change where a robot wa
   straight drive at top speed would come nearer an agent than the pair's room allows (the collision
   cone of a velocity obstacle, Fiorini and Shiller 1998) turns its aim by the least angle that
   clears every agent and the map, right first, left only where no right turn up to a quarter turn
-  clears (`swing`). A robot no turn clears is in a deadlock (an equilibrium of the attraction to
-  the goal and the rows, Grover et al.), and only then the priority decides: when the braking
-  discs of a pair touch, the robot of lower priority gives way, and goes on giving way until the
-  pair's slack is back at the swing's reach: it gets off the line of a moving robot, and backs away
-  from a stopped one in the direction that loosens its touching constraints (right and back first).
-  Priority: the robot in front of a queue goes first (one behind the other's heading yields), face
-  to face (or with the heading unknown) the lower index. Movers have the way over every robot, and
-  a robot on its goal gives way to robots of its kind coming at it: both get off the line of the
-  one with the way (`off_lines`). The right turn first makes the passing side the same for both of
-  a pair met head on (as the right-hand rule of Zhou et al.'s buffered Voronoi cells does). A stretch
-  of the route too narrow for two to pass abreast is decided before either robot enters it, by the
-  same priority and the same rule: the robot nearer its middle (or in it) has the way, and the other
-  gets off its line (`passage_contenders`).
+  clears (`swing`). A robot no turn clears is in a deadlock (an equilibrium of the attraction to the
+  goal and the rows, Grover et al.), and only then the priority decides: when the braking discs of a
+  pair touch, the robot of lower priority gives way, and goes on giving way until the pair's slack
+  is back at the swing's reach: it gets off the line of a moving robot, and backs away from a
+  stopped one in the direction that loosens its touching constraints (right and back first).
+  Priority: the robot in front of a queue goes first (one behind the heading of a moving robot
+  yields), face to face (or stopped, or with the heading unknown) the lower index. Movers have the
+  way over every robot, and a robot on its goal gives way to robots of its kind coming at it: both
+  get off the line of the one with the way (`off_lines`). The right turn first makes the passing
+  side the same for both of a pair met head on (as the right-hand rule of Zhou et al.'s buffered
+  Voronoi cells does). A stretch of the route too narrow for two to pass abreast is decided before
+  either robot enters it, by the same priority and the same rule: the robot nearer its middle (or in
+  it) has the way, and the other gets off its line (`passage_contenders`).
 - `slide_along_obstacles`: held against an obstacle the aim pulls into, the aim slides along it;
   pushed inside an obstacle's clearance, the aim points straight out of it.
 """
@@ -104,7 +104,7 @@ def give_way(ctx: Context, aim: Aim) -> None:
                obs.neighbor_velocities, s.braking * s.period, velocity, closeness, speed, facing_me, behind, in_front,
                touching, moving)
     passes = swing(ctx, aim, toward, dist, velocity, touching)
-    yields = giving_way(ctx, in_front, behind, touching, closeness) & ~passes[:, None]
+    yields = giving_way(ctx, in_front, behind & moving, touching, closeness) & ~passes[:, None]
     back_away(ctx, aim, yields & ~moving, touching)
     movers = a.valid & ~a.shares & np.isnan(obs.neighbor_headings) & moving
     # a robot on its goal has nowhere to go: every robot coming at it within the swing's reach has the way
@@ -264,13 +264,13 @@ def giving_way(ctx: Context, in_front: np.ndarray, behind: np.ndarray, touching:
     """(n, k) the robot each one would give way to (at most one), remembered in `Memory.yielding_to`;
     `give_way` lets only a robot the swing cannot pass act on it.
 
-    It starts when the braking discs touch and the other, in front, has priority: the one in front of
-    a queue goes first (this robot is behind the other's heading); face to face, or with its heading
-    unknown, the lower id. Once started it is remembered until the pair's slack is back at the swing's
-    reach W or the other is no longer in front, through the steps where the robot can pass too: a
-    robot that gives way, finds a way for a step and is stuck again goes on giving way (without the
-    band it backs off a touch, drives in again and chatters at the touching slack; forgetting it the
-    moment a way clears left four robots of the doorway short of their goals)."""
+    It starts when the braking discs touch and the other, in front, has priority: the one in front of a queue goes
+    first (this robot is behind the heading of the other, which moves: a stopped robot leads no queue); face to
+    face, or stopped, or with its heading unknown, the lower id. Once started it is remembered until the pair's
+    slack is back at the swing's reach W or the other is no longer in front, through the steps where the robot can
+    pass too: a robot that gives way, finds a way for a step and is stuck again goes on giving way (without the band
+    it backs off a touch, drives in again and chatters at the touching slack; forgetting it the moment a way clears
+    left four robots of the doorway short of their goals)."""
     obs, a = ctx.obs, ctx.agents
     first = behind | (obs.neighbor_ids < obs.robot_ids[:, None])  # an unknown heading: the ids
     starts = in_front & a.shares & touching & first
