@@ -129,7 +129,7 @@ def passage_contenders(ctx: Context, theirs: np.ndarray) -> tuple[np.ndarray, np
     for i, planned in enumerate(ctx.state.routes):
         if planned is None or not s.route[i] or not planned.reachable(obs.pose[i, :2]):
             continue
-        rho = float(s.clearance[i] + s.safety_radius[i] / 2 + s.disc(s.max_speed)[i])
+        rho = float(s.passage_rho[i])
         ahead = passages.passage_ahead(planned, obs.pose[i, :2], rho, float(s.passage_lookahead[i]))
         others = np.flatnonzero(a.valid[i] & a.shares[i])
         if ahead is None or ahead.inside or not len(others):

@@ -199,6 +199,13 @@ class Settings:
         return result
 
     @functools.cached_property
+    def passage_rho(self) -> np.ndarray:
+        """Half the way across a passage needs for two robots to pass abreast at top speed: clearance,
+        half of r and the braking disc at top speed (`aim.passage_contenders`)."""
+        result: np.ndarray = self.clearance + self.safety_radius / 2 + self.disc(self.max_speed)
+        return result
+
+    @functools.cached_property
     def passage_lookahead(self) -> np.ndarray:
         """How far along its route a robot looks for a narrow stretch: as far as it gets off the line of
         a robot coming out of it at top speed (`aim.off_lines`: twice r and the braking distance at top
