@@ -349,3 +349,21 @@ def test_the_robot_farther_from_a_narrow_gap_lets_the_nearer_through_first(rule,
     assert near_inside.any()
     assert (pose[near_inside, 1, 0].min() - 0.1 >= 0.6) == rule
     assert result.metrics["success_rate"] == 1.0 and result.metrics["collisions"] == 0, result.metrics
+
+
+def test_a_robot_on_its_goal_backs_away_from_a_robot_of_its_kind_pressing_against_it():
+    """The pillars_movers stress case (seed 1): a robot parked on its goal in a gap beside a pillar held
+    another, whose aim swung from side to side of it, for 70 s; neither faced the other, so the parked
+    one never gave way. Pressed by a moving robot, it now backs away, and it stays put for one at rest."""
+    from mjnav.controllers.ma_clf_qp_next.aim import GIVE_WAY
+
+    decider = _decider()
+    touching = SAFETY_RADIUS + 0.005
+    parked = mjnav.kinematics.lookahead_point(np.array([touching, 0.0, np.pi / 2]), 0.1)
+    away = -np.pi / 2 - 0.3  # robot 0 heads past robot 1, not at it
+    pressed = _pair(touching, (away, np.pi / 2), (0.2, 0.0), goals=((3.0, -3.0), tuple(parked)))
+    decisions, _ = decider.decide(pressed)
+    assert decisions.aim_rule[1] == GIVE_WAY and decider.memory.yielding_to[1] == 0
+    still = _pair(touching, (away, np.pi / 2), (0.0, 0.0), goals=((3.0, -3.0), tuple(parked)))
+    decisions, _ = _decider().decide(still)
+    assert decisions.aim_rule[1] != GIVE_WAY

@@ -18,7 +18,8 @@ The safety rows never depend on the aim: a rule can only change where a robot wa
   Priority: the robot in front of a queue goes first (one behind the heading of a moving robot
   yields), face to face (or stopped, or with the heading unknown) the lower index. Movers have the
   way over every robot, and a robot on its goal gives way to robots of its kind coming at it: both
-  get off the line of the one with the way (`off_lines`). The right turn first makes the passing
+  get off the line of the one with the way (`off_lines`); one pressing against it (moving, the braking
+  discs touching, wherever it heads) it backs away from. The right turn first makes the passing
   side the same for both of a pair met head on (as the right-hand rule of Zhou et al.'s buffered
   Voronoi cells does). A stretch of the route too narrow for two to pass abreast is decided before
   either robot enters it, by the same priority and the same rule: the robot nearer its middle (or in
@@ -104,15 +105,18 @@ def give_way(ctx: Context, aim: Aim) -> None:
                obs.neighbor_velocities, s.braking * s.period, velocity, closeness, speed, facing_me, behind, in_front,
                touching, moving)
     passes = swing(ctx, aim, toward, dist, velocity, touching)
-    yields = giving_way(ctx, in_front, behind & moving, touching, closeness) & ~passes[:, None]
-    back_away(ctx, aim, yields & ~moving, touching)
+    arrived = on_goal(s, obs)[:, None] & a.shares
+    # a robot on its goal gives way to a moving robot of its kind whose braking disc touches its own
+    yields = giving_way(ctx, in_front, behind & moving, touching, closeness, arrived & moving)
+    yields &= ~passes[:, None] | arrived
+    back_away(ctx, aim, yields & (~moving | arrived), touching)
     movers = a.valid & ~a.shares & np.isnan(obs.neighbor_headings) & moving
     # a robot on its goal has nowhere to go: every robot coming at it within the swing's reach has the way
-    coming = on_goal(s, obs)[:, None] & a.shares & facing_me & (closeness > 0)
+    coming = arrived & facing_me & (closeness > 0)
     line = np.where((coming & ~moving)[..., None], theirs, velocity)
     contends, through = passage_contenders(ctx, theirs)
     line = np.where(contends[..., None], -through[:, None, :], line)
-    off_lines(ctx, aim, movers | (yields & moving) | coming | contends, line, speed)
+    off_lines(ctx, aim, movers | (yields & moving & ~arrived) | coming | contends, line, speed)
 
 
 def passage_contenders(ctx: Context, theirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -260,22 +264,24 @@ _swing_margins = jit.njit(_swing_margins)
 
 
 def giving_way(ctx: Context, in_front: np.ndarray, behind: np.ndarray, touching: np.ndarray,
-               closeness: np.ndarray) -> np.ndarray:
+               closeness: np.ndarray, pressed: np.ndarray) -> np.ndarray:
     """(n, k) the robot each one would give way to (at most one), remembered in `Memory.yielding_to`;
-    `give_way` lets only a robot the swing cannot pass act on it.
+    `give_way` lets only a robot the swing cannot pass, or one on its goal, act on it.
 
     It starts when the braking discs touch and the other, in front, has priority: the one in front of a queue goes
     first (this robot is behind the heading of the other, which moves: a stopped robot leads no queue); face to
-    face, or stopped, or with its heading unknown, the lower id. Once started it is remembered until the pair's
-    slack is back at the swing's reach W or the other is no longer in front, through the steps where the robot can
+    face, or stopped, or with its heading unknown, the lower id; and a robot on its goal gives way to a moving
+    robot of its kind pressing against it (`pressed`: it has nowhere to go, the other somewhere). Once started
+    it is remembered until the pair's slack is back at the swing's reach W or the other is no longer in front (or
+    pressing), through the steps where the robot can
     pass too: a robot that gives way, finds a way for a step and is stuck again goes on giving way (without the band
     it backs off a touch, drives in again and chatters at the touching slack; forgetting it the moment a way clears
     left four robots of the doorway short of their goals)."""
     obs, a = ctx.obs, ctx.agents
     first = behind | (obs.neighbor_ids < obs.robot_ids[:, None])  # an unknown heading: the ids
-    starts = in_front & a.shares & touching & first
+    starts = (in_front & a.shares & first | pressed) & touching
     remembered = a.valid & (obs.neighbor_ids == ctx.state.yielding_to[:, None])
-    kept = remembered & in_front & a.shares & (closeness > 0)
+    kept = remembered & (in_front | pressed) & a.shares & (closeness > 0)
     candidates = np.where(starts.any(axis=1)[:, None], starts, kept)
     yields: np.ndarray = np.zeros_like(candidates)
     ctx.state.yielding_to[:] = -1
