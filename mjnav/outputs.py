@@ -28,10 +28,11 @@ def inputs(scenario: Scenario) -> set[Path]:
     return {_resolved(p, "input") for p in files}
 
 
-def check_video(path: Path) -> None:
-    """A video's name must end in a container the H.264 stream fits (`render.VIDEO_SUFFIXES`)."""
-    from mjnav.render import VIDEO_SUFFIXES
+VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov")  # containers that take the H.264 stream mediapy writes (`render`)
 
+
+def check_video(path: Path) -> None:
+    """A video's name must end in a container the H.264 stream fits."""
     if path.suffix.lower() not in VIDEO_SUFFIXES:
         raise OutputError(f"--video {path}: the file name must end in {', '.join(VIDEO_SUFFIXES)}")
 

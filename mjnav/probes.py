@@ -8,20 +8,45 @@ Adding a per-step quantity is one probe: `Simulation(..., probes=lambda: [*defau
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
+from dataclasses import dataclass
+from typing import Any, ClassVar, NamedTuple, Protocol
 
 import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
 
 from mjnav import jit
-from mjnav.worlds.base import Contacts
-
-if TYPE_CHECKING:
-    from mjnav.simulation import Simulation, StepState
+from mjnav.controllers import base as controllers
+from mjnav.spec import Scenario
+from mjnav.worlds.base import Contacts, World
 
 BLAME_SPEED = 0.05  # m/s towards a mover at first contact: the robot could have avoided it
 TRACKED_GAP = 0.5  # m beyond the largest safety radius: robot pairs closer than this are measured
+
+
+@dataclass(frozen=True)
+class StepState:
+    """One control step: the state the robots decided on, what they sensed and commanded."""
+
+    time: float
+    poses: np.ndarray  # (n, 3) x y yaw, before the decision
+    velocities: np.ndarray  # (n, 2)
+    sensed: sparse.csr_array  # (n, n + m) bool: robot i sensed agent j
+    commands: np.ndarray  # (n, 2) v omega
+    wheel_commands: np.ndarray  # (n, 2) right left, as applied after the actuator limits
+    decisions: controllers.Decisions
+    decide_us: np.ndarray  # (n,) wall time of each decision (a batched group's time, shared evenly)
+    reached: np.ndarray  # (n,) bool: arrived by the end of this step
+
+
+
+class Simulation(Protocol):
+    """What a probe reads of the run it records (`mjnav.simulation.Simulation` is one)."""
+
+    scenario: Scenario
+    duration: float
+    n_robots: int
+    world: World
 
 
 class Field(NamedTuple):
@@ -124,7 +149,7 @@ class Decisions(PerStep):
         "decide_us": Field("us", "wall time of each whole decision [step, robot]"),
         "clf_slack": Field("", "slack of the soft CLF row (0: the CLF held) [step, robot]"),
         "unknown_readings": Field("", "sensed neighbours with a NaN position or velocity [step, robot]"),
-        "aim_rule": Field("", "which rule set the robot's aim (the controller's codes, e.g. ma-clf-qp-next: 0 goal, "
+        "aim_rule": Field("", "which rule set the robot's aim (the controller's codes, e.g. ma-clf-qp: 0 goal, "
                           "1 route, 2 give way, 3 slide; 0 for controllers without aim rules) [step, robot]"),
     }
 

@@ -43,7 +43,6 @@ SLICES, STACKS, SAMPLES = 12, 6, 0  # mesh resolution of round geoms and multisa
 TRAIL_BUDGET = 1000  # line segments per frame for all trails together: each one is a geom to draw
 FRAME_SIDES = (16, 8192)  # px: the off-screen buffer MuJoCo allocates (8192 x 8192 RGB is 200 MB a frame)
 MAX_FPS = 240
-VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov")  # containers that take the H.264 stream mediapy writes
 LINE_Z = 0.005  # m: trails, rings and links just above the floor
 _IDENTITY, _ZERO = np.eye(3).ravel(), np.zeros(3)
 TIME_EPS = 1e-9  # s: a frame due at a sample's time is drawn from that sample

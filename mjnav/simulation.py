@@ -23,7 +23,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import sparse
 
 from mjnav import config, kinematics, metrics
 from mjnav.actuation import PROFILES, WheelProfiles
@@ -31,7 +30,7 @@ from mjnav.compose import CompiledScene, compile_scene
 from mjnav.constants import MAX_RECORDING_BYTES
 from mjnav.controllers import Controller, make_controller
 from mjnav.controllers.base import Decisions, GroupDecider, Observations
-from mjnav.probes import Arrival, PerStep, Probe, control_periods, control_steps, default_probes
+from mjnav.probes import Arrival, PerStep, Probe, StepState, control_periods, control_steps, default_probes
 from mjnav.recording import SUFFIX as RECORDING_SUFFIX
 from mjnav.recording import Recording, RunInfo, versions
 from mjnav.sensing import Sensing
@@ -78,21 +77,6 @@ class Terminated(KeyboardInterrupt):
     def __init__(self, signum: int) -> None:
         super().__init__(signal.Signals(signum).name)
         self.signum = signum
-
-
-@dataclass(frozen=True)
-class StepState:
-    """One control step: the state the robots decided on, what they sensed and commanded."""
-
-    time: float
-    poses: np.ndarray  # (n, 3) x y yaw, before the decision
-    velocities: np.ndarray  # (n, 2)
-    sensed: sparse.csr_array  # (n, n + m) bool: robot i sensed agent j
-    commands: np.ndarray  # (n, 2) v omega
-    wheel_commands: np.ndarray  # (n, 2) right left, as applied after the actuator limits
-    decisions: Decisions
-    decide_us: np.ndarray  # (n,) wall time of each decision (a batched group's time, shared evenly)
-    reached: np.ndarray  # (n,) bool: arrived by the end of this step
 
 
 class Observer:
