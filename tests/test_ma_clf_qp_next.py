@@ -16,7 +16,7 @@ from mjnav import jit, scenario, stress
 from mjnav.controllers import controller_params
 from mjnav.controllers.ma_clf_qp_next import filter as safety
 from mjnav.controllers.ma_clf_qp_next.settings import Settings, least_sensing_radius, stopping_radius
-from tests.conftest import run
+from tests.conftest import run, scenario_xml
 
 SAFETY_RADIUS = 0.3
 
@@ -367,3 +367,20 @@ def test_a_robot_on_its_goal_backs_away_from_a_robot_of_its_kind_pressing_agains
     still = _pair(touching, (away, np.pi / 2), (0.0, 0.0), goals=((3.0, -3.0), tuple(parked)))
     decisions, _ = _decider().decide(still)
     assert decisions.aim_rule[1] != GIVE_WAY
+
+
+@pytest.mark.parametrize("solver", ["exact", "osqp"])
+def test_two_pairs_pass_a_door_both_ways(solver):
+    """The robot in a 0.7 m door has the way; the one facing it gets off its line, and a side whose way
+    closes on the disc it touches does not count (the rows would hold it still): it backs out of the door
+    along the line instead. Before, it aimed at that side, the robot behind it gave way too, and 1 of 4
+    arrived in 40 s."""
+    from tests.test_passages import DOOR as WALLS
+
+    robots = ''.join(f'<robot name="{n}" pos="{x} {y}" yaw="{yaw}" goal="{-x} {y}"/>' for n, x, y, yaw in (
+        ("e0", -2.0, -0.4, 0.0), ("e1", -2.0, 0.4, 0.0), ("w0", 2.0, -0.4, np.pi), ("w1", 2.0, 0.4, np.pi)))
+    text = scenario_xml(robots, world=WALLS, controller=f'safety_radius="0.3" solver="{solver}"', head='duration="40"')
+    result = run(scenario.loads(text.replace('type="ma-clf-qp"', 'type="ma-clf-qp-next"')), world="unicycle")
+    m = result.metrics
+    assert m["n_reached"] == 4 and m["collisions"] == 0 and m["obstacle_collisions"] == 0, m
+    assert np.abs(result.recording.pose[:, :, 1]).max() < 2.0  # all four through the door, none round the wall

@@ -116,7 +116,7 @@ def give_way(ctx: Context, aim: Aim) -> None:
     line = np.where((coming & ~moving)[..., None], theirs, velocity)
     contends, through = passage_contenders(ctx, theirs)
     line = np.where(contends[..., None], -through[:, None, :], line)
-    off_lines(ctx, aim, movers | (yields & moving & ~arrived) | coming | contends, line, speed)
+    off_lines(ctx, aim, movers | (yields & moving & ~arrived) | coming | contends, line, speed, touching)
 
 
 def passage_contenders(ctx: Context, theirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -306,13 +306,15 @@ def back_away(ctx: Context, aim: Aim, yields: np.ndarray, touching: np.ndarray) 
             aim.target[i], aim.rule[i] = position[i] + s.safety_radius[i] * directions[best], GIVE_WAY
 
 
-def off_lines(ctx: Context, aim: Aim, has_way: np.ndarray, line: np.ndarray, speed: np.ndarray) -> None:
+def off_lines(ctx: Context, aim: Aim, has_way: np.ndarray, line: np.ndarray, speed: np.ndarray,
+              touching: np.ndarray) -> None:
     """Agents with the way (movers, robots of higher priority a robot gives way to, robots coming at a
     robot on its goal) keep it: a robot on the line such an agent moves along (`line`, (n, k, 2): its
     velocity, or its heading when stopped; `speed` (n, k) its sensed speed), within what it needs to
     get off it in time, aims at the
     nearer side of that line (the agent's right when on it), a swing reach beyond the agent's
-    clearance plus its own braking distance at top speed; the other side if the map leaves no room,
+    clearance plus its own braking distance at top speed; the other side if the map leaves no room or,
+    off a robot's line, the way there closes on a braking disc it touches (the rows would hold it still),
     else ahead of the agent along its line. The rows cannot make a robot flee (a mover may walk into a
     stopped robot), and backing away along a robot's path only leads it on: off its line, it passes."""
     if not has_way.any():
@@ -335,7 +337,10 @@ def off_lines(ctx: Context, aim: Aim, has_way: np.ndarray, line: np.ndarray, spe
         off = need[i, k] + s.swing_reach[i]
         candidates = [foot + first * off * left, foot - first * off * left,
                       obs.pose[i, :2] + s.swing_reach[i] * unit]
-        target = next((c for c in candidates if free(ctx, int(i), c)), candidates[-1])
+        # off a robot's line, not by closing on a disc it touches; off a mover's line, whatever it touches
+        pressed = a.normal[i, touching[i]] if a.shares[i, k] else np.empty((0, 2))
+        target = next((c for c in candidates[:2] if free(ctx, int(i), c)
+                       and np.all(pressed @ (c - obs.pose[i, :2]) >= 0)), candidates[-1])
         aim.target[i], aim.rule[i] = target, GIVE_WAY
 
 
