@@ -57,7 +57,7 @@ constraints:
 	{ grep '^#' $(CONSTRAINTS); $(LATEST)/bin/python -m pip freeze --all --exclude mjnav; } > $(CONSTRAINTS).new
 	mv $(CONSTRAINTS).new $(CONSTRAINTS)
 
-# The full stress suite (every family, seeds 0-4, sensor noise off and on; about 8-10 min on 2 cores).
+# The full stress suite (every family, seeds 0-4, sensor noise off and on; about 10 min on 2 cores).
 # `make test` runs its short version (tests/test_safety.py, as `mjnav stress --quick`).
 stress: $(DEMO_STAMP)
 	$(BIN)/mjnav stress --seeds 0-4 --json videos/stress.json --markdown

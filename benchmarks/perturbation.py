@@ -5,8 +5,8 @@
 
 Many robots deciding on thresholds make a chaotic system: a nanometre at the start grows to metres
 within seconds (see README "Spread of outcomes"). A run's seed changes only what the scene leaves to
-chance (each robot's patience before backing off, sensor noise), so a scene with exact starts and
-exact sensors can look steadier over seeds than it is. Run 0 is the scene as written; run k > 0 moves
+chance (sensor noise and dropout; the controller is deterministic), so a scene with exact starts and
+exact sensors gives the same run for every seed. Run 0 is the scene as written; run k > 0 moves
 every robot's start by a normal offset of standard deviation `--offset` metres (seeded by k).
 """
 

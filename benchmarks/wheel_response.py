@@ -4,8 +4,8 @@ Prints tables.
     python benchmarks/wheel_response.py [--rates 50,10]
 
 Two departures of the default robot (scenes/swap_2.xml's robot "a", alone) from the ideal world,
-both behind pairs below r that ma-clf-qp-next's filter, exact in the ideal world, lets through in
-MuJoCo (README, "The redesign"):
+both behind pairs below r that ma-clf-qp's filter, exact in the ideal world, lets through in
+MuJoCo (README, "Safety: what is proven, and for which model", the measured part):
 
 1. The wheel servo's lag. Each control period the command changes by the wheel box's a dt / R
    (ramping up to 0.45 m/s, then braking to rest): what fraction of that change the wheel makes by

@@ -1,7 +1,7 @@
 """mjnav: decentralized safe navigation of differential-drive robots (MA-CLF-QP) in MuJoCo.
 
     import mjnav
-    sim = mjnav.load("circle_15", overrides={"horizon": 0.8})   # a shipped scene's name or a path
+    sim = mjnav.load("circle_15", overrides={"alpha": 2.0})   # a shipped scene's name or a path
     sim.reset(seed=3)
     while not sim.done:
         state = sim.step()

@@ -1,5 +1,5 @@
 """``python -m mjnav``: the same as the ``mjnav`` command."""
 
-from mjnav.cli import main
+from mjnav.cli import entry
 
-raise SystemExit(main())
+entry()

@@ -11,7 +11,7 @@ import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import mjnav
 from mjnav import compose, config, constants, metrics, outputs, parallel, resources, stops
@@ -26,6 +26,13 @@ if TYPE_CHECKING:
 
 EXIT_BAD_INPUT = 2
 EXIT_SIGNAL = 128  # + the signal's number, as a shell reports a process a signal ended
+
+
+def entry() -> NoReturn:
+    """The `mjnav` command as a process: `main`'s status is the process's, whatever comes after it."""
+    status = main()
+    stops.ignored()
+    raise SystemExit(status)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -82,7 +89,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=_as_scenario("seed"), help="seed of the run's randomness (default: the scenario's)")
     _video_arguments(run)
     run.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], type=_setting,
-                     help="override a scenario-wide setting, e.g. --set horizon=0.4 or --set sensor.radius=2 "
+                     help="override a scenario-wide setting, e.g. --set alpha=2 or --set sensor.radius=2 "
                           "(repeatable)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(handler=_run)

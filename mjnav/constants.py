@@ -46,8 +46,6 @@ VALIDATE_BUILDS_UP_TO = 500  # robots `mjnav validate` builds whole; a larger fl
 BUILD_S_PER_ROBOT_SQUARED = 25 / 2000**2  # MuJoCo 4's model building is quadratic: about 25 s for 2000 robots here
 MAX_RECORDING_BYTES = 4 << 30  # the recording is preallocated for the whole run before it starts
 
-MOVING = 0.05  # m/s: an agent slower than this counts as standing (controller rules, passages)
-
 # What lxml may do with a scenario, a world include or <world>'s MJCF: no entities, no DTD, no network, no huge trees
 # (lxml's defaults already refuse external entities, entity bombs and XInclude, which is never processed).
 SAFE_XML = {"resolve_entities": False, "no_network": True, "huge_tree": False, "load_dtd": False}

@@ -61,7 +61,7 @@ ATTRIBUTES = (
     "name", "duration", "seed", "timestep", "integrator", "model", "wheel_radius", "track_width",
     "body_radius", "mass", "max_wheel_speed", "max_acceleration", "goal_axes", "type", "rate",
     "safety_radius", "lookahead", "radius", "rays", "pos", "goal", "yaw", "count", "center", "from", "to",
-    "shift", "area", "pillars", "speed", "path", "loop", "latency", "dropout", "max_neighbors", "horizon",
+    "shift", "area", "pillars", "speed", "path", "loop", "latency", "dropout", "max_neighbors", "alpha",
     "bogus",
 )
 CHILDREN = (
@@ -74,7 +74,7 @@ CHILDREN = (
 )
 # --duration values: refused, or accepted but short; a legitimately long run would only be slow
 DURATIONS = ("0", "-1", "nan", "inf", "1e300", "1e-320", "5e-324", "1_0", "abc", "", "1e9", "1e15", "0.05", "0.3")
-SETTINGS = ("max_neighbors", "name", "wheel_radius", "duration", "timestep", "rate", "radius", "horizon",
+SETTINGS = ("max_neighbors", "name", "wheel_radius", "duration", "timestep", "rate", "radius", "alpha",
             "sensor.radius", "bogus", "safety_radius", "goal_axes")
 
 

@@ -1,7 +1,9 @@
 """numba, when installed (the `fast` extra): `njit` compiles a loop, else returns it unchanged.
 
-Each compiled loop in mjnav has a numpy counterpart that runs without numba; `AVAILABLE` says
-which one runs, and the tests check that the two agree.
+Without numba the same loops run as plain Python, deciding about 8 times slower (the ideal-world
+circle_15: 398 against 52 us per robot and step, the `control_us_median` of `mjnav run`).
+`AVAILABLE` says which runs; the tests run the compiled loops' Python source against the compiled
+ones (`test_the_compiled_loops_command_exactly_what_their_python_source_does`).
 """
 
 from __future__ import annotations

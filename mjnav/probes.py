@@ -148,7 +148,7 @@ class Decisions(PerStep):
         "decide_us": Field("us", "wall time of each whole decision [step, robot]"),
         "clf_slack": Field("", "slack of the soft CLF row (0: the CLF held) [step, robot]"),
         "unknown_readings": Field("", "sensed neighbours with a NaN position or velocity [step, robot]"),
-        "aim_rule": Field("", "which rule set the robot's aim (the controller's codes, e.g. ma-clf-qp-next: 0 goal, "
+        "aim_rule": Field("", "which rule set the robot's aim (the controller's codes, e.g. ma-clf-qp: 0 goal, "
                           "1 route, 2 give way, 3 slide; 0 for controllers without aim rules) [step, robot]"),
     }
 

@@ -12,8 +12,6 @@ robot is pushed is known without planning again.
 The robot follows the route by aiming at the farthest point along it, within `lookahead` of
 path length (or the goal itself), that a straight drive reaches for no more than the route
 costs: a carrot that cuts corners only where that is free and never across the oncoming lane.
-`replan` adds a cost around given points (robots that have blocked the way for long) and
-solves again, so a jammed passage is avoided when another way exists.
 """
 
 from __future__ import annotations
@@ -42,7 +40,6 @@ MAX_EVALUATIONS = 50_000_000  # cells x obstacles: a grid costing more to judge 
 # 0.6 M cells, 6.1 GB at 9.6 M): a grid of more cells than MAX_CELLS is refused before anything is allocated.
 BYTES_PER_CELL = 650
 MAX_CELLS = 2_000_000  # about 1.3 GB
-BLOCKED_COST = 20.0  # extra cost factor around a replanning blocker
 
 
 @dataclass(frozen=True)
@@ -87,15 +84,13 @@ class Grid:
         row, col = int(np.clip(row, 0, self.shape[0] - 1)), int(np.clip(col, 0, self.shape[1] - 1))
         return int(self.nearest[self.flat((row, col))])
 
-    def factor(self, move: np.ndarray, rows: np.ndarray, cols: np.ndarray, extra: np.ndarray | None = None
-               ) -> np.ndarray:
+    def factor(self, move: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
         """A move's cost per metre at cells (rows, cols) along `move` (indices into MOVES); inf where blocked."""
-        factor = cost_factor(self.closeness[rows, cols], self.left_wall[move, rows, cols],
-                             0.0 if extra is None else extra[rows, cols])
+        factor = cost_factor(self.closeness[rows, cols], self.left_wall[move, rows, cols])
         result: np.ndarray = np.where(self.free[rows, cols], factor, np.inf)
         return result
 
-    def segment_costs(self, start: np.ndarray, ends: np.ndarray, extra: np.ndarray | None = None) -> np.ndarray:
+    def segment_costs(self, start: np.ndarray, ends: np.ndarray) -> np.ndarray:
         """(k,) what driving straight from `start` to each of `ends` costs on the grid; inf across blocked cells."""
         offset = ends - start
         length = np.linalg.norm(offset, axis=1)
@@ -106,7 +101,7 @@ class Grid:
         inside = (rows >= 0) & (rows < self.shape[0]) & (cols >= 0) & (cols < self.shape[1])
         rows, cols = np.clip(rows, 0, self.shape[0] - 1), np.clip(cols, 0, self.shape[1] - 1)
         move = np.argmax(offset @ MOVE_HEADINGS.T, axis=1)[:, None]  # the move nearest each segment's heading
-        factor = np.where(inside, self.factor(move, rows, cols, extra), np.inf)
+        factor = np.where(inside, self.factor(move, rows, cols), np.inf)
         # the trapezoid rule over the samples, each segment's own length
         cost: np.ndarray = length * 0.5 * (factor[:, 1:] + factor[:, :-1]).mean(axis=1)
         return cost
@@ -161,14 +156,13 @@ def _check_size(rows: int, cols: int, obstacles: int, resolution: float) -> None
                          f"{way_out}")
 
 
-def edges(grid: Grid, extra: np.ndarray | None = None) -> sparse.csr_matrix:
-    """8-connected moves between free cells, weighted by length, closeness to walls and lane (and `extra`).
+def edges(grid: Grid) -> sparse.csr_matrix:
+    """8-connected moves between free cells, weighted by length, closeness to walls and lane.
 
     Moves are directed: one with a wall close on its left costs more (`LANE_COST`).
     """
     rows, cols = grid.shape
     index = np.arange(rows * cols).reshape(rows, cols)
-    extra_field = 0.0 if extra is None else extra
     heads, tails, weights = [], [], []
     for move, (dr, dc) in enumerate(MOVES):
         r0, r1 = max(0, -dr), rows - max(0, dr)
@@ -178,7 +172,7 @@ def edges(grid: Grid, extra: np.ndarray | None = None) -> sparse.csr_matrix:
         ok = grid.free[a] & grid.free[b]
         if dr and dc:  # a diagonal never cuts a blocked corner
             ok &= grid.free[r0 + dr:r1 + dr, c0:c1] & grid.free[r0:r1, c0 + dc:c1 + dc]
-        factor = cost_factor(grid.closeness, grid.left_wall[move], extra_field)
+        factor = cost_factor(grid.closeness, grid.left_wall[move])
         heads.append(index[a][ok])
         tails.append(index[b][ok])
         weights.append(grid.resolution * np.hypot(dr, dc) * 0.5 * (factor[a][ok] + factor[b][ok]))
@@ -186,9 +180,9 @@ def edges(grid: Grid, extra: np.ndarray | None = None) -> sparse.csr_matrix:
     return sparse.csr_matrix((np.concatenate(weights), (np.concatenate(heads), np.concatenate(tails))), shape=(n, n))
 
 
-def cost_factor(closeness: np.ndarray, left_wall: np.ndarray, extra: np.ndarray | float) -> np.ndarray:
-    """A move's cost per metre of path: 1 + WALL_COST c + extra + LANE_COST c_left."""
-    factor: np.ndarray = 1.0 + closeness * WALL_COST + extra + LANE_COST * left_wall
+def cost_factor(closeness: np.ndarray, left_wall: np.ndarray) -> np.ndarray:
+    """A move's cost per metre of path: 1 + WALL_COST c + LANE_COST c_left."""
+    factor: np.ndarray = 1.0 + closeness * WALL_COST + LANE_COST * left_wall
     return factor
 
 
@@ -238,14 +232,11 @@ class Route:
         self.goal = np.asarray(goal, dtype=float)
         self.lookahead = lookahead
         self.grid, self.graph = shared_grid(obstacles, np.vstack([start, goal]), clearance, resolution)
-        self.extra: np.ndarray | None = None  # the cost added round blockers by `replan`
         self._walk: tuple[int, list[int], list[float]] | None = None  # the last `path` walk
         self._walk_length = 0.0
-        self.solve(self.graph)
-        self.base = self.cost, self.next
+        self._solve(self.graph)
 
-    def solve(self, graph: sparse.csr_matrix) -> None:
-        self._walk = None
+    def _solve(self, graph: sparse.csr_matrix) -> None:
         source = self.grid.nearest_free(self.goal)
         if source is None:
             self.source = -1
@@ -255,24 +246,6 @@ class Route:
         # cost-to-go: distances from the goal over the moves reversed; a cell's predecessor is its next cell
         self.cost, self.next = csgraph.dijkstra(graph.T.tocsr(), directed=True, indices=source,
                                                 return_predecessors=True)
-
-    def replan(self, blockers: np.ndarray, radius: float) -> None:
-        """Solve again with cells within `radius` of the blockers made costly (not forbidden).
-
-        The carrot's shortcuts pay that cost too, so it follows the new route.
-        """
-        centres = self.grid.centre(np.arange(self.grid.free.size))
-        costly = np.zeros(self.grid.free.size)
-        for point in np.atleast_2d(blockers):
-            costly[np.linalg.norm(centres - point, axis=1) < radius] = BLOCKED_COST
-        self.extra = costly.reshape(self.grid.shape)
-        self.solve(edges(self.grid, self.extra))
-
-    def restore(self) -> None:
-        """Back to the route on the map alone."""
-        self.extra = None
-        self.cost, self.next = self.base
-        self._walk = None
 
     def reachable(self, position: np.ndarray) -> bool:
         node = self.grid.nearest_free(position)
@@ -307,7 +280,7 @@ class Route:
         points = np.vstack([self.grid.centre(np.array(path)), self.goal])
         route_cost = self.cost[node] - np.append(self.cost[path], 0.0)
         budget = route_cost * (1.0 + SHORTCUT_SLACK[0]) + SHORTCUT_SLACK[1]
-        taken = np.flatnonzero(self.grid.segment_costs(seen_from, points, self.extra) <= budget)
+        taken = np.flatnonzero(self.grid.segment_costs(seen_from, points) <= budget)
         best = int(taken[-1]) if taken.size else min(1, len(path) - 1)
         if best == len(path) or path[best] == self.source:  # the goal, or its own cell (too near a wall)
             return self.goal
@@ -322,11 +295,12 @@ class Route:
     def path(self, node: int, length: float) -> list[int]:
         """Route nodes from `node` on, up to `length` metres of path (the goal's node ends it).
 
-        The last walk is kept: the carrot and the passage rule ask from the same node each step.
+        The last walk is kept: the carrot and the passage priority (`aim.passage_contenders`) ask from the same
+        node each step.
         """
         walk = self._walk
         if walk is None or walk[0] != node or (walk[2][-1] < length and self.next[walk[1][-1]] >= 0):
-            # as far as anyone has asked for: the carrot and the passage rule ask different lengths
+            # as far as anyone has asked for: the carrot and the passage priority ask different lengths
             self._walk_length = max(self._walk_length, length)
             walk = self._walk = (node, *self._walk_from(node, self._walk_length))
         _, path, travelled = walk

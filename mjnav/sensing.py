@@ -64,9 +64,8 @@ class Sensing:
         self.safety = np.array([r.controller.safety_radius for r in robots], dtype=float)
         self.mover_reach = np.array([r.body.body_radius + r.controller.obstacle_margin for r in robots], dtype=float)
         self.mover_radius = np.array([m.radius for m in scenario.movers], dtype=float)
-        # robots share the avoidance only when they run the same rule (type and its avoidance settings)
-        kinds = [repr((r.controller.type, r.controller.params.get("preset"), r.controller.params.get("reciprocity")))
-                 for r in robots]
+        # robots share the avoidance only when they run the same rule (`ControllerSpec.kind`)
+        kinds = [repr(r.controller.kind) for r in robots]
         self.kind = np.unique(kinds, return_inverse=True)[1] if robots else np.empty(0, dtype=int)
 
     def needs(self) -> set[str]:

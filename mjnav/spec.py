@@ -134,6 +134,11 @@ class ControllerSpec:
     def __post_init__(self) -> None:
         object.__setattr__(self, "params", _frozen(self.params))
 
+    @property
+    def kind(self) -> tuple[str, Any]:
+        """The avoidance rule the robot runs (its type and preset): robots of one kind share the avoidance."""
+        return self.type, self.params.get("preset")
+
     def settings(self) -> dict[str, Any]:
         """Everything the controller is configured with, as one plain dictionary."""
         return {**self.params, "type": self.type, "safety_radius": self.safety_radius,
@@ -258,7 +263,7 @@ def fleet_bounds(robots: Sequence[RobotSpec], movers: Sequence[MoverSpec] = ()) 
         mover_speed=max((m.speed for m in movers), default=0.0),
         mover_radius=max((m.radius for m in movers), default=0.0),
         robots=len(robots),
-        kinds=len({(r.controller.type, r.controller.params.get("preset")) for r in robots}),
+        kinds=len({r.controller.kind for r in robots}),
         max_safety_radius=max(r.controller.safety_radius for r in robots))
 
 

@@ -53,3 +53,10 @@ def handled() -> Iterator[Stops]:
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+
+
+def ignored() -> None:
+    """`SIGNALS` ignored from now on: the command is over, and a signal during the interpreter's teardown
+    (which can outlast writing the outputs) must not change the status it exits with."""
+    for signum in SIGNALS:
+        signal.signal(signum, signal.SIG_IGN)

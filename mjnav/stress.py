@@ -163,7 +163,8 @@ def execute(run: Run) -> dict[str, Any]:
     deepest = float(margins.min()) if len(margins) else None
     return {**asdict(run), **{k: m[k] for k in (
         "n_robots", "n_reached", "collisions", "obstacle_collisions", "mover_collisions_blamed",
-        "safety_violations", "min_separation", "makespan", "mean_wait_s", "infeasible_steps", "wall_s")},
+        "safety_violations", "min_separation", "makespan", "mean_time_to_goal", "mean_wait_s", "infeasible_steps",
+        "wall_s")},
             "deepest_violation": None if deepest is None else round(deepest, 4)}
 
 
@@ -175,6 +176,7 @@ def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     summary = []
     for (family, noise, controller), members in sorted(groups.items()):
         makespans = [m["makespan"] for m in members if m["makespan"] is not None]
+        to_goal = [m["mean_time_to_goal"] for m in members if m["mean_time_to_goal"] is not None]
         deepest = [m["deepest_violation"] for m in members if m["deepest_violation"] is not None]
         summary.append({
             "family": family, "noise": "on" if noise else "off", "controller": controller, "runs": len(members),
@@ -185,6 +187,7 @@ def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             "pairs_below_r_1cm": sum(m["safety_violations"] for m in members),
             "deepest_violation_m": min(deepest) if deepest else None,
             "makespan_max_s": max(makespans) if len(makespans) == len(members) else None,
+            "mean_time_to_goal_s": round(float(np.mean(to_goal)), 2) if len(to_goal) == len(members) else None,
             "mean_wait_s": round(float(np.mean([m["mean_wait_s"] for m in members])), 2),
             "infeasible_steps": sum(m["infeasible_steps"] for m in members),
         })

@@ -63,12 +63,12 @@ def test_result_save_writes_recording_and_metrics(tmp_path):
 
 
 def test_a_scenario_built_in_python_equals_the_same_file():
-    built = scenario.build(name="pair", duration=5, controller={"rate": 50, "horizon": 0.5},
+    built = scenario.build(name="pair", duration=5, controller={"rate": 50, "alpha": 0.5},
                            sensor={"radius": 2.0},
                            robots=[("robot", {"name": "a", "pos": (-1, 0), "goal": (1, 0)}),
                                    ("circle", {"count": 3, "radius": 2, "prefix": "c"})])
     text = scenario_xml('<robot name="a" pos="-1 0" goal="1 0"/><circle count="3" radius="2" prefix="c"/>',
-                        controller='rate="50" horizon="0.5"', sensor='radius="2.0"',
+                        controller='rate="50" alpha="0.5"', sensor='radius="2.0"',
                         head='name="pair" duration="5"').replace(f'model="{built.robots[0].body.model}"', "")
     parsed = scenario.loads(text)
     def unlined(robots):

@@ -52,8 +52,8 @@ def test_unknown_names_suggest_the_closest(write_scene, robots, settings, sugges
 
 
 def test_unknown_override_suggests_the_closest():
-    with pytest.raises(ScenarioError, match="did you mean 'horizon'"):
-        mjnav.load_scenario("swap_2", overrides={"horizn": 0.3})
+    with pytest.raises(ScenarioError, match="did you mean 'alpha'"):
+        mjnav.load_scenario("swap_2", overrides={"alpah": 0.3})
     with pytest.raises(ScenarioError, match=r"did you mean 'sensor\.radius'"):
         mjnav.load_scenario("swap_2", overrides={"sensor.radios": 2})
 

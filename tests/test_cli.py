@@ -70,7 +70,7 @@ def test_metrics_json_says_what_made_the_run(tmp_path, capsys):
     """Versions, seed, --set overrides, world, scenario and the hash of the text the recording stores."""
     metrics_path = tmp_path / "m.json"
     before = datetime.now(UTC).replace(microsecond=0)
-    assert main(["run", SWAP, "--world", "unicycle", "--seed", "7", "--set", "horizon=0.4", "--set",
+    assert main(["run", SWAP, "--world", "unicycle", "--seed", "7", "--set", "alpha=0.4", "--set",
                  "sensor.radius=2", "--duration", "0.2", "--quiet", "--out", str(tmp_path),
                  "--metrics", str(metrics_path)]) == 0
     after = datetime.now(UTC)
@@ -79,7 +79,7 @@ def test_metrics_json_says_what_made_the_run(tmp_path, capsys):
     assert provenance["versions"] == {"mjnav": mjnav.__version__, "mujoco": mujoco.__version__,
                                       "numpy": np.__version__, "python": platform.python_version()}
     assert provenance["seed"] == 7 and provenance["world"] == "unicycle" and provenance["duration"] == 0.2
-    assert provenance["overrides"] == {"horizon": "0.4", "sensor.radius": "2"}
+    assert provenance["overrides"] == {"alpha": "0.4", "sensor.radius": "2"}
     assert provenance["scenario"] == "swap_2"
     with h5py.File(tmp_path / "swap_2.h5") as h5:
         stored = h5["scenario_xml"][()]
@@ -115,4 +115,4 @@ def test_stress_refuses_an_unknown_controller_naming_the_registered_ones(capsys)
         main(["stress", "--controllers", "ma-clf-qp,orcaa", "--families", "parked"])
     assert exit_info.value.code == 2
     error = capsys.readouterr().err
-    assert "orcaa" in error and "ma-clf-qp-next" in error
+    assert "unknown controller type(s) orcaa; registered: ma-clf-qp" in error

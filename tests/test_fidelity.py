@@ -74,7 +74,7 @@ def test_heterogeneous_robots_both_reach_their_goals():
         '<robot name="small" pos="-1.5 0.6" goal="1.5 0.6"/>'
         '<robot name="big" pos="1.5 -0.6" goal="-1.5 -0.6" wheel_radius="0.05" track_width="0.3" '
         'body_radius="0.2" mass="3"/>',
-        controller='safety_radius="0.45" horizon="0.5"', sensor='radius="2"',
+        controller='safety_radius="0.45"', sensor='radius="2"',
     ))
     scene = compose.compile_scene(scn)
     assert scene.model.geom("big/wheel_left").size[0] == pytest.approx(0.05)

@@ -237,14 +237,24 @@ def test_bad_cli_options_are_clean_errors(capsys):
 
 
 def test_divergence_stops_the_run_with_a_message_and_keeps_the_recording(tmp_path, capsys, monkeypatch):
+    from mjnav.worlds.mujoco import MujocoWorld
+
+    step = MujocoWorld.step
+
+    def kick(world):  # a state MuJoCo cannot integrate, as a stiff or oversized scene reaches
+        if world.data.time > 0.1:
+            world.data.qvel[:] = 1e30
+        step(world)
+
     monkeypatch.chdir(tmp_path)
-    code, err = cli(capsys, "run", SWAP, "--no-video", "--quiet", "--set", "wheel_radius=1e6",
+    monkeypatch.setattr(MujocoWorld, "step", kick)
+    code, err = cli(capsys, "run", SWAP, "--no-video", "--quiet",
                     "--out", tmp_path, "--metrics", tmp_path / "m.json")
     assert code == 2 and "diverged" in error_lines(err)[0]
-    assert "mjnav: warning: MuJoCo: Nan, Inf or huge value in QACC" in err
+    assert "mjnav: warning: MuJoCo: Nan, Inf or huge value in QVEL" in err
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()  # the working directory is not an output
     report = json.loads((tmp_path / "m.json").read_text())
-    assert report["complete"] is False and "mjWARN_BADQACC" in report["reason"]
+    assert report["complete"] is False and "mjWARN_BADQVEL" in report["reason"]
     assert len(mjnav.load_recording(tmp_path / "swap_2.h5").time) >= 1
 
 

@@ -15,7 +15,7 @@ TWO = '<robot name="a" pos="-3 0" goal="3 0"/><robot name="b" pos="3 0" goal="-3
                                                        (4, 1.0, 1.0), (1, 1.0, 1.0)])
 @pytest.mark.parametrize("world", ["unicycle", "mujoco"])
 def test_a_run_stops_at_the_last_whole_control_period_not_beyond_its_duration(world, rate, duration, simulated):
-    scn = scenario.loads(scenario_xml(TWO, controller=f'rate="{rate}"', physics='timestep="0.01"'))
+    scn = scenario.loads(scenario_xml(TWO, controller=f'rate="{rate}" short_range="allow"', physics='timestep="0.01"'))
     sim = Simulation(scn, world=world, duration=duration)
     assert sim.end_time == pytest.approx(simulated)
     result = sim.run()
@@ -23,7 +23,8 @@ def test_a_run_stops_at_the_last_whole_control_period_not_beyond_its_duration(wo
     assert result.recording.time[-1] <= duration and result.metrics["complete"]
 
 
-@pytest.mark.parametrize("physics, controller", [('timestep="0.01"', 'rate="1"'), ('timestep="1"', 'rate="1"')])
+@pytest.mark.parametrize("physics, controller", [('timestep="0.01"', 'rate="1" short_range="allow"'),
+                                                          ('timestep="1"', 'rate="1" short_range="allow"')])
 def test_a_duration_shorter_than_one_control_period_is_an_error_naming_the_least(physics, controller):
     scn = scenario.loads(scenario_xml(TWO, controller=controller, physics=physics, head='duration="0.5"'))
     with pytest.raises(ScenarioError) as info:

@@ -31,7 +31,9 @@ def test_a_mover_radius_beyond_the_bound_is_an_error_at_its_line(radius):
 
 
 def test_a_mover_radius_within_the_bound_is_accepted():
-    assert scenario.loads(with_mover('<mover name="m" radius="2" path="0 30"/>')).movers[0].radius == 2
+    text = scenario_xml(TWO, sensor='radius="3"')  # a 2 m mover is seen in time from 2.4 m
+    text = text.replace("</robots>", '</robots>\n<movers><mover name="m" radius="2" path="0 30"/></movers>')
+    assert scenario.loads(text).movers[0].radius == 2
 
 
 def test_a_mover_that_starts_on_a_robot_is_an_error_at_its_line():

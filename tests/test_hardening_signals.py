@@ -133,9 +133,9 @@ def test_a_stopped_sweep_removes_the_temporary_recordings_of_its_runs(tmp_path):
 
     runs_dir = tmp_path / "sweep" / "runs"
     runs_dir.mkdir(parents=True)
-    items = sweep.runs(SWAP, [("horizon", "0.3")], [1], out=tmp_path / "sweep")
-    mine = runs_dir / ".swap_2__horizon=0.3__seed1.k2j4h1x0.partial.h5"
-    others = [runs_dir / ".swap_2__horizon=0.3__seed11.k2j4h1x0.partial.h5", runs_dir / "swap_2__horizon=0.3__seed1.h5"]
+    items = sweep.runs(SWAP, [("alpha", "0.3")], [1], out=tmp_path / "sweep")
+    mine = runs_dir / ".swap_2__alpha=0.3__seed1.k2j4h1x0.partial.h5"
+    others = [runs_dir / ".swap_2__alpha=0.3__seed11.k2j4h1x0.partial.h5", runs_dir / "swap_2__alpha=0.3__seed1.h5"]
     for path in (mine, *others):
         path.write_text("")
     sweep._remove_partial(items)

@@ -153,8 +153,9 @@ def test_a_robot_that_touched_anything_is_not_a_success():
 
 
 def test_a_run_with_contacts_is_not_called_a_success(tmp_path, capsys):
-    """Sensor radius 0.35 with r = 0.3: both robots arrive, but they touched on the way."""
-    code = main(["run", "swap_2", "--set", "sensor.radius=0.35", "--no-video", "--quiet", "--out", str(tmp_path),
+    """Sensor radius 0.35 with r = 0.3, the guarantee waived: both robots arrive, but they touched on the way."""
+    code = main(["run", "swap_2", "--set", "sensor.radius=0.35", "--set", "short_range=allow", "--no-video",
+                 "--quiet", "--out", str(tmp_path),
                  "--metrics", str(tmp_path / "m.json")])
     report = json.loads((tmp_path / "m.json").read_text())
     assert code == 0 and (report["n_reached"], report["collisions"], report["success_rate"]) == (2, 1, 0.0)

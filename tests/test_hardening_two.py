@@ -238,13 +238,13 @@ def test_text_or_cdata_in_the_world_is_refused(world, shown):
 
 def test_a_deprecated_sensing_radius_beside_a_sensor_radius_is_refused_not_guessed():
     with pytest.warns(FutureWarning), pytest.raises(ScenarioError, match="set twice") as info:
-        scenario.loads(scenario_xml(TWO, controller='sensing_radius="0.4"', sensor='radius="2"'))
+        scenario.loads(scenario_xml(TWO, controller='sensing_radius="0.6"', sensor='radius="2"'))
     assert info.value.line == 4 and info.value.attribute == "sensing_radius" and "line 5" in info.value.message
     with pytest.warns(FutureWarning), pytest.raises(ScenarioError, match="set twice"):
-        scenario.loads(scenario_xml('<robot name="a" pos="-1 0" goal="1 0" sensing_radius="0.4">'
+        scenario.loads(scenario_xml('<robot name="a" pos="-1 0" goal="1 0" sensing_radius="0.6">'
                                     '<sensor radius="2"/></robot>'))
     with pytest.warns(FutureWarning):  # alone, the old place still holds
-        assert scenario.loads(scenario_xml(TWO, controller='sensing_radius="0.4"')).robots[0].sensor.radius == 0.4
+        assert scenario.loads(scenario_xml(TWO, controller='sensing_radius="0.6"')).robots[0].sensor.radius == 0.6
 
 
 # -- 4. recordings are checked before anything is named after them or drawn from them ------------

@@ -113,9 +113,11 @@ def test_the_scenes_physics_options_reach_the_model_without_attach_warnings(capf
 @pytest.mark.parametrize("robot", ['', 'wheel_radius="0.05" track_width="0.3" body_radius="0.2" mass="2.5" '
                                    'max_acceleration="1.5" safety_radius="0.45"'])
 def test_a_full_speed_step_accelerates_at_the_declared_max_acceleration(robot):
-    """The torque cap accounts for everything the wheels turn (the robot's mass, the wheels' own spin
-    inertia and the joints' armature): braking and starting take what the safety filter assumes."""
-    scene = _compiled(f'<robot name="a" pos="0 0" goal="1 0" {robot}/>')
+    """Wheels given each command at once (preset paper's "hold" profile): the torque cap accounts for
+    everything the wheels turn (the robot's mass, the wheels' own spin inertia and the joints'
+    armature), so braking and starting take what the safety filter assumes. (Ramped wheels are
+    rate-limited by the ramp and have torque to spare for turning: the next test.)"""
+    scene = _compiled(f'<robot name="a" pos="0 0" goal="1 0" {robot}/>', controller='preset="paper"')
     m, d = scene.model, mujoco.MjData(scene.model)
     body = scene.scenario.robots[0].body
     d.ctrl[:] = body.max_wheel_speed
@@ -131,13 +133,13 @@ def test_a_full_speed_step_accelerates_at_the_declared_max_acceleration(robot):
     assert slope == pytest.approx(body.max_acceleration, rel=0.05)
 
 
-@pytest.mark.parametrize(("controller", "ramped"), [("ma-clf-qp-next", True), ("ma-clf-qp", False)])
-def test_ramped_wheels_follow_a_fast_turn_reversed_at_the_wheel_box_rate(controller, ramped):
+@pytest.mark.parametrize(("preset", "ramped"), [("default", True), ("paper", False)])
+def test_ramped_wheels_follow_a_fast_turn_reversed_at_the_wheel_box_rate(preset, ramped):
     """Reversing a spin at top speed on the ramp (each wheel a dt / R a period, `mjnav.actuation`) also
     has to hold the centre of mass, 3 cm behind the axle, on its circle: the ramped robot's torque cap
     covers it (`robot_model.max_wheel_torque`) and the wheels stay within 1 rad/s of the ramp; with the
     straight line's cap (a held command's) they fall more than 3 rad/s behind."""
-    scn = scenario.loads(f'<scenario><controller type="{controller}"/><robots>'
+    scn = scenario.loads(f'<scenario><controller preset="{preset}"/><robots>'
                          '<robot name="a" pos="0 0" goal="1 0"/></robots></scenario>')
     m = compose.compile_scene(scn).model
     d, body = mujoco.MjData(m), scn.robots[0].body

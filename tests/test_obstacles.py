@@ -100,7 +100,7 @@ def test_a_robot_coming_round_the_corner_is_sensed_from_then_on():
     scn = scenario.loads(scenario_xml(
         '<robot name="a" pos="-0.6 0" yaw="1.5708" goal="-0.6 0.1"/>'
         '<robot name="b" pos="0.7 -0.2" yaw="1.5708" goal="0.7 3.2"/>',
-        world=WALL, sensor='type="line_of_sight" radius="4"', controller='horizon="0.5"', head='duration="12"'))
+        world=WALL, sensor='type="line_of_sight" radius="4"', head='duration="12"'))
     rec = run(scn, duration=8).recording
     seen = rec.sensed[:, 0, 1]
     assert not seen[0]
@@ -112,7 +112,7 @@ def test_a_robot_coming_round_the_corner_is_sensed_from_then_on():
 
 def test_a_robot_driving_at_a_wall_never_touches_it():
     scn = scenario.loads(scenario_xml('<robot name="a" pos="-2 0" goal="2 0.3"/>', world=WALL,
-                                      controller='horizon="0.5"', head='duration="25"'))
+                                      head='duration="25"'))
     result = run(scn).metrics
     assert result["obstacle_collisions"] == 0
     assert result["min_obstacle_clearance"] >= 0.05 - 0.01  # obstacle_margin, 1 cm tolerance
@@ -120,7 +120,7 @@ def test_a_robot_driving_at_a_wall_never_touches_it():
 
 def test_a_crossing_mover_is_avoided():
     # the mover walks south across the robot's straight path and would hit it at t ~ 3 s
-    text = scenario_xml('<robot name="a" pos="-2 0" goal="3 0"/>', controller='horizon="0.5"', sensor='radius="2"',
+    text = scenario_xml('<robot name="a" pos="-2 0" goal="3 0"/>', sensor='radius="2"',
                         head='duration="20"').replace(
         "</robots>",
         '</robots><movers><mover name="m" radius="0.2" speed="0.5" path="0 1.5; 0 -4" loop="false"/></movers>')

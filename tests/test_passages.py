@@ -1,17 +1,20 @@
-"""Keep-right lanes, shortcuts that respect them, and one direction at a time through a narrow passage."""
+"""Keep-right lanes, shortcuts that respect them, and the narrow stretches of a route."""
 
 import numpy as np
 import pytest
 
-from mjnav import passages, routes, scenario
-from tests.conftest import run, scenario_xml
+from mjnav import constants, passages, routes, scenario
+from mjnav.controllers.ma_clf_qp.settings import Settings
 from tests.test_obstacles import footprints
 
 # a wall along x = 0 with a door 0.7 m wide round y = 0 (the shipped doorway's)
 DOOR = ('<geom type="box" size="0.1 2.825 0.25" pos="0 -3.175 0.25"/>'
         '<geom type="box" size="0.1 2.825 0.25" pos="0 3.175 0.25"/>')
-CLEARANCE = 0.2  # body 0.1 + obstacle margin 0.05 + route margin 0.05
-RHO = passages.passing_rho(CLEARANCE, 0.3, 0.05)
+_SWAP = scenario.load(constants.SCENES_DIR / "swap_2.xml")
+_DEFAULT = Settings.of([r.body for r in _SWAP.robots], [r.controller.settings() for r in _SWAP.robots],
+                       _SWAP.control_period)
+CLEARANCE = float(_DEFAULT.clearance[0] + _DEFAULT.body_radius[0] / 2)  # the route's (`aim.route`): 0.2 m
+RHO = float(_DEFAULT.passage_rho[0])  # clearance + r / 2 + the braking disc at top speed: 0.379 m
 
 
 def door_route(start, goal) -> routes.Route:
@@ -60,56 +63,16 @@ def test_the_door_is_narrow_and_open_ground_and_a_wide_corridor_are_not():
 
 def passage(at=(-0.6, -0.15)):
     r = door_route((-3, -0.3), (3.5, -0.3))
-    found = passages.passage_ahead(r, np.array(at), RHO)
+    found = passages.passage_ahead(r, np.array(at), RHO, 2.5)
     assert found is not None and not found.inside and found.direction[0] > 0.9
     return found
 
 
-@pytest.mark.parametrize("other,velocity,in_narrow,yields", [
-    ((0.05, 0.1), (-0.3, 0.0), True, True),  # coming through the door at it
-    ((0.05, 0.1), (0.3, 0.0), True, False),  # going through ahead of it, the same way
-    ((0.4, 0.6), (0.0, 0.0), False, False),  # waiting on the far side, farther from the middle
-    ((0.3, 0.2), (-0.2, 0.0), False, True),  # on the far side and nearer the middle
-    ((0.3, 0.2), (0.3, 0.0), False, False),  # on the far side, moving away
-    ((-1.2, 1.0), (0.0, 0.0), False, False),  # on its own side
-])
-def test_who_yields_at_a_door(other, velocity, in_narrow, yields):
+def test_a_robot_finds_the_door_ahead_and_who_stands_in_it():
     ours = passage()
-    got = passages.must_yield(ours, np.array([-0.6, -0.15]), np.array([other]), np.array([velocity]),
-                              np.array([in_narrow]))
-    assert got == yields
-
-
-def test_a_robot_inside_never_yields_and_a_tie_is_broken_the_same_way_by_both():
-    r = door_route((-3, -0.3), (3.5, -0.3))
-    inside = passages.passage_ahead(r, np.array([0.0, -0.1]), RHO)
-    assert inside is not None and inside.inside
-    assert not passages.must_yield(inside, np.array([0.0, -0.1]), np.array([[0.3, 0.1]]), np.zeros((1, 2)),
-                                   np.array([False]))
-    west = door_route((3.5, 0.3), (-3, 0.3))
-    a, b = np.array([-0.5, -0.1]), np.array([0.5, 0.1])  # the same distance from the middle
-    pa, pb = passages.passage_ahead(r, a, RHO), passages.passage_ahead(west, b, RHO)
-    assert pa is not None and pb is not None
-    ya = passages.must_yield(pa, a, b[None], np.zeros((1, 2)), np.array([False]))
-    yb = passages.must_yield(pb, b, a[None], np.zeros((1, 2)), np.array([False]))
-    assert ya != yb
-
-
-def test_the_waiting_point_is_beside_the_mouth_on_the_right_and_clear_of_the_exit():
-    r = door_route((-3, -0.3), (3.5, -0.3))
-    wait = passages.waiting_point(r, passage(), RHO)
-    assert wait[0] < -0.1 and wait[1] < -0.6  # west of the wall, south of the door
-    assert r.grid.free[r.grid.cell(wait)]
-
-
-@pytest.mark.parametrize("solver", ["exact", "osqp"])
-def test_two_pairs_pass_a_door_both_ways(solver):
-    robots = ''.join(f'<robot name="{n}" pos="{x} {y}" yaw="{yaw}" goal="{-x} {y}"/>' for n, x, y, yaw in (
-        ("e0", -2.0, -0.4, 0.0), ("e1", -2.0, 0.4, 0.0), ("w0", 2.0, -0.4, np.pi), ("w1", 2.0, 0.4, np.pi)))
-    scn = scenario.loads(scenario_xml(robots, world=DOOR, controller=f'safety_radius="0.3" solver="{solver}"',
-                                      head='duration="40"'))
-    result = run(scn, world="unicycle")
-    m = result.metrics
-    assert m["n_reached"] == 4 and m["collisions"] == 0 and m["obstacle_collisions"] == 0
-    y = result.recording.pose[:, :, 1]
-    assert np.abs(y).max() < 2.0  # all four through the door, none round the wall
+    inside = passages.in_stretch(door_route((-3, -0.3), (3.5, -0.3)).grid, RHO, ours,
+                                 np.array([[0.0, 0.05], [0.6, 0.1], [-1.2, 1.0]]))
+    assert inside.tolist() == [True, False, False]
+    at_the_door = passages.passage_ahead(door_route((-3, -0.3), (3.5, -0.3)), np.array([0.0, -0.1]), RHO, 2.5)
+    assert at_the_door is not None and at_the_door.inside
+    assert passages.passage_ahead(door_route((-3, 8), (3, 8)), np.array([-3.0, 8.0]), RHO, 2.5) is None

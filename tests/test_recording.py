@@ -19,7 +19,7 @@ from mjnav.spec import MoverSpec
 @pytest.fixture(scope="module")
 def pedestrians(tmp_path_factory):
     """A short pedestrians run (movers) with an override and a seed, saved and loaded back."""
-    result = mjnav.load("pedestrians", overrides={"horizon": 0.4}, duration=0.4).run(seed=5)
+    result = mjnav.load("pedestrians", overrides={"alpha": 0.4}, duration=0.4).run(seed=5)
     path = result.save(tmp_path_factory.mktemp("rec"))["recording"]
     return result, path, mjnav.load_recording(path)
 
@@ -37,11 +37,11 @@ def test_arrays_load_back_with_their_dtypes_and_values(pedestrians):
 def test_the_file_says_what_made_it(pedestrians):
     result, path, loaded = pedestrians
     run = loaded.run
-    assert run.seed == 5 and run.overrides == {"horizon": "0.4"} and run.world == "mujoco" and run.duration == 0.4
+    assert run.seed == 5 and run.overrides == {"alpha": "0.4"} and run.world == "mujoco" and run.duration == 0.4
     assert run.versions["mjnav"] == mjnav.__version__ and run.versions["mujoco"] == mujoco.__version__
     assert run.scenario_path.endswith("pedestrians.xml")
     again = loads(run.scenario_xml, base_dir=mjnav.constants.SCENES_DIR)
-    original = mjnav.load_scenario("pedestrians", {"horizon": 0.4})
+    original = mjnav.load_scenario("pedestrians", {"alpha": 0.4})
     assert [replace(r, line=None) for r in again.robots] == [replace(r, line=None) for r in original.robots]
     assert loaded.complete and loaded.reason == ""
     assert load_metrics(path) == result.metrics
@@ -53,7 +53,7 @@ def test_the_saved_metrics_json_holds_the_provenance(pedestrians):
     result, path, loaded = pedestrians
     provenance = json.loads(path.with_suffix(".json").read_text())["provenance"]
     assert provenance == loaded.run.provenance("pedestrians") == result.metrics["provenance"]
-    assert provenance["seed"] == 5 and provenance["overrides"] == {"horizon": "0.4"}
+    assert provenance["seed"] == 5 and provenance["overrides"] == {"alpha": "0.4"}
     assert provenance["scenario_sha256"] == hashlib.sha256(loaded.run.scenario_xml.encode()).hexdigest()
 
 

@@ -66,29 +66,11 @@ def test_an_unreachable_goal_falls_back_to_the_goal_itself():
     assert np.all(r.target(np.array([3.0, 0.0])) == (0, 0))
 
 
-def test_replanning_round_blockers_takes_the_other_way():
-    r = route(WALL, (-1, 0), (1, 0))
-    side = np.sign(r.target(np.array([-1.0, 0.0]))[1])
-    r.replan(np.array([[0.0, 2.4 * side], [0.0, 2.6 * side]]), 0.5)
-    assert np.sign(r.target(np.array([-1.0, 0.0]))[1]) == -side
-
-
 def test_robots_on_one_map_share_its_grid_and_other_maps_do_not():
     a, b = route(WALL, (-1, 0), (1, 0)), route(WALL, (-1, 1), (1, -1.5))
     assert a.grid is b.grid
     assert route(U_TRAP, (0.3, 0), (3, 0)).grid is not a.grid
     assert route(WALL, (-1, 0), (1, 0), clearance=0.3).grid is not a.grid
-
-
-def test_after_a_replan_the_carrot_is_not_seen_across_the_blocked_cells():
-    far = '<geom type="cylinder" size="0.3 0.2" pos="0 5 0.2"/>'
-    r = route(far, (0, 0), (3, 0))
-    assert np.all(r.target(np.array([0.0, 0.0])) == (3, 0))
-    r.replan(np.array([[1.5, 0.0]]), 0.3)
-    detour = r.target(np.array([0.0, 0.0]))
-    assert not np.all(detour == (3, 0))
-    r.restore()
-    assert np.all(r.target(np.array([0.0, 0.0])) == (3, 0))
 
 
 def test_from_off_the_grid_the_cost_still_falls_towards_it():

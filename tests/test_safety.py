@@ -1,7 +1,7 @@
 """The safety guarantee, tested: default settings, scenes nobody tuned.
 
-In the ideal unicycle world no two robots get closer than r (README, "Safety"); in MuJoCo no
-robot touches another and no pair comes closer than r - 1 cm.
+In the ideal unicycle world no two robots get closer than r (README, "Safety", proven); in MuJoCo
+(measured) no robot touches another and no pair comes closer than r - 1 cm.
 """
 
 import numpy as np
@@ -13,7 +13,6 @@ from mjnav import scenario, stress
 from tests.conftest import run
 
 SAFETY_RADIUS = 0.3
-MUJOCO_TOLERANCE = 0.04  # m inside r: the deepest violation measured by `mjnav stress` (README, "Safety")
 
 
 def _apart(q: tuple[float, float], others: list[tuple[float, float]]) -> bool:
@@ -65,17 +64,14 @@ def test_quick_stress_families_are_safe_in_mujoco(family, noise):
     row = stress.execute(stress.Run(family, 0, noise, "mujoco"))
     assert row["collisions"] == 0, row
     assert row["obstacle_collisions"] == 0, row
-    # the measured MuJoCo tolerance the README states (deepest 3.4 cm inside r over the full suite);
-    # the target is r - 1 cm, which dense_24 seed 0 with an exact sensor still misses (README, "Safety")
-    assert row["deepest_violation"] >= -MUJOCO_TOLERANCE, row
-    if noise:  # declared noise widens the reach: no pair below r - 1 cm in any noisy run measured
-        assert row["safety_violations"] == 0, row
+    # no pair below r - 1 cm in any run of the full suite (README, "The stress suite": 4.4 mm inside r at worst)
+    assert row["safety_violations"] == 0, row
     assert row["n_reached"] == row["n_robots"], row
 
 
-def test_a_pair_starting_inside_the_points_reach_keeps_its_centres_apart():
-    """Found by the property test above: centres 0.364 m apart (r = 0.3), avoidance points closer than
-    their reach; the points' rule alone let the centres close to 0.2895 m (ideal world)."""
+def test_a_pair_starting_close_keeps_its_centres_apart():
+    """Found by the property test above on an earlier controller: centres 0.364 m apart (r = 0.3), which
+    closed to 0.2895 m in the ideal world."""
     text = ('<scenario duration="12"><robots>'
             '<robot name="r0" pos="0.1875 0" goal="0 0"/><robot name="r1" pos="0 1" goal="0 1"/>'
             '<robot name="r2" pos="0 0.3125" goal="1 0"/></robots></scenario>')
@@ -84,17 +80,18 @@ def test_a_pair_starting_inside_the_points_reach_keeps_its_centres_apart():
     assert result.metrics["n_reached"] == 3
 
 
-@pytest.mark.parametrize("controller", [None, "ma-clf-qp", "ma-clf-qp-next"])
 @pytest.mark.parametrize("family", sorted(stress.FAMILIES))
-def test_every_stress_family_builds_a_valid_scenario_for_each_controller(family, controller):
+def test_every_stress_family_builds_a_valid_scenario_on_default_settings(family):
     for noise in (False, True):
-        scn = stress.scenario_of(stress.Run(family, 3, noise, "unicycle", controller))
-        assert {r.controller.type for r in scn.robots} == {controller or "ma-clf-qp"}
+        scn = stress.scenario_of(stress.Run(family, 3, noise, "unicycle"))
+        assert {r.controller.type for r in scn.robots} == {"ma-clf-qp"}
+        assert all(r.sensor.radius >= 1.5 for r in scn.robots)
 
 
 def test_the_stress_summary_keeps_controllers_apart():
     row = {"family": "f", "seed": 0, "noise": False, "world": "unicycle", "n_robots": 2, "n_reached": 2,
            "collisions": 0, "obstacle_collisions": 0, "mover_collisions_blamed": 0, "safety_violations": 0,
-           "makespan": 5.0, "mean_wait_s": 0.0, "infeasible_steps": 0, "deepest_violation": 0.1}
+           "makespan": 5.0, "mean_time_to_goal": 4.0, "mean_wait_s": 0.0, "infeasible_steps": 0,
+           "deepest_violation": 0.1}
     summary = stress.summarise([{**row, "controller": "a"}, {**row, "controller": "b", "n_reached": 1}])
     assert [(s["controller"], s["success"]) for s in summary] == [("a", 1.0), ("b", 0.5)]

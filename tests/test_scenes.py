@@ -84,15 +84,15 @@ def test_pillars_all_reach_without_touching_pillars_or_robots():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name,at_least", [("doorway", 1), ("warehouse", 17)])
+@pytest.mark.parametrize("name,at_least", [("doorway", 12), ("warehouse", 20)])
 def test_cluttered_scenes_are_safe_and_make_progress(name, at_least):
     result = run(name)
     assert result["obstacle_collisions"] == 0, result
     assert result["collisions"] == 0, result
     assert result["safety_violations"] == 0, result
     assert result["min_obstacle_clearance"] > 0.0, result
-    # floors a little under the measured rates (README, "Shipped scenes"): one-robot-wide passages
-    # are resolved by local rules only, and the count moves by a robot or two with the seed
+    # every robot (README, "Shipped scenes"); doorway as written is the slowest of 20 perturbed draws
+    # (59.4 s of its 90, "Spread of outcomes")
     assert result["n_reached"] >= at_least, result
 
 

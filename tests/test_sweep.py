@@ -8,9 +8,9 @@ from mjnav import sweep
 from mjnav.cli import main
 from mjnav.recording import load_metrics
 
-SETTINGS = [("horizon", "0.3,0.8"), ("safety_radius", "0.3,0.05")]  # r = 0.05 m is rejected: a failed run
+SETTINGS = [("alpha", "0.3,0.8"), ("safety_radius", "0.3,0.05")]  # r = 0.05 m is rejected: a failed run
 SEEDS = [0, 1]
-DETERMINED = ["scene", "horizon", "safety_radius", "seed", "error",
+DETERMINED = ["scene", "alpha", "safety_radius", "seed", "error",
               *(m for m in sweep.METRICS if m not in sweep.TIMING)]
 
 
@@ -28,7 +28,7 @@ def test_grid_is_the_cartesian_product_first_key_slowest():
 
 
 def test_sweep_on_two_workers_equals_sequential_runs_and_reports_failures(tmp_path, capsys):
-    code = main(["sweep", "swap_2", "--set", "horizon=0.3,0.8", "--set", "safety_radius=0.3,0.05", "--seeds", "0-1",
+    code = main(["sweep", "swap_2", "--set", "alpha=0.3,0.8", "--set", "safety_radius=0.3,0.05", "--seeds", "0-1",
                  "--duration", "0.6", "--workers", "2", "--out", str(tmp_path)])
     assert code == 1  # some runs failed; the rest went on
     captured = capsys.readouterr()
@@ -42,18 +42,18 @@ def test_sweep_on_two_workers_equals_sequential_runs_and_reports_failures(tmp_pa
     sequential = sweep.run_sweep(sweep.runs("swap_2", SETTINGS, SEEDS, duration=0.6), workers=1)
     pd.testing.assert_frame_equal(table[DETERMINED], sequential[DETERMINED], check_dtype=False)
     recorded = mjnav.load_recording(table["recording"][0])
-    assert recorded.run.overrides == {"horizon": "0.3", "safety_radius": "0.3"} and recorded.run.seed == 0
+    assert recorded.run.overrides == {"alpha": "0.3", "safety_radius": "0.3"} and recorded.run.seed == 0
     assert load_metrics(table["recording"][0])["provenance"]["overrides"] == recorded.run.overrides
     summary = pd.read_csv(tmp_path / "summary.csv")
     assert list(summary["runs"]) == [2] * 4 and list(summary["failed"]) == [0, 2, 0, 2]
     ok = summary[summary["failed"] == 0]
-    assert (ok["success_rate_mean"] == table[~failed].groupby("horizon")["success_rate"].mean().values).all()
+    assert (ok["success_rate_mean"] == table[~failed].groupby("alpha")["success_rate"].mean().values).all()
     assert "success_rate" in captured.out and "± " in captured.out
 
 
 def test_sweep_on_a_local_ray_equals_sequential_runs():
     ray = pytest.importorskip("ray")
-    items = sweep.runs("swap_2", [("horizon", "0.3,0.8")], [0], duration=0.4)
+    items = sweep.runs("swap_2", [("alpha", "0.3,0.8")], [0], duration=0.4)
     on_ray = sweep.run_sweep(items, workers=2, backend="ray")
     assert not ray.is_initialized()  # the local Ray it started is stopped again
     columns = [c for c in DETERMINED if c != "safety_radius"]

@@ -14,10 +14,10 @@ import numpy as np
 
 from mjnav import jit
 from mjnav.controllers.base import RELAXED, SOLVED, Decisions, GroupDecider, Observations
-from mjnav.controllers.ma_clf_qp_next.aim import Context, Memory, aim
-from mjnav.controllers.ma_clf_qp_next.filter import Motion, agents, maximum, minimum, motion, rows, walls, wheel_rows
-from mjnav.controllers.ma_clf_qp_next.settings import Settings
-from mjnav.controllers.ma_clf_qp_next.solvers import exact, osqp
+from mjnav.controllers.ma_clf_qp.aim import Context, Memory, aim
+from mjnav.controllers.ma_clf_qp.filter import Motion, agents, maximum, minimum, motion, rows, walls, wheel_rows
+from mjnav.controllers.ma_clf_qp.settings import Settings
+from mjnav.controllers.ma_clf_qp.solvers import exact, osqp
 from mjnav.spec import FleetBounds
 
 BROKEN_TOLERANCE = 1e-6  # m: a row the braking input misses by more was broken before this step (not round-off)
@@ -26,7 +26,7 @@ NEIGHBOR_FIELDS = ("neighbor_ids", "neighbor_positions", "neighbor_velocities", 
 
 
 class Decider(GroupDecider):
-    """A group of ma-clf-qp-next robots; keeps each robot's previous command and route."""
+    """A group of ma-clf-qp robots; keeps each robot's previous command and route."""
 
     def __init__(self, settings: Settings, bounds: FleetBounds) -> None:
         self.settings = settings

@@ -1,4 +1,4 @@
-"""The registered `ma-clf-qp-next` controller: thin, its groups are decided by `Decider`."""
+"""The registered `ma-clf-qp` controller: thin, its groups are decided by `Decider`."""
 
 from __future__ import annotations
 
@@ -17,17 +17,17 @@ from mjnav.controllers.base import (
     goal_wider_than_lookahead,
     register,
 )
-from mjnav.controllers.ma_clf_qp_next.decider import Decider
-from mjnav.controllers.ma_clf_qp_next.paper import PaperDecider
-from mjnav.controllers.ma_clf_qp_next.settings import PARAMS, Settings, own_bounds, sensing_needs
+from mjnav.controllers.ma_clf_qp.decider import Decider
+from mjnav.controllers.ma_clf_qp.paper import PaperDecider
+from mjnav.controllers.ma_clf_qp.settings import PARAMS, Settings, own_bounds, sensing_needs
 from mjnav.spec import FleetBounds, RobotBody, RobotSpec
 
 
-@register("ma-clf-qp-next")
-class MaClfQpNext(Controller):
-    """MA-CLF-QP with the braking-aware safety filter and the give-way rule (issue 21, in progress):
-    a minimum-effort QP with a CLF on the look-ahead point and, for every sensed agent and
-    obstacle, rows that braking always satisfies. Not yet the default: `ma-clf-qp` is."""
+@register("ma-clf-qp")
+class MaClfQp(Controller):
+    """MA-CLF-QP with the braking-aware safety filter and the give-way rule: a minimum-effort QP
+    with a CLF on the look-ahead point and, for every sensed agent and obstacle, rows that
+    braking always satisfies."""
 
     PARAMS = PARAMS
 
@@ -64,9 +64,9 @@ class MaClfQpNext(Controller):
 
     @classmethod
     def group(cls, controllers: Sequence[Controller]) -> GroupDecider:
-        ours = [c for c in controllers if isinstance(c, MaClfQpNext)]
+        ours = [c for c in controllers if isinstance(c, MaClfQp)]
         if len(ours) != len(controllers):
-            raise TypeError("a group of ma-clf-qp-next robots holds only ma-clf-qp-next controllers")
+            raise TypeError("a group of ma-clf-qp robots holds only ma-clf-qp controllers")
         paper = np.array([c.config["preset"] == "paper" for c in ours])
         parts: list[tuple[np.ndarray, GroupDecider]] = []
         for rows, decider in ((np.flatnonzero(~paper), Decider), (np.flatnonzero(paper), PaperDecider)):

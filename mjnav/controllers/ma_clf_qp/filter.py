@@ -65,7 +65,7 @@ import numpy as np
 
 from mjnav import jit
 from mjnav.controllers.base import Observations
-from mjnav.controllers.ma_clf_qp_next.settings import Settings, disc_radius_compiled
+from mjnav.controllers.ma_clf_qp.settings import Settings, disc_radius_compiled
 from mjnav.spec import FleetBounds
 
 TINY = 1e-12

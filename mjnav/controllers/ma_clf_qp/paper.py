@@ -23,9 +23,9 @@ import numpy as np
 
 from mjnav.controllers import smallqp
 from mjnav.controllers.base import FAILED, SOLVED, Decisions, GroupDecider, Observations
-from mjnav.controllers.ma_clf_qp_next.decider import clf_row, nearest
-from mjnav.controllers.ma_clf_qp_next.filter import nearest_obstacles
-from mjnav.controllers.ma_clf_qp_next.settings import Settings
+from mjnav.controllers.ma_clf_qp.decider import clf_row, nearest
+from mjnav.controllers.ma_clf_qp.filter import nearest_obstacles
+from mjnav.controllers.ma_clf_qp.settings import Settings
 
 
 class PaperDecider(GroupDecider):

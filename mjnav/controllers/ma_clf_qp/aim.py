@@ -18,8 +18,8 @@ The safety rows never depend on the aim: a rule can only change where a robot wa
   Priority: the robot in front of a queue goes first (one behind the heading of a moving robot
   yields), face to face (or stopped, or with the heading unknown) the lower index. Movers have the
   way over every robot, and a robot on its goal gives way to robots of its kind coming at it: both
-  get off the line of the one with the way (`off_lines`); one pressing against it (moving, the braking
-  discs touching, wherever it heads) it backs away from. The right turn first makes the passing
+  get off the line of the one with the way (`off_lines`); one whose braking disc touches its own (wherever
+  it heads, moving or held still beside it by the rows) it backs away from. The right turn first makes the passing
   side the same for both of a pair met head on (as the right-hand rule of Zhou et al.'s buffered
   Voronoi cells does). A stretch of the route too narrow for two to pass abreast is decided before
   either robot enters it, by the same priority and the same rule: the robot nearer its middle (or in
@@ -38,8 +38,8 @@ import numpy as np
 
 from mjnav import jit, passages
 from mjnav.controllers.base import Observations
-from mjnav.controllers.ma_clf_qp_next.filter import Agents, maximum, minimum
-from mjnav.controllers.ma_clf_qp_next.settings import Settings, stopping_radius
+from mjnav.controllers.ma_clf_qp.filter import Agents, maximum, minimum
+from mjnav.controllers.ma_clf_qp.settings import Settings, stopping_radius
 from mjnav.routes import Route
 from mjnav.spec import FleetBounds
 
@@ -106,8 +106,8 @@ def give_way(ctx: Context, aim: Aim) -> None:
                touching, moving)
     passes = swing(ctx, aim, toward, dist, velocity, touching)
     arrived = on_goal(s, obs)[:, None] & a.shares
-    # a robot on its goal gives way to a moving robot of its kind whose braking disc touches its own
-    yields = giving_way(ctx, in_front, behind & moving, touching, closeness, arrived & moving)
+    # a robot on its goal gives way to a robot of its kind whose braking disc touches its own
+    yields = giving_way(ctx, in_front, behind & moving, touching, closeness, arrived)
     yields &= ~passes[:, None] | arrived
     back_away(ctx, aim, yields & (~moving | arrived), touching)
     movers = a.valid & ~a.shares & np.isnan(obs.neighbor_headings) & moving
@@ -264,24 +264,25 @@ _swing_margins = jit.njit(_swing_margins)
 
 
 def giving_way(ctx: Context, in_front: np.ndarray, behind: np.ndarray, touching: np.ndarray,
-               closeness: np.ndarray, pressed: np.ndarray) -> np.ndarray:
+               closeness: np.ndarray, parked: np.ndarray) -> np.ndarray:
     """(n, k) the robot each one would give way to (at most one), remembered in `Memory.yielding_to`;
     `give_way` lets only a robot the swing cannot pass, or one on its goal, act on it.
 
     It starts when the braking discs touch and the other, in front, has priority: the one in front of a queue goes
     first (this robot is behind the heading of the other, which moves: a stopped robot leads no queue); face to
-    face, or stopped, or with its heading unknown, the lower id; and a robot on its goal gives way to a moving
-    robot of its kind pressing against it (`pressed`: it has nowhere to go, the other somewhere). Once started
+    face, or stopped, or with its heading unknown, the lower id; and a robot on its goal gives way to any robot
+    of its kind (`parked`): it has nowhere to go, the other somewhere, and the other, held still by the rows
+    beside it, may not be moving at all (a robot held 30 s beside one parked in pillars). Once started
     it is remembered until the pair's slack is back at the swing's reach W or the other is no longer in front (or
-    pressing), through the steps where the robot can
+    this robot no longer on its goal), through the steps where the robot can
     pass too: a robot that gives way, finds a way for a step and is stuck again goes on giving way (without the band
     it backs off a touch, drives in again and chatters at the touching slack; forgetting it the moment a way clears
     left four robots of the doorway short of their goals)."""
     obs, a = ctx.obs, ctx.agents
     first = behind | (obs.neighbor_ids < obs.robot_ids[:, None])  # an unknown heading: the ids
-    starts = (in_front & a.shares & first | pressed) & touching
+    starts = (in_front & a.shares & first | parked) & touching
     remembered = a.valid & (obs.neighbor_ids == ctx.state.yielding_to[:, None])
-    kept = remembered & (in_front | pressed) & a.shares & (closeness > 0)
+    kept = remembered & (in_front | parked) & a.shares & (closeness > 0)
     candidates = np.where(starts.any(axis=1)[:, None], starts, kept)
     yields: np.ndarray = np.zeros_like(candidates)
     ctx.state.yielding_to[:] = -1
@@ -338,9 +339,9 @@ def off_lines(ctx: Context, aim: Aim, has_way: np.ndarray, line: np.ndarray, spe
         candidates = [foot + first * off * left, foot - first * off * left,
                       obs.pose[i, :2] + s.swing_reach[i] * unit]
         # off a robot's line, not by closing on a disc it touches; off a mover's line, whatever it touches
-        pressed = a.normal[i, touching[i]] if a.shares[i, k] else np.empty((0, 2))
+        touched = a.normal[i, touching[i]] if a.shares[i, k] else np.empty((0, 2))
         target = next((c for c in candidates[:2] if free(ctx, int(i), c)
-                       and np.all(pressed @ (c - obs.pose[i, :2]) >= 0)), candidates[-1])
+                       and np.all(touched @ (c - obs.pose[i, :2]) >= 0)), candidates[-1])
         aim.target[i], aim.rule[i] = target, GIVE_WAY
 
 
