@@ -84,3 +84,22 @@ def test_the_schema_and_the_parser_agree_on_bools(write_scene, loop, valid):
     else:
         with pytest.raises(ScenarioError, match="must be true or false"):
             load(write_scene(text))
+
+
+def test_validate_reports_every_mistake_of_a_file_across_elements(write_scene, capsys):
+    """A misspelt attribute, a bad value and a misspelt element, each in its own element: all three,
+    each with its line (the robots are parsed for their own errors although the settings failed)."""
+    path = write_scene('<scenario name="t" duration="10">\n'
+                       '  <controller safty_radius="0.3" rate="fast"/>\n'
+                       '  <sensor radius="abc"/>\n'
+                       '  <robots>\n'
+                       '    <robot name="a" pos="0 0" goal="1 0"/>\n'
+                       '    <robt name="b" pos="1 1" goal="2 2"/>\n'
+                       '  </robots>\n'
+                       '</scenario>\n')
+    assert main(["validate", str(path)]) == 2
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("mjnav: error:")]
+    assert [e.split(": ")[2].split(":")[1] for e in errors] == ["2", "2", "3", "6"], errors
+    assert "'safty_radius': unknown attribute (did you mean 'safety_radius'?)" in errors[0]
+    assert "'rate'" in errors[1] and "'radius'" in errors[2] and "got 'abc'" in errors[2]
+    assert "<robt name='b'>: unknown element (did you mean 'robot'?)" in errors[3]

@@ -239,18 +239,18 @@ class _Parser:
         self.seed = head["seed"]
         sections = self.sections(root)
         physics = self.attempt(None, self.attributes, sections.get("physics"), config.PHYSICS_PARAMS)
-        defaults = self.attempt(None, self.scenario_defaults, sections)
-        if physics is not None and defaults is not None:
+        defaults, defaults_ok = self.scenario_defaults(sections)
+        if physics is not None and defaults_ok:
             self.attempt(None, self.check_rate, defaults.controller["rate"], physics["timestep"],
                          sections.get("controller"))
         robots: tuple[RobotSpec, ...] = ()
         extra_geoms: list[StaticGeom] = []
         if "robots" not in sections:
             self.errors.append(self.error("a scenario needs a <robots> section", root))
-        elif defaults is not None:  # robots are judged against the scenario's settings, so those come first
-            robots, extra_geoms = self.robots_checked(sections["robots"], defaults)
+        else:  # with broken scenario settings, parsed for their own errors only (the checks need the settings)
+            robots, extra_geoms = self.robots_checked(sections["robots"], defaults, defaults_ok)
         movers = tuple(self.movers(sections.get("movers"), robots))
-        if robots and defaults is not None:
+        if robots and defaults_ok:
             self.check_fleet(robots, movers, defaults.controller["rate"])
             for mover in movers:
                 self.attempt(None, self.check_mover_path, mover, robots)
@@ -258,7 +258,7 @@ class _Parser:
         world_xml = self.attempt("", self.world_xml, world_el)
         if self.errors:
             raise ScenarioErrors.of(self.errors)
-        assert physics is not None and defaults is not None
+        assert physics is not None
         name = head["name"] or Path(str(self.path)).stem
         return Scenario(
             name=name,
@@ -307,19 +307,30 @@ class _Parser:
                 del found[tag]
         return found
 
-    def scenario_defaults(self, sections: dict[str, Any]) -> _Defaults:
+    def scenario_defaults(self, sections: dict[str, Any]) -> tuple[_Defaults, bool]:
+        """The scenario-wide robot settings, and whether they parsed: each section's errors are recorded
+        and its declared defaults stand in, so that the robots' own errors are found too."""
+        before = len(self.errors)
         body_el = sections.get("robot_defaults")
         ctrl_el = sections.get("controller")
-        values = self.attributes(body_el, {**config.ROBOT_PARAMS, **config.GOAL_PARAMS})
+        params = {**config.ROBOT_PARAMS, **config.GOAL_PARAMS}
+        values = self.attempt({k: p.default for k, p in params.items()}, self.attributes, body_el, params)
         body = {k: v for k, v in values.items() if k in config.ROBOT_PARAMS}
         goal = {k: v for k, v in values.items() if k in config.GOAL_PARAMS}
-        self.robot_body(body, body_el if body_el is not None else sections.get("robots"))  # checked where written
-        ctrl_attrs, sensor_moved = self.moved_sensor_attributes(ctrl_el)
-        controller = self.controller_attributes(_Attrs(ctrl_el, ctrl_attrs), {})
-        if ctrl_el is not None and "goal_axes" in ctrl_el.attrib:
-            goal["goal_axes"] = self.moved_goal_axes(ctrl_el, ctrl_el.get("goal_axes"), controller)
-        sensor = self.sensor_attributes(sections.get("sensor"), {}, sensor_moved)
-        return _Defaults(body, goal, controller, sensor)
+        if len(self.errors) == before:  # checked where written
+            self.attempt(None, self.robot_body, body, body_el if body_el is not None else sections.get("robots"))
+        nothing_moved: tuple[dict[str, str], dict[str, tuple[str, Any, str]]] = ({}, {})
+        ctrl_attrs, sensor_moved = self.attempt(nothing_moved, self.moved_sensor_attributes, ctrl_el)
+        controller = self.attempt(None, self.controller_attributes, _Attrs(ctrl_el, ctrl_attrs), {})
+        if controller is None:
+            controller = self.controller_attributes(None, {})
+        elif ctrl_el is not None and "goal_axes" in ctrl_el.attrib:
+            goal["goal_axes"] = self.attempt(goal["goal_axes"], self.moved_goal_axes, ctrl_el, ctrl_el.get("goal_axes"),
+                                             controller)
+        sensor = self.attempt(None, self.sensor_attributes, sections.get("sensor"), {}, sensor_moved)
+        if sensor is None:
+            sensor = self.sensor_attributes(None, {})
+        return _Defaults(body, goal, controller, sensor), len(self.errors) == before
 
     def attributes(
         self, el: Any, params: dict[str, Param], base: dict[str, Any] | None = None
@@ -328,13 +339,20 @@ class _Parser:
         values = dict(base) if base is not None else {k: p.default for k, p in params.items()}
         if el is None:
             return values
+        problems: list[ScenarioError] = []  # every attribute's, together
         for key, text in el.attrib.items():
             if key.startswith(XSI):  # where an editor finds the schema: not a setting
                 continue
             if key not in params:
-                raise self.error(f"unknown attribute{did_you_mean(key, params)}; allowed: {', '.join(params)}",
-                                 el, key)
-            values[key] = self.parse(params[key], text, el, key)
+                problems.append(self.error(f"unknown attribute{did_you_mean(key, params)}; allowed: "
+                                           f"{', '.join(params)}", el, key))
+                continue
+            try:
+                values[key] = self.parse(params[key], text, el, key)
+            except ScenarioError as err:
+                problems.append(err)
+        if problems:
+            raise ScenarioErrors.of(problems)
         return values
 
     def parse(self, param: Param, text: str, el: Any, key: str) -> Any:
@@ -482,11 +500,12 @@ class _Parser:
 
     # -- robots ----------------------------------------------------------------------------
 
-    def robots_checked(self, el: Any, defaults: _Defaults) -> tuple[tuple[RobotSpec, ...], list[StaticGeom]]:
-        """The robots of <robots>, and their whole-scenario checks once each of them parsed."""
+    def robots_checked(self, el: Any, defaults: _Defaults, check: bool = True
+                       ) -> tuple[tuple[RobotSpec, ...], list[StaticGeom]]:
+        """The robots of <robots>, and their whole-scenario checks once each of them parsed (and `check`)."""
         before = len(self.errors)
         robots, geoms = self.robots(el, defaults)
-        if len(self.errors) == before:
+        if check and len(self.errors) == before:
             self.attempt(None, self.check_robots, robots, el)
         return robots, geoms
 
