@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any, NoReturn
 
 import mjnav
 from mjnav import compose, config, constants, metrics, outputs, parallel, resources, stops
+from mjnav.compare import COMPARED
 from mjnav.recording import SUFFIX as RECORDING_SUFFIX
 from mjnav.registry import load_plugin
 from mjnav.spec import ScenarioError
@@ -151,7 +152,7 @@ def _parser() -> argparse.ArgumentParser:
     st.add_argument("--noise", choices=("off", "on", "both"), default="both",
                     help="declared sensor noise (position, velocity, latency, dropout): off, on or both")
     st.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco")
-    st.add_argument("--controllers", type=_controller_list, default=[None], metavar="TYPE[,TYPE...]",
+    st.add_argument("--controllers", "--controller", type=_controller_list, default=[None], metavar="TYPE[,TYPE...]",
                     help="run every family with each of these controller types, side by side (default: each "
                          "family's own, the default controller)")
     st.add_argument("--workers", type=_positive_int, default=parallel.default_workers(), help="parallel processes")
@@ -177,6 +178,27 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco")
     sw.add_argument("--duration", type=_positive_float, help="simulated seconds (overrides the scenario)")
     sw.set_defaults(handler=_sweep)
+
+    cmp = sub.add_parser("compare", help="controllers side by side on the same scenes and seeds: one table, "
+                                         "CSV, Markdown and plots")
+    cmp.add_argument("scenes", nargs="+", help="scenario XML files or shipped scene names")
+    cmp.add_argument("--controllers", metavar="TYPE[,TYPE...]",
+                     help="registered controllers (mjnav list), comma-separated (default: "
+                          f"{','.join(COMPARED)}; navground's need pip install 'mjnav[baselines]')")
+    cmp.add_argument("--seeds", default="0-4", type=_seeds, help="seeds of every pair, e.g. 0-4 or 0,3,7 "
+                                                                  "(default 0-4)")
+    cmp.add_argument("--world", choices=("mujoco", "unicycle"), default="mujoco")
+    cmp.add_argument("--duration", type=_positive_float, help="simulated seconds (overrides every scene's)")
+    cmp.add_argument("--workers", type=_positive_int, default=parallel.default_workers(),
+                     help="parallel processes (with --backend ray: the CPUs of the local Ray)")
+    cmp.add_argument("--backend", choices=parallel.BACKENDS, default="process",
+                     help="local worker processes, or Ray (pip install 'mjnav[ray]')")
+    cmp.add_argument("--ray-address", metavar="ADDRESS", help="a running Ray cluster; default: start a local one")
+    cmp.add_argument("--out", type=Path, default=Path("comparisons"),
+                     help="directory for recordings, tables and plots (default comparisons/)")
+    cmp.add_argument("--video", action="store_true",
+                     help="a video per scene and controller: its first failed run, else its first run")
+    cmp.set_defaults(handler=_compare)
 
     doctor = sub.add_parser("doctor", help="versions, platform and GL renderer; render a test frame "
                                            "(exit status 1 if that fails)")
@@ -518,7 +540,8 @@ def _sweep(args: argparse.Namespace) -> int:
     out = args.out or Path("sweeps") / scn.name
     for table_file in sweep.TABLE_FILES.values():
         outputs.check(out / table_file, "--out", outputs.inputs(scn))
-    items = sweep.runs(args.scene, args.set, args.seeds, world=args.world, duration=args.duration, out=out)
+    items = sweep.runs(args.scene, args.set, args.seeds, world=args.world, duration=args.duration, out=out,
+                       plugins=args.plugin)
     keys = [key for key, _ in args.set]
     interrupted: sweep.Interrupted | None = None
     with stops.handled() as signals:
@@ -539,6 +562,52 @@ def _sweep(args: argparse.Namespace) -> int:
     for _, row in table[table["error"] != ""].iterrows():
         print(f"mjnav: failed run ({', '.join(f'{k}={row[k]}' for k in (*keys, 'seed'))}): {row['error']}",
               file=sys.stderr)
+    for kind, path in written.items():
+        print(f"{kind}: {path}")
+    if interrupted is not None:
+        _error(f"interrupted by {signal.Signals(interrupted.signum).name}: {interrupted}; the tables hold those")
+        return EXIT_SIGNAL + interrupted.signum
+    return _late_signal(signals) or (1 if (table["error"] != "").any() else 0)
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from mjnav import compare
+
+    # parsed here, not by argparse: a --plugin's controllers are registered by now
+    controllers = compare.parse_controllers(args.controllers) if args.controllers else list(COMPARED)
+    radii, protected = set(), set()
+    for scene in args.scenes:  # every pair fails early on a bad file or a missing extra
+        for controller in controllers:
+            scn = mjnav.load_scenario(scene, {compare.KEY: controller})
+            radii |= {robot.controller.safety_radius for robot in scn.robots}
+            protected |= outputs.inputs(scn)
+    for name in (*compare.FILES.values(), *compare.PLOTS.values()):
+        outputs.check(args.out / name, "--out", protected)
+    items = compare.plan(args.scenes, controllers, args.seeds, world=args.world, duration=args.duration,
+                         out=args.out, plugins=args.plugin)
+    interrupted = None
+    with stops.handled() as signals:
+        with tqdm(total=len(items), unit="run", leave=False) as bar:
+            def advance(row: dict[str, Any]) -> None:
+                bar.set_description(f"{row['scene']} {row[compare.KEY]} seed {row['seed']}")
+                bar.update()
+
+            try:
+                table = compare.run(items, workers=args.workers, backend=args.backend, progress=advance,
+                                    ray_address=args.ray_address)
+            except compare.Interrupted as stop:
+                table, interrupted = stop.table, stop
+        signals.disarm()
+        summary = compare.summarise(table)
+        written = compare.write(table, summary, args.out, radii.pop() if len(radii) == 1 else None)
+    print(compare.text_table(summary))
+    for _, row in table[table["error"] != ""].iterrows():
+        print(f"mjnav: failed run ({row['scene']} {row[compare.KEY]} seed {row['seed']}): {row['error']}",
+              file=sys.stderr)
+    if args.video and interrupted is None:
+        written.update({f"video {k}": path for k, path in enumerate(compare.videos(table, args.out))})
     for kind, path in written.items():
         print(f"{kind}: {path}")
     if interrupted is not None:

@@ -190,3 +190,32 @@ def solve_times(rec: Recording, path: str | Path) -> Path:
            xlabel="solve time (us)", ylabel="count")
     ax.grid(alpha=0.3)
     return _save(fig, path)
+
+
+def box_plot(groups: dict[str, np.ndarray], path: str | Path, *, title: str, ylabel: str,
+             line: float | None = None) -> Path:
+    """One box per group (its name on the axis, with how many values it holds); `line`: a level drawn across."""
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.3 * len(groups) + 2), 4.5))
+    names = list(groups)
+    ax.boxplot([groups[name] if len(groups[name]) else [np.nan] for name in names])
+    ax.set_xticks(range(1, len(names) + 1), [f"{name}\n({len(groups[name])})" for name in names], fontsize=8)
+    if line is not None:
+        ax.axhline(line, color="C3", lw=1, ls="--", label=f"{line:g}")
+        ax.legend(fontsize=8)
+    ax.set(title=title, ylabel=ylabel)
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def lines_plot(series: dict[str, tuple[np.ndarray, np.ndarray]], path: str | Path, *, title: str, xlabel: str,
+               ylabel: str) -> Path:
+    """One marked line per series of (x, y)."""
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    for k, (name, (x, y)) in enumerate(series.items()):
+        ax.plot(x, y, "o-", color=f"C{k % 10}", label=name)
+    ax.set(title=title, xlabel=xlabel, ylabel=ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)

@@ -26,7 +26,7 @@ Point = tuple[tuple[str, str], ...]  # one grid point: (key, value) settings
 TABLE_FILES = {"runs": "runs.csv", "parquet": "runs.parquet", "summary": "summary.csv"}  # in the sweep's --out
 METRICS = ("n_robots", "n_reached", "success_rate", "collisions", "safety_violations", "min_separation",
            "mean_time_to_goal", "makespan", "mean_wait_s", "infeasible_steps", "obstacle_collisions",
-           "mover_collisions", "wall_s")
+           "mover_collisions", "control_us_median", "wall_s")
 SUMMARISED = ("success_rate", "min_separation", "mean_time_to_goal", "makespan", "mean_wait_s",
               "collisions", "safety_violations", "infeasible_steps")
 SHOWN = ("success_rate", "min_separation", "makespan", "mean_wait_s", "safety_violations")  # printed summary
@@ -41,6 +41,7 @@ class SweepRun:
     world: str = "mujoco"
     duration: float | None = None
     out: str | None = None  # directory for the recording; None: not recorded
+    plugins: tuple[str, ...] = ()  # modules to import first (`--plugin`): a Ray worker has not imported them
 
     @property
     def label(self) -> str:
@@ -61,13 +62,14 @@ def grid(settings: Sequence[tuple[str, str]]) -> list[Point]:
 
 
 def runs(scene: str, settings: Sequence[tuple[str, str]], seeds: Sequence[int], *, world: str = "mujoco",
-         duration: float | None = None, out: Path | None = None) -> list[SweepRun]:
+         duration: float | None = None, out: Path | None = None, plugins: Sequence[str] = ()) -> list[SweepRun]:
     if not seeds:
         raise ValueError("--seeds: no seeds (a range is low-high, e.g. 0-9)")
     # absolute paths: a Ray worker need not share this process's working directory
     directory = str((out / "runs").resolve()) if out is not None else None
     path = str(resources.resolve_scene(scene).resolve())
-    items = [SweepRun(path, point, seed, world, duration, directory) for point in grid(settings) for seed in seeds]
+    items = [SweepRun(path, point, seed, world, duration, directory, tuple(plugins))
+             for point in grid(settings) for seed in seeds]
     names = [_file_name("", item) for item in items]
     if directory is not None and len(set(names)) < len(names):  # one run's recording would overwrite another's
         raise ValueError("two runs would write the same recording: a seed given twice, or --set values that "
@@ -78,10 +80,13 @@ def runs(scene: str, settings: Sequence[tuple[str, str]], seeds: Sequence[int], 
 def execute(run: SweepRun) -> dict[str, Any]:
     """One run of the sweep as a table row; an error is caught and becomes the row's `error`."""
     import mjnav
+    from mjnav.registry import load_plugin
 
     row: dict[str, Any] = {"scene": Path(run.scene).stem, **dict(run.point), "seed": run.seed, "error": "",
                            "recording": ""}
     try:  # saving too: a full disk fails this run, not the sweep
+        for module in run.plugins:
+            load_plugin(module)
         sim = mjnav.load(run.scene, overrides=dict(run.point), world=run.world, duration=run.duration)
         with warnings_to_stderr():
             result = sim.run(seed=run.seed)
@@ -90,7 +95,9 @@ def execute(run: SweepRun) -> dict[str, Any]:
             row["recording"] = str(result.recording.save(path, result.metrics))
     except Exception as err:  # a failed run is reported, the sweep goes on
         return {**row, "error": f"{type(err).__name__}: {err}"}
-    return {**row, **{key: result.metrics[key] for key in METRICS}}
+    # each robot's time to its goal (nan: not arrived), for the distributions `mjnav compare` draws
+    reach = " ".join(f"{t:g}" for t in result.recording.reach_time)
+    return {**row, **{key: result.metrics[key] for key in METRICS}, "reach_times": reach}
 
 
 def _file_name(scenario: str, run: SweepRun) -> str:

@@ -27,6 +27,6 @@ def make_controller(body: RobotBody, config: dict[str, Any], period: float, seed
 
 
 # Register the built-in controllers.
-from mjnav.controllers import ma_clf_qp  # noqa: E402,F401
+from mjnav.controllers import baselines, ma_clf_qp  # noqa: E402,F401
 
 __all__ = ["CONTROLLERS", "Controller", "Decision", "Observation", "Status", "make_controller", "register"]

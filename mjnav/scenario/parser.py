@@ -140,7 +140,8 @@ def apply_overrides(root: Any, overrides: dict[str, str], path: Path | str) -> O
     overridden: Overridden = {}
     known = [*(name for params in owners.values() for name in params),
              *(f"{owner}.{name}" for owner, params in owners.items() for name in params)]
-    for key, value in overrides.items():
+    # a new controller type first, so that the settings given with it are checked against it
+    for key, value in sorted(overrides.items(), key=lambda item: item[0] not in ("type", "controller.type")):
         tag, _, attribute = key.rpartition(".")
         if tag:
             if tag not in owners or attribute not in owners[tag]:
@@ -157,9 +158,27 @@ def apply_overrides(root: Any, overrides: dict[str, str], path: Path | str) -> O
         el = root if tag == "scenario" else root.find(tag)
         if el is None:
             el = etree.SubElement(root, tag)
+        if tag == "controller" and attribute == "type":
+            _drop_foreign(root, value)
         el.set(attribute, value)
         overridden[attribute] = (tag, f"{key}={value}")
     return overridden
+
+
+def _drop_foreign(root: Any, ctype: str) -> None:
+    """A controller type set from outside (`--set controller.type=orca`, `compare`): every <controller> of the
+    document runs it, and one that ran another type keeps only the settings every controller has (a new type
+    starts from its own defaults, as in the file)."""
+    if ctype not in CONTROLLERS:
+        return  # the parser reports the unknown type where it is set
+    top = root.find("controller")
+    inherited = top.get("type") if top is not None and top.get("type") else config.CONTROLLER_PARAMS["type"].default
+    for el in root.iter("controller"):
+        if (el.get("type") or inherited) != ctype:
+            for attribute in [a for a in el.attrib if a not in config.CONTROLLER_PARAMS]:
+                del el.attrib[attribute]
+        if "type" in el.attrib:
+            el.set("type", ctype)
 
 
 def all_controller_params() -> dict[str, Param]:
