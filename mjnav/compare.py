@@ -114,33 +114,36 @@ def write(table: pd.DataFrame, summary: pd.DataFrame, out: Path, radius: float |
     return {**paths, **plots(table, summary, out, radius)}
 
 
-def reach_times(table: pd.DataFrame) -> dict[str, np.ndarray]:
-    """Per controller: every arrived robot's time to goal over all its runs."""
-    times: dict[str, list[float]] = {}
-    for controller, text in zip(table[KEY], table["reach_times"].fillna(""), strict=True):
-        values = np.array([float(t) for t in str(text).split()], dtype=float)
-        times.setdefault(str(controller), []).extend(values[np.isfinite(values)])
-    return {name: np.array(values) for name, values in times.items()}
+def _per_scene(table: pd.DataFrame, values: Any) -> dict[str, dict[str, np.ndarray]]:
+    """{scene: {controller: the values of its runs}} with `values(rows) -> array`, in the table's order."""
+    panels: dict[str, dict[str, np.ndarray]] = {}
+    for (scene, controller), rows in table.groupby(["scene", KEY], sort=False):
+        panels.setdefault(str(scene), {})[str(controller)] = values(rows)
+    return panels
+
+
+def _reach_times(rows: pd.DataFrame) -> np.ndarray:
+    """Every arrived robot's time to goal over the runs."""
+    times = np.array([float(t) for text in rows["reach_times"].fillna("") for t in str(text).split()])
+    return times[np.isfinite(times)]
 
 
 def plots(table: pd.DataFrame, summary: pd.DataFrame, out: Path, radius: float | None = None) -> dict[str, Path]:
     import pandas as pd
 
-    from mjnav.plots import box_plot, lines_plot
+    from mjnav.plots import box_plots, lines_plot
 
     done = table[table["error"] == ""]
-    controllers = list(dict.fromkeys(str(c) for c in table[KEY]))
-    times = reach_times(done)
-    closest = {c: pd.to_numeric(done.loc[done[KEY].astype(str) == c, "min_separation"], errors="coerce")
-               .dropna().to_numpy() for c in controllers}
     written = {
-        "time_to_goal": box_plot({c: times.get(c, np.empty(0)) for c in controllers}, out / PLOTS["time_to_goal"],
-                                 title="time to goal of every arrived robot", ylabel="time to goal (s)"),
-        "closest_pair": box_plot(closest, out / PLOTS["closest_pair"], title="closest pair of each run",
-                                 ylabel="closest centre distance (m)", line=radius),
+        "time_to_goal": box_plots(_per_scene(done, _reach_times), out / PLOTS["time_to_goal"],
+                                  title="time to goal of every arrived robot", ylabel="time to goal (s)"),
+        "closest_pair": box_plots(
+            _per_scene(done, lambda rows: pd.to_numeric(rows["min_separation"], errors="coerce").dropna().to_numpy()),
+            out / PLOTS["closest_pair"], title="closest pair of each run", ylabel="closest centre distance (m)",
+            line=radius),
     }
     series = {}
-    for controller in controllers:
+    for controller in dict.fromkeys(str(c) for c in summary["controller"]):
         rows = summary[summary["controller"].astype(str) == controller].sort_values("robots")
         series[controller] = (rows["robots"].to_numpy(float), rows["success"].to_numpy(float))
     written["success"] = lines_plot(series, out / PLOTS["success"], title="success against the number of robots",

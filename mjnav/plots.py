@@ -192,18 +192,28 @@ def solve_times(rec: Recording, path: str | Path) -> Path:
     return _save(fig, path)
 
 
-def box_plot(groups: dict[str, np.ndarray], path: str | Path, *, title: str, ylabel: str,
-             line: float | None = None) -> Path:
-    """One box per group (its name on the axis, with how many values it holds); `line`: a level drawn across."""
-    fig, ax = plt.subplots(figsize=(max(5.0, 1.3 * len(groups) + 2), 4.5))
-    names = list(groups)
-    ax.boxplot([groups[name] if len(groups[name]) else [np.nan] for name in names])
-    ax.set_xticks(range(1, len(names) + 1), [f"{name}\n({len(groups[name])})" for name in names], fontsize=8)
-    if line is not None:
-        ax.axhline(line, color="C3", lw=1, ls="--", label=f"{line:g}")
-        ax.legend(fontsize=8)
-    ax.set(title=title, ylabel=ylabel)
-    ax.grid(alpha=0.3, axis="y")
+def box_plots(panels: dict[str, dict[str, np.ndarray]], path: str | Path, *, title: str, ylabel: str,
+              line: float | None = None) -> Path:
+    """One panel per key of `panels` (a scene), one box per group in it (a controller, with how many values it
+    holds); `line`: a level drawn across every panel."""
+    count = max(1, len(panels))
+    width = max((len(groups) for groups in panels.values()), default=1)
+    columns = min(count, 3)
+    lines = -(-count // columns)
+    fig, axes = plt.subplots(lines, columns, figsize=(columns * (0.55 * width + 1.6), 3.6 * lines), squeeze=False)
+    for ax in axes.flat[count:]:
+        ax.set_visible(False)
+    for ax, (panel, groups) in zip(axes.flat, panels.items(), strict=False):
+        names = list(groups)
+        ax.boxplot([groups[name] if len(groups[name]) else [np.nan] for name in names])
+        ax.set_xticks(range(1, len(names) + 1), [f"{name}\n({len(groups[name])})" for name in names], fontsize=7,
+                      rotation=30)
+        if line is not None:
+            ax.axhline(line, color="C3", lw=1, ls="--", label=f"{line:g}")
+            ax.legend(fontsize=7)
+        ax.set(title=panel, ylabel=ylabel)
+        ax.grid(alpha=0.3, axis="y")
+    fig.suptitle(title)
     fig.tight_layout()
     return _save(fig, path)
 

@@ -30,7 +30,8 @@ METRICS = ("n_robots", "n_reached", "success_rate", "collisions", "safety_violat
 SUMMARISED = ("success_rate", "min_separation", "mean_time_to_goal", "makespan", "mean_wait_s",
               "collisions", "safety_violations", "infeasible_steps")
 SHOWN = ("success_rate", "min_separation", "makespan", "mean_wait_s", "safety_violations")  # printed summary
-TIMING = ("wall_s",)  # differs from run to run; everything else is determined by scene, point and seed
+# differ from run to run; everything else is determined by scene, point and seed
+TIMING = ("control_us_median", "wall_s")
 
 
 @dataclass(frozen=True)

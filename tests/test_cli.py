@@ -115,4 +115,4 @@ def test_stress_refuses_an_unknown_controller_naming_the_registered_ones(capsys)
         main(["stress", "--controllers", "ma-clf-qp,orcaa", "--families", "parked"])
     assert exit_info.value.code == 2
     error = capsys.readouterr().err
-    assert "unknown controller type(s) orcaa; registered: ma-clf-qp" in error
+    assert "unknown controller type(s) orcaa; registered: cbf, go-to-goal, hl, hrvo, ma-clf-qp, orca" in error

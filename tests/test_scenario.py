@@ -61,7 +61,7 @@ def error_of(text: str) -> scenario.ScenarioError:
         (scenario_xml('<robot name="a" pos="0 0"/>'), "robot name='a'", "goal", "required"),
         (scenario_xml(ROBOT, controller='max_neighbors="1.5"'), "controller", "max_neighbors", "integer"),
         (scenario_xml(ROBOT, controller='route="middle"'), "controller", "route", "one of"),
-        (scenario_xml(ROBOT).replace('type="ma-clf-qp"', 'type="orca"'), "controller", "type", "unknown controller"),
+        (scenario_xml(ROBOT).replace('type="ma-clf-qp"', 'type="orka"'), "controller", "type", "unknown controller"),
         (scenario_xml(ROBOT, defaults='wheel_radius="0"'), "robot_defaults", "wheel_radius", "> 0"),
         (scenario_xml(ROBOT, defaults='wheel_radius="-0.03"'), "robot_defaults", "wheel_radius", "> 0"),
         (scenario_xml(ROBOT, controller='safety_radius="0.15"'), "robot", "safety_radius", "two body radii"),

@@ -13,9 +13,10 @@ from typing import Any
 import numpy as np
 
 from mjnav import jit
+from mjnav.controllers import smallqp
 from mjnav.controllers.base import RELAXED, SOLVED, Decisions, GroupDecider, Observations
 from mjnav.controllers.ma_clf_qp.aim import Context, Memory, aim
-from mjnav.controllers.ma_clf_qp.filter import Motion, agents, maximum, minimum, motion, rows, walls, wheel_rows
+from mjnav.controllers.ma_clf_qp.filter import Agents, Motion, agents, maximum, minimum, motion, rows, walls, wheel_rows
 from mjnav.controllers.ma_clf_qp.settings import Settings
 from mjnav.controllers.ma_clf_qp.solvers import exact, osqp
 from mjnav.spec import FleetBounds
@@ -41,37 +42,78 @@ class Decider(GroupDecider):
     def decide(self, obs: Observations) -> tuple[Decisions, np.ndarray | None]:
         s = self.settings
         obs = nearest(obs, s.max_neighbors)
-        bounds = obs.bounds if obs.bounds is not None else self.bounds
-        m = motion(s, obs, self.u_prev)
-        sensed = agents(s, m, obs, bounds)
-        target = aim(Context(s, obs, sensed, bounds, self.memory))
+        safe = self.safety_rows(obs)
+        target = aim(Context(s, obs, safe.sensed, safe.bounds, self.memory))
         # the wheels ramp to a command over the period (`mjnav.actuation`), so it acts half a period
         # late on average: posed at the pose now, the CLF turns a robot back and forth at low rates
         c, b = clf_row(s, obs, target.target, s.clf_axes(obs.goal_axes), s.kappa, lead=s.period / 2)
+        started = time.perf_counter()
+        u, slack, ok = solve(s, safe.G, safe.H, c, b)
+        solve_us = (time.perf_counter() - started) * 1e6 / max(len(u), 1)
+        u, backup = self._settle(u, ok, safe)
+        return self._decisions(obs, u, np.where(backup, 0.0, slack), np.where(backup | safe.broken, RELAXED, SOLVED),
+                               solve_us, target.rule), None
+
+    def shield(self, obs: Observations, v: np.ndarray, omega: np.ndarray) -> Decisions:
+        """The least change to each robot's command (v, omega) that keeps its safety rows (the filter of
+        `decide`, without the CLF): the projection of its wheel input onto them, braking where it fails.
+        Every robot of the group is shielded (the rows share each pair's avoidance between the two)."""
+        s = self.settings
+        obs = nearest(obs, s.max_neighbors)
+        safe = self.safety_rows(obs)
+        wanted = np.column_stack([2 * np.asarray(v) / s.wheel_radius, np.asarray(omega) * s.track / s.wheel_radius])
+        started = time.perf_counter()
+        u, ok = smallqp.project(wanted, safe.G, safe.H)
+        solve_us = (time.perf_counter() - started) * 1e6 / max(len(u), 1)
+        u, backup = self._settle(u, ok, safe)
+        return self._decisions(obs, u, np.zeros(len(u)), np.where(backup | safe.broken, RELAXED, SOLVED), solve_us,
+                               np.zeros(len(u), np.int8))
+
+    def safety_rows(self, obs: Observations) -> SafetyRows:
+        """Every robot's safety rows G u <= H (wheel limits, agents, walls), eased to hold at braking and unit."""
+        s = self.settings
+        bounds = obs.bounds if obs.bounds is not None else self.bounds
+        m = motion(s, obs, self.u_prev)
+        sensed = agents(s, m, obs, bounds)
         wall_normal, wall_budget, wall_valid = walls(s, m, obs)
         zeros = np.zeros(wall_budget.shape)
         parts = [wheel_rows(s, m),
                  rows(s, m, sensed.normal, sensed.eps, sensed.passive, sensed.budget, sensed.valid),
                  rows(s, m, wall_normal, zeros, zeros, wall_budget, wall_valid)]
-        rows_G = np.concatenate([p[0] for p in parts], axis=1)
-        rows_H = np.concatenate([p[1] for p in parts], axis=1)
-        broken = np.empty(len(rows_H), dtype=np.bool_)
-        _ease_and_scale(rows_G, rows_H, m.brake, broken)
-        started = time.perf_counter()
-        u, slack, ok = solve(s, rows_G, rows_H, c, b)
-        solve_us = (time.perf_counter() - started) * 1e6 / max(len(u), 1)
-        backup = ~ok | sensed.blind  # a solver failure or an agent at an unknown place: the braking input
-        u = np.where(backup[:, None], m.brake, u)
-        slack = np.where(backup, 0.0, slack)
-        status = np.where(backup | broken, RELAXED, SOLVED).astype(np.int8)
-        u = within_box(u, m)
+        G = np.concatenate([p[0] for p in parts], axis=1)
+        H = np.concatenate([p[1] for p in parts], axis=1)
+        broken = np.empty(len(H), dtype=np.bool_)
+        _ease_and_scale(G, H, m.brake, broken)
+        return SafetyRows(m, sensed, bounds, G, H, broken)
+
+    def _settle(self, u: np.ndarray, ok: np.ndarray, safe: SafetyRows) -> tuple[np.ndarray, np.ndarray]:
+        """The solution, braking where the solver failed or an agent is at an unknown place, within the box;
+        remembered as the previous command."""
+        backup = ~ok | safe.sensed.blind
+        u = within_box(np.where(backup[:, None], safe.motion.brake, u), safe.motion)
         self.u_prev = u
+        return u, backup
+
+    def _decisions(self, obs: Observations, u: np.ndarray, slack: np.ndarray, status: np.ndarray, solve_us: float,
+                   rule: np.ndarray) -> Decisions:
+        s = self.settings
         unknown = np.sum(obs.valid & ~np.all(np.isfinite(obs.neighbor_positions) & np.isfinite(
             obs.neighbor_velocities), axis=2), axis=1)
-        decisions = Decisions(v=s.wheel_radius * u[:, 0] / 2, omega=s.wheel_radius * u[:, 1] / s.track,
-                              status=status, solve_us=np.full(len(u), solve_us), iterations=np.ones(len(u), int),
-                              clf_slack=slack, unknown_readings=unknown, aim_rule=target.rule)
-        return decisions, None
+        return Decisions(v=s.wheel_radius * u[:, 0] / 2, omega=s.wheel_radius * u[:, 1] / s.track,
+                         status=status.astype(np.int8), solve_us=np.full(len(u), solve_us),
+                         iterations=np.ones(len(u), int), clf_slack=slack, unknown_readings=unknown, aim_rule=rule)
+
+
+@dataclasses.dataclass(frozen=True)
+class SafetyRows:
+    """A group's safety rows at one step and what they were built from."""
+
+    motion: Motion
+    sensed: Agents
+    bounds: FleetBounds
+    G: np.ndarray  # (n, m, 2) unit rows
+    H: np.ndarray  # (n, m)
+    broken: np.ndarray  # (n,) a row braking misses: broken before this step
 
 
 def _ease_and_scale(G: np.ndarray, H: np.ndarray, brake: np.ndarray, broken: np.ndarray) -> None:
