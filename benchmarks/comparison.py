@@ -50,7 +50,8 @@ def pivot(rows: list[dict[str, Any]], key: str, controllers: list[str]) -> str:
     for row in rows:
         cells.setdefault(str(row[key]), {})[str(row["controller"])] = row["cell"]
     lines = [f"| {key} | " + " | ".join(controllers) + " |", "|---" * (len(controllers) + 1) + "|"]
-    lines += [f"| {name} | " + " | ".join(found.get(c, "-") for c in controllers) + " |" for name, found in cells.items()]
+    lines += [f"| {name} | " + " | ".join(found.get(c, "-") for c in controllers) + " |"
+              for name, found in cells.items()]
     return "\n".join(lines)
 
 

@@ -125,7 +125,8 @@ def _per_scene(table: pd.DataFrame, values: Any) -> dict[str, dict[str, np.ndarr
 def _reach_times(rows: pd.DataFrame) -> np.ndarray:
     """Every arrived robot's time to goal over the runs."""
     times = np.array([float(t) for text in rows["reach_times"].fillna("") for t in str(text).split()])
-    return times[np.isfinite(times)]
+    arrived: np.ndarray = times[np.isfinite(times)]
+    return arrived
 
 
 def plots(table: pd.DataFrame, summary: pd.DataFrame, out: Path, radius: float | None = None) -> dict[str, Path]:

@@ -33,7 +33,7 @@ from mjnav.controllers.base import Decisions, GroupDecider, Observations
 from mjnav.probes import Arrival, PerStep, Probe, StepState, control_periods, control_steps, default_probes
 from mjnav.recording import SUFFIX as RECORDING_SUFFIX
 from mjnav.recording import Recording, RunInfo, versions
-from mjnav.sensing import Sensing
+from mjnav.sensing import Sensed, Sensing
 from mjnav.sensors import Snapshot
 from mjnav.spec import Scenario, ScenarioError, option_source
 from mjnav.task import NavigationTask
@@ -209,6 +209,7 @@ class Simulation:
         self.reached = self.task.reached(self.world.poses())
         self.arrival.update(self.world.time, self.reached)
         self.last_state: StepState | None = None
+        self._sensed: tuple[Snapshot, Sensed, Observations] | None = None  # `observe`'s, for the state now
         # wall seconds spent so far in each stage of the loop (observers excluded)
         self.stage_s: dict[str, float] = dict.fromkeys(STAGES, 0.0)
         self._started, self._closed = True, False
@@ -233,19 +234,37 @@ class Simulation:
             return False
         return bool(self.reached.all()) or self.world.time >= self.end_time - self.scenario.control_period / 2
 
-    def step(self) -> StepState:
-        """One control period: sense, decide, actuate, then the physics steps of the period."""
+    def observe(self) -> Observations:
+        """Every robot's own observation of the state now: what its sensor reports (computed once a state:
+        the next `step` decides on these)."""
+        if not self._started:
+            self.reset()
+        if self._sensed is None or self._sensed[0].time != self.world.time:
+            snap = self._snapshot()
+            sensed = self.sensing.sense(self.world, snap)
+            self._sensed = (snap, sensed, self.sensing.observations(self.world, snap, sensed))
+        return self._sensed[2]
+
+    def step(self, decide: Callable[[Observations], Decisions] | None = None) -> StepState:
+        """One control period: sense, decide, actuate, then the physics steps of the period.
+
+        `decide` (default: the robots' controllers, `decide`) turns every robot's observation into its
+        command, e.g. a learned policy's (`mjnav.env`)."""
         if not self._started:
             self.reset()
         if self.done:
             raise RuntimeError("the simulation is done: reset() to run it again")
         world, stages, tick = self.world, self.stage_s, clock.perf_counter
         started = tick()
-        snap = self._snapshot()
-        sensed = self.sensing.sense(world, snap)
-        observations = self.sensing.observations(world, snap, sensed)
+        observations = self.observe()
+        assert self._sensed is not None
+        snap, sensed, _ = self._sensed
         sensed_at = tick()
-        decisions, decide_us = self._decide(observations)
+        if decide is None:
+            decisions, decide_us = self._decide(observations)
+        else:
+            decisions = decide(observations)
+            decide_us = np.full(self.n_robots, (tick() - sensed_at) * 1e6 / max(self.n_robots, 1))
         decided_at = tick()
         stages["sense"] += sensed_at - started
         stages["decide"] += decided_at - sensed_at
@@ -311,6 +330,10 @@ class Simulation:
         for k, controller in enumerate(self.controllers):
             kinds.setdefault(type(controller), []).append(k)
         return [(np.array(rows), kind.group([self.controllers[k] for k in rows])) for kind, rows in kinds.items()]
+
+    def decide(self, observations: Observations) -> Decisions:
+        """The robots' controllers' decisions on `observations` (what `step` does by default)."""
+        return self._decide(observations)[0]
 
     def _decide(self, observations: Observations) -> tuple[Decisions, np.ndarray]:
         decide_us = np.zeros(self.n_robots)
