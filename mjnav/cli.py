@@ -98,6 +98,9 @@ def _parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("replay", help="render a recorded run again, without simulating")
     rep.add_argument("recording", type=Path, help="a recording (.h5) written by run --out or sweep")
     rep.add_argument("--video", type=Path, help="video path (default videos/<scenario>.mp4)")
+    rep.add_argument("--html", type=Path, metavar="PAGE",
+                     help="write an interactive page instead of a video: one self-contained HTML file that plays "
+                          "the run (slider, zoom, hover a robot for its state)")
     _video_arguments(rep)
     rep.set_defaults(handler=_replay)
 
@@ -401,6 +404,14 @@ def _replaced(path: Path, plan: _Outputs) -> str:
 def _replay(args: argparse.Namespace) -> int:
     from mjnav import replay
     recording = mjnav.load_recording(args.recording)
+    if args.html is not None:
+        from mjnav import webreplay
+
+        if args.video is not None:
+            raise ValueError("--html writes a page instead of a video: give one of --html and --video")
+        outputs.check(args.html, "--html", {Path(args.recording).resolve()})
+        print(f"page: {webreplay.write_page(recording, args.html)}")
+        return 0
     path = args.video or Path("videos") / f"{recording.scenario}.mp4"
     options = _video_options(args)
     options.check_follow(recording.names)

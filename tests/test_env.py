@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -178,3 +179,17 @@ def test_wheel_actions_map_to_the_wheel_limits():
     v, omega = env._command(0, np.array([1.0, -1.0]))
     assert v == pytest.approx(0.0) and omega == pytest.approx(2 * body.max_speed / body.track_width)
     assert mjnav.load("swap_2", world="unicycle")  # the env left the library alone
+
+
+def test_vectorised_envs_and_the_example_rollout_run(tmp_path):
+    envs = gymnasium.make_vec("mjnav/SingleRobot-v0", num_envs=2, vectorization_mode="sync", scene="swap_2",
+                              world="unicycle", duration=1)
+    observations, _ = envs.reset(seed=[0, 1])
+    assert observations.shape[0] == 2
+    envs.step(envs.action_space.sample())
+    envs.close()
+    root = Path(__file__).resolve().parents[1]
+    video = tmp_path / "rollout.mp4"
+    out = subprocess.run([sys.executable, str(root / "examples" / "rollout.py"), "--circle", "4", "--seconds", "1",
+                          "--world", "unicycle", "--video", str(video)], capture_output=True, text=True, check=True)
+    assert "env steps/s" in out.stdout and video.stat().st_size > 0
