@@ -11,7 +11,7 @@ DEV_STAMP := $(VENV)/.installed-dev
 # The newest versions pyproject.toml allows, unpinned (`make test-latest`, `make constraints`).
 LATEST ?= .venv-latest
 
-.PHONY: demo test test-latest constraints lint bench scaling stress fuzz clean
+.PHONY: demo test test-latest constraints lint docs bench scaling stress fuzz clean
 
 # Re-installs whenever pyproject.toml (dependencies, extras, package layout) or the pins change.
 $(DEMO_STAMP): pyproject.toml $(CONSTRAINTS)
@@ -33,6 +33,10 @@ lint: $(DEV_STAMP)
 
 test: lint
 	$(BIN)/python -m pytest -n 2 --dist loadgroup -q
+
+# The documentation site into site/ (warnings are errors; tests/test_docs.py builds it too).
+docs: $(DEV_STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 # The newest versions pyproject.toml allows, unpinned: eager upgrades in $(LATEST).
 define latest_venv

@@ -76,13 +76,23 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    """The public classes, imported on first use (so `import mjnav` stays light)."""
-    if name in _LAZY:
-        import importlib
+# sub-packages and modules reachable as `mjnav.NAME` after a plain `import mjnav` (imported on first use)
+SUBMODULES = frozenset({
+    "catalog", "compare", "controllers", "env", "fidelity", "kinematics", "metrics", "observers", "obstacles",
+    "params", "plots", "probes", "recording", "registry", "render", "replay", "scenario", "sensors", "simulation",
+    "spec", "stress", "sweep", "webreplay", "worlds",
+})
 
+
+def __getattr__(name: str) -> Any:
+    """The public classes and modules, imported on first use (so `import mjnav` stays light)."""
+    import importlib
+
+    if name in _LAZY:
         module, attr = _LAZY[name]
         return getattr(importlib.import_module(module), attr)
+    if name in SUBMODULES:
+        return importlib.import_module(f"mjnav.{name}")
     raise AttributeError(f"module 'mjnav' has no attribute {name!r}")
 
 

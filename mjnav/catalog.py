@@ -80,3 +80,20 @@ def table() -> str:
             lines.append("  (no parameters)")
         lines.append("")
     return "\n".join(lines).rstrip() + "\n"
+
+
+def markdown() -> str:
+    """`table` as Markdown, one table per element and registered type (the docs' scenario reference)."""
+    lines = []
+    for heading, doc, params in sections():
+        lines += [f"### `{heading}`", "", doc, ""] if doc else [f"### `{heading}`", ""]
+        if not params:
+            lines += ["(no parameters)", ""]
+            continue
+        lines += ["| attribute | type | default | unit | meaning |", "|---|---|---|---|---|"]
+        for key, param in params.items():
+            unit, default, text = describe(param)
+            cells = [f"`{key}`", param.kind, f"`{default}`", unit, text.replace("|", "\\|")]
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines)

@@ -39,6 +39,7 @@ def entry() -> NoReturn:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    args.plugin = [*args.plugin, *args.plugin_after]
     with warnings.catch_warnings(), warnings_to_stderr():  # no MUJOCO_LOG.TXT in the working directory
         warnings.showwarning = _show_warning
         try:
@@ -206,6 +207,9 @@ def _parser() -> argparse.ArgumentParser:
     doctor = sub.add_parser("doctor", help="versions, platform and GL renderer; render a test frame "
                                            "(exit status 1 if that fails)")
     doctor.set_defaults(handler=_doctor)
+    for command in sub.choices.values():  # --plugin before or after the command, the same
+        command.add_argument("--plugin", metavar="MODULE", action="append", default=[], dest="plugin_after",
+                             help="import MODULE first (as mjnav --plugin MODULE; repeatable)")
     return parser
 
 

@@ -247,7 +247,9 @@ class VideoRecorder(Observer):
     """Renders and encodes a run at its own frame rate, as an observer of the simulation.
 
     It draws from the states the recording holds (poses at control steps, movers on their paths),
-    through its own copy of the model (sized for the frame), never the one it is given.
+    through its own copy of the model (sized for the frame), never the one it is given. In a `with` block
+    the video replaces `path` only if the block ends well (`__exit__`); given to `sim.run(observers=[...])`
+    alone, the run opens it at its reset and writes it at its end, whatever the end.
     """
 
     def __init__(self, scene: CompiledScene, path: str | Path, options: VideoOptions = VideoOptions()) -> None:
@@ -255,6 +257,8 @@ class VideoRecorder(Observer):
         self.playback = Playback(scene, options)
         self.render_s = 0.0
         self.error: Exception | None = None  # why the video could not be written (the run went on without it)
+        self._open: contextlib.ExitStack | None = None
+        self._opened_by_run = False  # used as a plain observer, not in a `with`: the run opens and closes it
 
     @property
     def frames(self) -> int:
@@ -268,8 +272,18 @@ class VideoRecorder(Observer):
         sample = Sample(state.time, state.poses, links)
         self._write(lambda: self.playback.add(sample))
 
+    def on_reset(self, sim: Simulation) -> None:
+        if self._open is None:
+            self.__enter__()
+            self._opened_by_run = True
+
     def on_close(self, sim: Simulation) -> None:
+        if self._open is None:
+            return
         self._write(self.playback.finish)
+        if self._opened_by_run:
+            self._opened_by_run = False
+            self.__exit__(None, None, None)
 
     def _write(self, frames: Callable[[], list[np.ndarray]]) -> None:
         if self.error is not None:
@@ -299,16 +313,19 @@ class VideoRecorder(Observer):
         stopped early with its partial result (`RunStopped`, `RunInterrupted`: the video shows the run so far);
         after any other error, or a failed write, `path` is left as it was."""
         kept = kind is None or issubclass(kind, RunStopped | RunInterrupted)
+        opened, self._open = self._open, None
+        if opened is None:  # closed already (the run that opened it ended)
+            return
         if self.error is None and kept:
             try:
-                self._open.__exit__(None, None, None)
+                opened.__exit__(None, None, None)
             except (OSError, RuntimeError) as err:  # the encoder failed at the end: nothing replaced
                 self._failed(err)
             return
         failure = value if value is not None else self.error
         assert failure is not None
         with contextlib.suppress(OSError, RuntimeError):  # the run's own error (or the write's) is the one told
-            self._open.__exit__(type(failure), failure, failure.__traceback__)
+            opened.__exit__(type(failure), failure, failure.__traceback__)
 
 
 @contextlib.contextmanager

@@ -26,17 +26,16 @@ PACKAGE = REPO / "mjnav"
 
 def readme_python_example() -> str:
     text = (REPO / "README.md").read_text()
-    section = text[text.index("## Python API"):]
+    section = text[text.index("## Python"):]
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 
 @pytest.mark.slow
 def test_the_readme_python_example_runs_as_written(monkeypatch):
-    monkeypatch.chdir(REPO)  # the example names scenes/swap_2.xml relative to the repository
     namespace: dict = {}
     exec(compile(readme_python_example(), "README.md", "exec"), namespace)
     result = namespace["result"]
-    assert result.metrics["n_reached"] == 2 and result.metrics["collisions"] == 0
+    assert result.metrics["n_reached"] == 15 and result.metrics["collisions"] == 0
 
 
 def test_step_by_step_matches_run_and_seeds_repeat():
@@ -242,3 +241,31 @@ def test_spec_is_a_leaf():
         assert not [m for m in sys.modules if m.startswith("mjnav.") and m != "mjnav.spec"], sys.modules
     """)
     subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO)
+
+
+def test_everything_the_docs_show_is_reachable_after_a_plain_import_mjnav():
+    code = ("import mjnav; mjnav.scenario.build; mjnav.observers.ProgressBar; mjnav.controllers.register; "
+            "mjnav.render.VideoRecorder; mjnav.sensors.register; mjnav.scenario.generators.register; "
+            "mjnav.load_recording; print('ok')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
+
+
+def test_a_video_recorder_works_as_a_plain_observer(tmp_path):
+    sim = mjnav.load("swap_2", duration=0.5)
+    video = mjnav.render.VideoRecorder(sim.scene, tmp_path / "plain.mp4")
+    sim.run(observers=[video])
+    assert video.error is None and video.frames > 0 and (tmp_path / "plain.mp4").stat().st_size > 0
+
+
+def test_the_example_plugin_package_registers_its_controller_and_runs(monkeypatch):
+    plugin = REPO / "examples" / "plugin"
+    pyproject = (plugin / "pyproject.toml").read_text()
+    assert 'potential-field = "mjnav_potential.controller"' in pyproject  # the entry point names the module
+    monkeypatch.syspath_prepend(str(plugin))
+    from mjnav.registry import load_plugin
+
+    load_plugin("mjnav_potential.controller")
+    assert "potential-field" in CONTROLLERS.names()
+    metrics = mjnav.load("swap_2", {"controller.type": "potential-field"}, world="unicycle", duration=20).run().metrics
+    assert metrics["n_reached"] == 2 and metrics["collisions"] == 0

@@ -1,0 +1,1 @@
+"""An example mjnav plugin: the `potential-field` controller."""
