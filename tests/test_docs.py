@@ -1,8 +1,8 @@
 """The docs build without a warning, and every code block in them and in the README works as written.
 
-Included files (`--8<--`) are read in. Python blocks run (in a scratch directory, every simulation capped at 2 s so the suite stays short); XML
-blocks validate; `mjnav ...` command lines parse with the CLI's own parser (runs are the CLI tests' job);
-JSON and TOML blocks parse.
+Included files (`--8<--`) are read in. Python blocks run (in a scratch directory, every simulation capped
+at 2 s so the suite stays short); XML blocks validate; `mjnav ...` command lines parse with the CLI's own
+parser (runs are the CLI tests' job); JSON and TOML blocks parse.
 """
 
 import argparse
@@ -21,7 +21,7 @@ from mjnav import cli, resources
 from mjnav.scenario.parser import loads
 
 ROOT = Path(__file__).resolve().parents[1]
-PAGES = sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"]
+PAGES = [*sorted((ROOT / "docs").glob("*.md")), ROOT / "README.md"]
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
 SYNOPSIS = re.compile(r"\[|\b[A-Z]{2,}\b")  # "mjnav run SCENE [--video PATH]": a synopsis, not a command
 CAP_S = 2.0
