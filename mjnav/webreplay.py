@@ -2,7 +2,8 @@
 
 The page needs no network: its script and the run's data are inline. The data are the recorded states at
 most `FRAME_BUDGET` robot-frames (a long or large run is sampled at a coarser rate, every frame still a
-recorded control step), as base64 little-endian float32 / int32 arrays, and the scene as plain JSON:
+recorded control step, drawn interpolated between them), as base64 little-endian int16 arrays (positions
+to about a millimetre, speeds to 1 mm/s), and the scene as plain JSON:
 obstacle outlines, goals, radii, colours, movers. The page draws robots with heading and goal, trails,
 obstacles and movers; toggles sensing ranges and sensed links; a time slider, play/pause, speed, zoom
 (wheel) and pan (drag); hovering or clicking a robot shows its name, speed, command, status and closest
@@ -26,8 +27,10 @@ from mjnav.plots import footprint_outline
 from mjnav.recording import Recording
 from mjnav.replay import obstacles_of, scenario_of
 
-FRAME_BUDGET = 1_500_000  # robot-frames in a page (1000 robots: 1500 frames, 60 s at 25 per second)
-LINK_BUDGET = 2_000_000  # sensed (frame, robot, agent) links in a page; beyond it the toggle is off
+FRAME_BUDGET = 600_000  # robot-frames in a page (1000 robots: 600 frames, 60 s at 10 a second; drawn interpolated)
+SPEED_STEP = 1e-3  # m/s (and rad/s) of one unit of the int16 speeds and commands
+YAW_STEP = 2 * np.pi / 65536  # rad of one unit of the int16 headings
+LINK_BUDGET = 500_000  # sensed (frame, robot, agent) links in a page (4 MB); beyond it the toggle is off
 TEMPLATE = "replay_page.html"
 
 
@@ -58,10 +61,11 @@ def page_data(rec: Recording, budget: int = FRAME_BUDGET) -> dict[str, Any]:
         "frames": len(steps),
         "period": rec.control_period,
         "time": _b64(rec.time[steps], "<f4"),
-        "pose": _b64(rec.pose[steps], "<f4"),
-        "velocity": _b64(rec.velocity[steps], "<f4"),
-        "command": _b64(rec.command[steps], "<f4"),
-        "status": _b64(rec.status[steps], "<i4"),
+        **_poses(rec.pose[steps]),
+        "speedStep": SPEED_STEP,
+        "speed": _b64(_quantised(np.linalg.norm(rec.velocity[steps], axis=2), SPEED_STEP), "<i2"),
+        "command": _b64(_quantised(rec.command[steps], SPEED_STEP), "<i2"),
+        "status": _b64(rec.status[steps], "u1"),
         "minGap": _b64(rec.min_gap[steps] if "min_gap" in rec.arrays else np.full(len(steps), np.inf), "<f4"),
         "movers": _b64(movers[steps], "<f4"),
         "moverRadius": [m.radius for m in scn.movers],
@@ -77,6 +81,23 @@ def page_data(rec: Recording, budget: int = FRAME_BUDGET) -> dict[str, Any]:
     }
     data.update(_links(rec, steps))
     return data
+
+
+def _quantised(values: np.ndarray, step: float) -> np.ndarray:
+    result: np.ndarray = np.clip(np.round(np.nan_to_num(values) / step), -32767, 32767).astype("<i2")
+    return result
+
+
+def _poses(pose: np.ndarray) -> dict[str, Any]:
+    """Positions as int16 steps of `positionStep` m around `origin` (a step of at most a few mm for a floor up to
+    200 m across), headings as int16 steps of `yawStep`."""
+    xy = pose[..., :2]
+    origin = (np.nanmax(xy, axis=(0, 1)) + np.nanmin(xy, axis=(0, 1))) / 2 if xy.size else np.zeros(2)
+    reach = float(np.nanmax(np.abs(xy - origin))) if xy.size else 1.0
+    step = max(reach, 1e-3) / 32000
+    yaw = np.angle(np.exp(1j * pose[..., 2]))  # (-pi, pi]
+    return {"origin": [float(origin[0]), float(origin[1])], "positionStep": step, "yawStep": YAW_STEP,
+            "xy": _b64(_quantised(xy - origin, step), "<i2"), "yaw": _b64(_quantised(yaw, YAW_STEP), "<i2")}
 
 
 def _links(rec: Recording, steps: np.ndarray) -> dict[str, Any]:

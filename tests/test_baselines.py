@@ -209,3 +209,11 @@ def test_obstacles_become_navgrounds_discs_and_segments():
     corners = {tuple(np.round(p, 6)) for segment in lines[:4] for p in (segment.p1, segment.p2)}
     assert corners == {(2.5, 0.25), (1.5, 0.25), (1.5, -0.25), (2.5, -0.25)}
     assert math.isclose(discs[0].radius, 0.2, rel_tol=1e-6)
+
+
+def test_compare_video_renders_a_run_per_scene_and_controller(tmp_path, capsys):
+    code = main(["compare", "swap_2", "--controllers", "go-to-goal", "--seeds", "0", "--world", "unicycle",
+                 "--duration", "1", "--workers", "1", "--out", str(tmp_path), "--video"])
+    assert code == 0
+    [video] = (tmp_path / "videos").glob("*.mp4")
+    assert video.name == "swap_2__go-to-goal__seed0.mp4" and video.stat().st_size > 0

@@ -30,8 +30,12 @@ def test_the_page_holds_every_recorded_step_or_a_sampled_one_within_the_budget(r
     steps = webreplay.frame_steps(rec, budget=30 * 40)  # 30 robots: at most about 40 frames
     assert steps[0] == 0 and steps[-1] == len(rec.time) - 1 and len(steps) <= 41
     data = webreplay.page_data(rec, budget=30 * 40)
-    pose = np.frombuffer(base64.b64decode(data["pose"]), "<f4").reshape(len(steps), rec.n_robots, 3)
-    assert np.allclose(pose, rec.pose[steps], atol=1e-5)
+    xy = np.frombuffer(base64.b64decode(data["xy"]), "<i2").reshape(len(steps), rec.n_robots, 2)
+    positions = np.asarray(data["origin"]) + xy * data["positionStep"]
+    assert data["positionStep"] < 1e-3  # a 10 m field: better than a millimetre
+    assert np.allclose(positions, rec.pose[steps, :, :2], atol=data["positionStep"])
+    yaw = np.frombuffer(base64.b64decode(data["yaw"]), "<i2").reshape(len(steps), rec.n_robots) * data["yawStep"]
+    assert np.allclose(np.angle(np.exp(1j * (yaw - rec.pose[steps, :, 2]))), 0, atol=1e-3)
     assert data["names"] == list(rec.names) and len(data["obstacles"]) > 0
 
 
