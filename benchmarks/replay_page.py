@@ -16,10 +16,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from scaling import scene  # benchmarks/scaling.py
+
 import mjnav
 from mjnav import webreplay
 from mjnav.scenario.parser import loads
-from scaling import scene  # benchmarks/scaling.py
 
 VIEWS = {"default": {}, "trails": {"trails": True}, "sensing ranges": {"ranges": True}}
 
@@ -45,7 +46,8 @@ def measure(page_path: Path) -> None:
             print(f"{label}: {ms:.1f} ms a frame")
         fps = page.evaluate("""new Promise(done => { document.getElementById('play').click(); let n = 0;
             const t0 = performance.now();
-            (function f() { n++; if (performance.now() - t0 < 3000) requestAnimationFrame(f); else done(n / 3); })(); })""")
+            (function f() { n++; if (performance.now() - t0 < 3000) requestAnimationFrame(f); else done(n / 3); })();
+            })""")
         print(f"playing (default view): {fps:.0f} frames a second")
         browser.close()
 
