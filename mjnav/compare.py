@@ -30,7 +30,8 @@ FILES = {"runs": "runs.csv", "table": "compare.csv", "markdown": "compare.md"}
 PLOTS = {"time_to_goal": "time_to_goal.png", "closest_pair": "closest_pair.png", "success": "success_vs_n.png"}
 # the table's columns: (name, per-run metric, how the seeds combine)
 COLUMNS = (
-    ("success", "success_rate", "mean"),
+    ("success", "success_rate", "mean"),  # arrived without ever touching anything
+    ("arrived", "arrived", "mean"),
     ("contacts", "collisions", "sum"),
     ("obstacle_contacts", "obstacle_collisions", "sum"),
     ("mover_contacts", "mover_collisions", "sum"),
@@ -76,6 +77,8 @@ def summarise(table: pd.DataFrame) -> pd.DataFrame:
     import pandas as pd
 
     data = table.assign(failed=table["error"] != "")
+    data = data.assign(arrived=pd.to_numeric(data["n_reached"], errors="coerce")
+                       / pd.to_numeric(data["n_robots"], errors="coerce"))
     data = data.assign(**{metric: pd.to_numeric(data[metric], errors="coerce") for _, metric, _ in COLUMNS},
                        n_robots=pd.to_numeric(data["n_robots"], errors="coerce"))
     groups = data.groupby(["scene", KEY], sort=False)
