@@ -159,14 +159,14 @@ def test_compare_rejects_an_unknown_controller_before_running(tmp_path, capsys):
 def test_summary_means_over_seeds_and_makespan_only_where_all_arrived():
     table = pd.DataFrame({
         "scene": ["s"] * 3, compare.KEY: ["a"] * 3, "seed": [0, 1, 2], "error": ["", "", ""],
-        "n_robots": [2, 2, 2], "success_rate": [1.0, 0.5, 1.0], "collisions": [0, 1, 0],
+        "n_robots": [2, 2, 2], "n_reached": [2, 1, 2], "success_rate": [1.0, 0.5, 1.0], "collisions": [0, 1, 0],
         "obstacle_collisions": [0, 0, 0], "mover_collisions": [0, 0, 0], "safety_violations": [0, 2, 0],
         "min_separation": [0.31, 0.1, 0.35], "mean_time_to_goal": [5.0, 7.0, 6.0], "makespan": [6.0, None, 8.0],
         "mean_wait_s": [0.0, 1.0, 2.0], "infeasible_steps": [0, 3, 0], "control_us_median": [10.0, 30.0, 20.0]})
     [row] = compare.summarise(table).to_dict("records")
     assert row["success"] == pytest.approx(2.5 / 3) and row["contacts"] == 1 and row["pairs_below_r"] == 2
     assert row["closest_pair_m"] == 0.1 and row["makespan_s"] == 7.0 and row["complete_runs"] == 2
-    assert row["decide_us"] == 20.0 and row["infeasible_steps"] == 3
+    assert row["decide_us"] == 20.0 and row["infeasible_steps"] == 3 and row["arrived"] == pytest.approx(5 / 6)
 
 
 PLUGIN = '''

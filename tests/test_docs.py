@@ -18,7 +18,10 @@ import pytest
 
 import mjnav
 from mjnav import cli, resources
+from mjnav.controllers import CONTROLLERS
+from mjnav.scenario.generators import GENERATORS
 from mjnav.scenario.parser import loads
+from mjnav.sensors import SENSORS
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [*sorted((ROOT / "docs").glob("*.md")), ROOT / "README.md"]
@@ -59,6 +62,10 @@ def test_python_blocks_run(where, code, tmp_path, monkeypatch):
         original(self, scenario, *args, duration=min(duration or scenario.duration, CAP_S), **kwargs)
 
     monkeypatch.setattr(mjnav.simulation.Simulation, "__init__", capped)
+    # a block may register a type (the worked plugin does): each starts from the built-in types alone
+    for registry in (CONTROLLERS, SENSORS, GENERATORS):
+        monkeypatch.setattr(registry, "_types", {name: cls for name, cls in registry._types.items()
+                                                 if cls.__module__.startswith("mjnav.")})
     exec(compile(code, where, "exec"), {"__name__": "__docs__"})
 
 
