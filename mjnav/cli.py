@@ -592,6 +592,9 @@ def _compare(args: argparse.Namespace) -> int:
 
     # parsed here, not by argparse: a --plugin's controllers are registered by now
     controllers = compare.parse_controllers(args.controllers) if args.controllers else list(COMPARED)
+    stems = [Path(scene).stem for scene in args.scenes]
+    if len(set(stems)) < len(stems):  # rows and recordings are named after the scene
+        raise ValueError(f"compare: two scenes of one name in {' '.join(args.scenes)}; give each once, named apart")
     radii, protected = set(), set()
     for scene in args.scenes:  # every pair fails early on a bad file or a missing extra
         for controller in controllers:

@@ -41,6 +41,8 @@ def _b64(array: np.ndarray, dtype: str) -> str:
 def frame_steps(rec: Recording, budget: int = FRAME_BUDGET) -> np.ndarray:
     """The control steps the page holds: every one, or every k-th (the last always) within the budget."""
     steps = len(rec.time)
+    if steps == 0:
+        raise ValueError(f"the recording of {rec.scenario!r} holds no control step: there is nothing to play")
     stride = max(1, -(-steps * max(rec.n_robots, 1) // budget))
     chosen = np.arange(0, steps, stride)
     return chosen if chosen[-1] == steps - 1 else np.append(chosen, steps - 1)
@@ -66,7 +68,9 @@ def page_data(rec: Recording, budget: int = FRAME_BUDGET) -> dict[str, Any]:
         "speed": _b64(_quantised(np.linalg.norm(rec.velocity[steps], axis=2), SPEED_STEP), "<i2"),
         "command": _b64(_quantised(rec.command[steps], SPEED_STEP), "<i2"),
         "status": _b64(rec.status[steps], "u1"),
-        "minGap": _b64(rec.min_gap[steps] if "min_gap" in rec.arrays else np.full(len(steps), np.inf), "<f4"),
+        # each frame's closest gap over the periods it stands for: sampling cannot hide the closest approach
+        "minGap": _b64(np.minimum.reduceat(rec.min_gap, steps) if "min_gap" in rec.arrays
+                       else np.full(len(steps), np.inf), "<f4"),
         "movers": _b64(movers[steps], "<f4"),
         "moverRadius": [m.radius for m in scn.movers],
         "bodyRadius": [r.body.body_radius for r in robots],

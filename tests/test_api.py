@@ -263,6 +263,8 @@ def test_the_example_plugin_package_registers_its_controller_and_runs(monkeypatc
     pyproject = (plugin / "pyproject.toml").read_text()
     assert 'potential-field = "mjnav_potential.controller"' in pyproject  # the entry point names the module
     monkeypatch.syspath_prepend(str(plugin))
+    monkeypatch.setattr(CONTROLLERS, "_types", dict(CONTROLLERS._types))  # the registry as it was, afterwards
+    monkeypatch.delitem(sys.modules, "mjnav_potential.controller", raising=False)
     from mjnav.registry import load_plugin
 
     load_plugin("mjnav_potential.controller")

@@ -185,6 +185,7 @@ def test_a_plugins_controller_runs_on_ray_workers(tmp_path, monkeypatch):
     (tmp_path / "mjnav_test_plugin.py").write_text(textwrap.dedent(PLUGIN))
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setenv("PYTHONPATH", f"{tmp_path}:{':'.join(p for p in sys.path if p)}")
+    monkeypatch.setattr(CONTROLLERS, "_types", dict(CONTROLLERS._types))  # the registry as it was, afterwards
     from mjnav.registry import load_plugin
 
     load_plugin("mjnav_test_plugin")
@@ -217,3 +218,20 @@ def test_compare_video_renders_a_run_per_scene_and_controller(tmp_path, capsys):
     assert code == 0
     [video] = (tmp_path / "videos").glob("*.mp4")
     assert video.name == "swap_2__go-to-goal__seed0.mp4" and video.stat().st_size > 0
+
+
+def test_a_type_override_drops_the_per_robot_settings_of_the_former_type_and_keeps_moved_ones():
+    xml = ('<scenario><controller type="ma-clf-qp" alpha="2" sensing_radius="3.0"/><robots>'
+           '<robot name="a" pos="0 0" goal="3 0" alpha="2.0"/>'
+           '<robot name="b" pos="0 2" goal="3 2" type="ma-clf-qp" lookahead="0.12"/>'
+           '<circle count="4" radius="2" center="10 0" alpha="0.5"/></robots></scenario>')
+    with pytest.warns(mjnav.spec.ScenarioWarning, match="deprecated"):
+        scn = loads(xml, base_dir=".", overrides={"controller.type": "cbf"})
+    assert {r.controller.type for r in scn.robots} == {"cbf"}
+    assert {r.controller.params["lookahead"] for r in scn.robots} == {0.05}  # cbf's own default everywhere
+    assert {r.sensor.radius for r in scn.robots} == {3.0}  # the moved setting still holds
+
+
+def test_compare_refuses_a_scene_given_twice(tmp_path, capsys):
+    assert main(["compare", "swap_2", "swap_2", "--controllers", "cbf", "--out", str(tmp_path)]) == 2
+    assert "two scenes of one name" in capsys.readouterr().err

@@ -193,3 +193,27 @@ def test_vectorised_envs_and_the_example_rollout_run(tmp_path):
     out = subprocess.run([sys.executable, str(root / "examples" / "rollout.py"), "--circle", "4", "--seconds", "1",
                           "--world", "unicycle", "--video", str(video)], capture_output=True, text=True, check=True)
     assert "env steps/s" in out.stdout and video.stat().st_size > 0
+
+
+def test_unseeded_episodes_differ_and_a_seed_repeats_the_sequence():
+    noisy = {"sensor.position_noise": "0.02", "sensor.radius": "5"}  # the two robots see each other
+    env = mjenv.parallel_env("swap_2", world="unicycle", duration=1, overrides=noisy)
+
+    def first_observation(seed=None):
+        env.reset(seed=seed)
+        env.step({a: np.array([0.5, 0.0]) for a in env.agents})
+        return env._encode()
+
+    a, b = first_observation(seed=7), first_observation()
+    assert not np.array_equal(a, b)  # a new episode draws new noise
+    assert np.array_equal(first_observation(seed=7), a) and np.array_equal(first_observation(), b)
+
+
+def test_unshielded_policy_robots_are_not_counted_on_by_the_others():
+    env = mjenv.single_robot_env("circle_15", world="unicycle", duration=1).parallel
+    env.reset(seed=0)
+    kind = env.sim.sensing.kind
+    assert kind[0] != kind[1] and kind[1] == kind[2]
+    shielded = mjenv.single_robot_env("circle_15", world="unicycle", duration=1, shield=True).parallel
+    shielded.reset(seed=0)
+    assert shielded.sim.sensing.kind[0] == shielded.sim.sensing.kind[1]  # the same rows: one kind

@@ -73,6 +73,7 @@ class MjnavParallelEnv(ParallelEnv):
         self.sim = Simulation(scenario, world=world, duration=duration,
                               probes=lambda: [*default_probes(), self._contacts.fresh()])
         self._playback: Any = None
+        self._episodes: np.random.Generator | None = None  # the seeds of unseeded episodes
         self.agents: list[str] = []
 
     # -- spaces --------------------------------------------------------------------------------
@@ -91,11 +92,21 @@ class MjnavParallelEnv(ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
-        self.sim.reset(seed=seed)
+        # a seed starts a reproducible sequence of episodes; without one the next of the sequence is run
+        if seed is not None or self._episodes is None:
+            self._episodes = np.random.default_rng(self.scenario.seed if seed is None else seed)
+            run_seed = self.scenario.seed if seed is None else seed
+        else:
+            run_seed = int(self._episodes.integers(2**31))
+        self.sim.reset(seed=run_seed)
+        if not self.shield_on:
+            # an unshielded policy shares no avoidance: no controller may count on it as on one of its kind
+            self.sim.sensing.kind[self._rows] = self.sim.sensing.kind.max(initial=0) + 1 + np.arange(len(self._rows))
         if self.shield_on:
             self._shield = self._make_shield()
-        self.agents = [name for name, mine in zip(self.possible_agents, self.controlled, strict=True) if mine]
-        self._arrived = np.zeros(len(self.possible_agents), dtype=bool)
+        self._arrived = self.sim.reached.copy()  # a robot may start on its goal
+        self.agents = [name for name, mine, done in zip(self.possible_agents, self.controlled, self._arrived,
+                                                         strict=True) if mine and not done]
         self._distance = self._goal_distance()
         self._correction = np.zeros(len(self.possible_agents))
         self._close_playback()

@@ -166,18 +166,32 @@ def apply_overrides(root: Any, overrides: dict[str, str], path: Path | str) -> O
 
 
 def _drop_foreign(root: Any, ctype: str) -> None:
-    """A controller type set from outside (`--set controller.type=orca`, `compare`): every <controller> of the
-    document runs it, and one that ran another type keeps only the settings every controller has (a new type
-    starts from its own defaults, as in the file)."""
+    """A controller type set from outside (`--set controller.type=orca`, `compare`): every robot runs it, and
+    settings written for another type are dropped (a new type starts from its own defaults, as in the file):
+    on each <controller>, and the controller attributes of each <robot> and generator. The settings every
+    controller has stay, and so do the old spellings of settings that moved elsewhere (`config.MOVED`)."""
     if ctype not in CONTROLLERS:
         return  # the parser reports the unknown type where it is set
+    common = set(config.CONTROLLER_PARAMS)
+    moved = {old for (tag, old) in config.MOVED if tag == "controller"}
+    specific = set(all_controller_params()) - common
     top = root.find("controller")
     inherited = top.get("type") if top is not None and top.get("type") else config.CONTROLLER_PARAMS["type"].default
     for el in root.iter("controller"):
         if (el.get("type") or inherited) != ctype:
-            for attribute in [a for a in el.attrib if a not in config.CONTROLLER_PARAMS]:
+            for attribute in [a for a in el.attrib if a not in common and a not in moved]:
                 del el.attrib[attribute]
         if "type" in el.attrib:
+            el.set("type", ctype)
+    robots = root.find("robots")
+    for el in robots.iter() if robots is not None else ():
+        if el is robots or not isinstance(el.tag, str):
+            continue
+        own = ROBOT_OWN if el.tag == "robot" else GENERATORS.params(el.tag) if el.tag in GENERATORS else {}
+        if (el.get("type") or inherited) != ctype:
+            for attribute in [a for a in el.attrib if a in specific and a not in own]:
+                del el.attrib[attribute]
+        if "type" in el.attrib and "type" not in own:
             el.set("type", ctype)
 
 

@@ -95,7 +95,8 @@ def obstacle_rows(obs: Observations, s: CbfBodies) -> np.ndarray:
         if sensed is None or not len(sensed):
             continue
         surface, distance = sensed.closest(p[i])
-        e = p[i] - surface
+        # d(d^2)/dt = 2 sign(d) (p - q) . u: inside a footprint (d < 0) the normal points the other way
+        e = (p[i] - surface) * np.where(distance < 0, -1.0, 1.0)[:, None]
         h = distance * np.abs(distance) - (s.reach[i] + s.lookahead[i]) ** 2
         rows[i, : len(sensed), :2] = -2 * e
         rows[i, : len(sensed), 2] = s.gain_h[i] * h**3

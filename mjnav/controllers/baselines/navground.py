@@ -111,8 +111,10 @@ class NavgroundBehavior(Controller):
         discs, lines = footprints(ng, obs.obstacles)
         state.static_obstacles, state.line_obstacles = discs, lines
         # navground 0.7's first answer to a state can depend on memory it has not initialised (a run would
-        # not repeat exactly); the second, to the same state, does not
+        # not repeat exactly); the second, to the same state, does not. The first answer is taken as actuated
+        # (assume_cmd_is_actuated): the measured twist is put back, or HL would relax twice a step
         behavior.compute_cmd(self.period, ng.Frame.relative, True)
+        behavior.actuated_twist = ng.Twist2(obs.velocity, yaw_rate, ng.Frame.absolute)
         cmd = behavior.compute_cmd(self.period, ng.Frame.relative, True)
         return Decision(v=float(cmd.velocity[0]), omega=float(cmd.angular_speed), unknown_readings=unknown)
 
