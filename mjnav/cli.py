@@ -577,12 +577,20 @@ def _sweep(args: argparse.Namespace) -> int:
     for _, row in table[table["error"] != ""].iterrows():
         print(f"mjnav: failed run ({', '.join(f'{k}={row[k]}' for k in (*keys, 'seed'))}): {row['error']}",
               file=sys.stderr)
+    return _tables_written(written, interrupted, signals, bool((table["error"] != "").any()))
+
+
+def _tables_written(written: dict[str, Path], interrupted: BaseException | None, signals: stops.Stops,
+                    failed: bool) -> int:
+    """The end of a sweep or a comparison: where its tables went, and its exit status (a signal's, 1 if a run
+    failed, else 0)."""
     for kind, path in written.items():
         print(f"{kind}: {path}")
     if interrupted is not None:
-        _error(f"interrupted by {signal.Signals(interrupted.signum).name}: {interrupted}; the tables hold those")
-        return EXIT_SIGNAL + interrupted.signum
-    return _late_signal(signals) or (1 if (table["error"] != "").any() else 0)
+        signum = getattr(interrupted, "signum", signal.SIGINT)
+        _error(f"interrupted by {signal.Signals(signum).name}: {interrupted}; the tables hold those")
+        return EXIT_SIGNAL + signum
+    return _late_signal(signals) or (1 if failed else 0)
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -626,12 +634,7 @@ def _compare(args: argparse.Namespace) -> int:
               file=sys.stderr)
     if args.video and interrupted is None:
         written.update({f"video {k}": path for k, path in enumerate(compare.videos(table, args.out))})
-    for kind, path in written.items():
-        print(f"{kind}: {path}")
-    if interrupted is not None:
-        _error(f"interrupted by {signal.Signals(interrupted.signum).name}: {interrupted}; the tables hold those")
-        return EXIT_SIGNAL + interrupted.signum
-    return _late_signal(signals) or (1 if (table["error"] != "").any() else 0)
+    return _tables_written(written, interrupted, signals, bool((table["error"] != "").any()))
 
 
 def _schema(args: argparse.Namespace) -> int:
