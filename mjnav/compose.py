@@ -15,7 +15,7 @@ import numpy as np
 from lxml import etree
 
 from mjnav import constants as C
-from mjnav import obstacles
+from mjnav import fleet, obstacles
 from mjnav.colors import robot_colors
 from mjnav.controllers import controller_class
 from mjnav.params import MAX_MAGNITUDE
@@ -28,9 +28,6 @@ INTEGRATORS = {
     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
     "rk4": mujoco.mjtIntegrator.mjINT_RK4,
 }
-_OPTION = mujoco.MjSpec().option
-OPTION_FIELDS = tuple(name for name in dir(_OPTION)
-                      if not name.startswith("_") and not callable(getattr(_OPTION, name)))
 
 
 @dataclass(frozen=True)
@@ -75,27 +72,44 @@ class CompiledScene:
 
 
 def compile_scene(scenario: Scenario) -> CompiledScene:
-    spec = world_spec(scenario)
-    lookahead = [s.controller.params.get("lookahead") for s in scenario.robots]
-    colors = robot_colors(len(scenario.robots))
-    for k, robot in enumerate(scenario.robots):
-        try:
-            ramped = controller_class(robot.controller.type).profile(robot.controller.settings()) == "ramp"
-            child = build_robot(robot.body, colors[k], lookahead[k], ramped)
-        except RobotModelError as err:
-            raise ScenarioError(str(err), path=scenario.path, line=robot.line,
-                                element=f"robot name='{robot.name}'", attribute="model") from None
-        frame = spec.worldbody.add_frame(pos=[*robot.start, 0.0], quat=_yaw_quat(robot.yaw))
-        _take_options(child, spec)
-        spec.attach(child, frame=frame, prefix=f"{robot.name}/")
+    try:
+        spec = fleet.compose(world_spec(scenario), *_fleet(scenario))
+    except ValueError as err:  # MuJoCo's parser: only from what a robot model or the world holds
+        raise ScenarioError(f"MuJoCo cannot read the scene: {err}", path=scenario.path) from None
     for mover in scenario.movers:
         _add_mover(spec, mover)
+    spec.memory = arena_bytes(len(spec.bodies), len(scenario.robots))
     try:
         model = spec.compile()
     except ValueError as err:
         raise ScenarioError(f"MuJoCo cannot compile the scene: {err}", path=scenario.path) from None
     check_placements(scenario, model)
     return CompiledScene(scenario, spec, model, _index(model, scenario), _mover_index(model, scenario))
+
+
+def _fleet(scenario: Scenario) -> tuple[list[fleet.Template], list[fleet.Placement]]:
+    """One template per kind of robot (`_kind`), and where each robot goes."""
+    kinds: dict[tuple[Any, ...], int] = {}
+    templates: list[fleet.Template] = []
+    placements = []
+    colors = robot_colors(len(scenario.robots))
+    for k, robot in enumerate(scenario.robots):
+        ramped = controller_class(robot.controller.type).profile(robot.controller.settings()) == "ramp"
+        kind = (*_kind(robot), ramped)
+        if kind not in kinds:
+            try:
+                templates.append(fleet.template(build_robot(robot.body, None, kind[1], ramped), len(templates)))
+            except (RobotModelError, fleet.FleetError) as err:
+                raise ScenarioError(str(err), path=scenario.path, line=robot.line,
+                                    element=f"robot name='{robot.name}'", attribute="model") from None
+            kinds[kind] = len(templates) - 1
+        placements.append(fleet.Placement(robot.name, kinds[kind], robot.start, _yaw_quat(robot.yaw), colors[k]))
+    return templates, placements
+
+
+def arena_bytes(bodies: int, robots: int) -> int:
+    """MuJoCo's arena for a scene of `bodies` bodies (the world's included) and `robots` robots (constants.py)."""
+    return C.ARENA_BASE_BYTES + C.ARENA_BYTES_PER_ROBOT * robots + 4 * bodies**2
 
 
 @dataclass(frozen=True)
@@ -196,7 +210,7 @@ def _shown(values: np.ndarray) -> str:
 def _take_options(child: mujoco.MjSpec, parent: mujoco.MjSpec) -> None:
     """The scene's physics options on the robot spec too: MuJoCo keeps the parent's on attaching either way,
     but warns of every difference (a robot file's own timestep, under `<physics timestep="0.001"/>`)."""
-    for name in OPTION_FIELDS:
+    for name in fleet.option_fields():
         setattr(child.option, name, getattr(parent.option, name))
 
 
@@ -310,8 +324,8 @@ def _mover_index(model: mujoco.MjModel, scenario: Scenario) -> MoverIndex:
     return MoverIndex(tuple(m.name for m in scenario.movers), mocap, geom_mover)
 
 
-def _yaw_quat(yaw: float) -> list[float]:
-    return [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
+    return (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
 
 
 def _index(model: mujoco.MjModel, scenario: Scenario) -> RobotIndex:

@@ -44,6 +44,12 @@ MAX_WORLD_COPIES = 10_000  # copies nested <replicate> elements in <world> make 
 MAX_MOVER_RADIUS = 2.0  # m: a mover is an agent the robots sense and pass (a person, a cart, a robot)
 VALIDATE_BUILDS_UP_TO = 500  # robots `mjnav validate` builds whole; a larger fleet is checked one robot of each kind
 BUILD_S_PER_ROBOT_SQUARED = 25 / 2000**2  # MuJoCo 4's model building is quadratic: about 25 s for 2000 robots here
+# MuJoCo's arena (contacts, constraint rows, scratch) for a scene: ARENA_BASE_BYTES + ARENA_BYTES_PER_ROBOT each
+# + the scratch its collision broad phase takes, 4 bytes x nbody^2 (two int buffers sized for every pair of bodies,
+# mj_collision and its sweep-and-prune); MuJoCo's own default, 40 bytes x (nv + 500)^2, is 70x what 1000 robots use
+# and cannot be allocated for 4000 (`benchmarks/scaling.py` prints the use)
+ARENA_BASE_BYTES = 32 << 20
+ARENA_BYTES_PER_ROBOT = 64 << 10  # 20x what a robot's three floor contacts and their rows take
 MAX_RECORDING_BYTES = 4 << 30  # the recording is preallocated for the whole run before it starts
 
 # What lxml may do with a scenario, a world include or <world>'s MJCF: no entities, no DTD, no network, no huge trees
