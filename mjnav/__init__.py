@@ -42,8 +42,9 @@ def load_scenario(scene: str | Path, overrides: dict[str, Any] | None = None) ->
 
 
 def load(scene: str | Path | Scenario, overrides: dict[str, Any] | None = None, *, world: str = "mujoco",
-         duration: float | None = None) -> Simulation:
-    """A steppable `Simulation` of a scenario (name, path or `Scenario`), in the "mujoco" or "unicycle" world."""
+         duration: float | None = None, record_to: str | Path | None = None) -> Simulation:
+    """A steppable `Simulation` of a scenario (name, path or `Scenario`), in the "mujoco" or "unicycle" world;
+    `record_to`: an HDF5 file its recording is streamed to as it runs (else it is held in memory)."""
     from mjnav.simulation import Simulation
     from mjnav.spec import Scenario
 
@@ -51,7 +52,7 @@ def load(scene: str | Path | Scenario, overrides: dict[str, Any] | None = None, 
         raise TypeError("overrides apply to a scenario file or shipped name, which they are set on before validation; "
                         "for a Scenario, give them to mjnav.load_scenario or use dataclasses.replace")
     spec = scene if isinstance(scene, Scenario) else load_scenario(scene, overrides)
-    return Simulation(spec, world=world, duration=duration)
+    return Simulation(spec, world=world, duration=duration, record_to=record_to)
 
 
 def _setting_text(value: Any) -> str:

@@ -81,7 +81,8 @@ def _parser() -> argparse.ArgumentParser:
     out = run.add_mutually_exclusive_group()
     out.add_argument("--video", type=Path, help="video path (default videos/<scenario>.mp4)")
     out.add_argument("--no-video", action="store_true", help="do not render a video")
-    run.add_argument("--out", type=Path, help="directory for the recording (<scenario>.h5, with the metrics)")
+    run.add_argument("--out", type=Path, help="directory for the recording (<scenario>.h5, with the metrics), "
+                                              "streamed to it as the run goes: readable even if the run is killed")
     run.add_argument("--metrics", type=Path, help="write the metrics as JSON to this file")
     run.add_argument("--duration", type=_as_scenario("duration"),
                      help="simulated seconds (overrides the scenario); the run stops at the last whole control "
@@ -298,18 +299,24 @@ class _Outputs:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from mjnav.recording import StreamError
     from mjnav.simulation import RunInterrupted, RunStopped
 
     scn = mjnav.load_scenario(args.scene, overrides=dict(args.set))
     options = _video_options(args)
     options.check_follow(scn.names)
-    sim = mjnav.Simulation(scn, world=args.world, duration=args.duration)
+    recording = args.out / f"{scn.name}{RECORDING_SUFFIX}" if args.out is not None else None
+    # the recording is streamed to its file as the run goes (memory flat in the run's length, kept if killed)
+    sim = mjnav.Simulation(scn, world=args.world, duration=args.duration, record_to=recording)
     plan = _plan_outputs(args, sim)
     status, stopped = 0, None
     video = _video_recorder(sim, plan, options)
     with stops.handled() as signals, warnings_to_stderr():
         try:
             result = _simulate(sim, args, video, signals)
+        except StreamError as err:  # the file could not be created: nothing was simulated
+            _error(err)
+            return EXIT_BAD_INPUT
         except RunStopped as stop:
             result, status, stopped = stop.result, EXIT_BAD_INPUT, stop.reason
         except RunInterrupted as stop:
@@ -405,9 +412,16 @@ def _replaced(path: Path, plan: _Outputs) -> str:
     return f"{path} (replaced the existing file)" if path in plan.replaces else str(path)
 
 
+def _incomplete(recording: Any, path: Path) -> None:
+    """A note that a recording is not of a whole run (a killed run's streamed file reads up to its last flush)."""
+    if not recording.complete:
+        print(f"mjnav: note: {path} is incomplete: {recording.reason}", file=sys.stderr)
+
+
 def _replay(args: argparse.Namespace) -> int:
     from mjnav import replay
     recording = mjnav.load_recording(args.recording)
+    _incomplete(recording, args.recording)
     if args.html is not None:
         from mjnav import webreplay
 
@@ -430,6 +444,7 @@ def _plot(args: argparse.Namespace) -> int:
     from mjnav import plots, replay
 
     recording = mjnav.load_recording(args.recording)
+    _incomplete(recording, args.recording)
     obstacles = replay.obstacles_of(recording) if recording.run is not None else None
     folder = args.output or args.recording.parent
     try:

@@ -137,7 +137,12 @@ def check_scene(scenario: Scenario) -> SceneSize:
     extra = [parts[_kind(r)] for r in robots if kinds[_kind(r)] is not r]
     bodies, geoms, actuators = (getattr(sample, n) + sum(p[i] for p in extra)
                                 for i, n in enumerate(("nbody", "ngeom", "nu")))
-    return SceneSize(bodies, geoms, actuators, C.BUILD_S_PER_ROBOT_SQUARED * len(robots) ** 2)
+    return SceneSize(bodies, geoms, actuators, build_seconds(len(robots)))
+
+
+def build_seconds(robots: int) -> float:
+    """About how long `compile_scene` takes for `robots` default robots on the project's machine (constants.py)."""
+    return C.BUILD_S_PER_ROBOT * robots + C.BUILD_S_PER_ROBOT_SQUARED * robots**2
 
 
 def _kind(robot: RobotSpec) -> tuple[RobotBody, Any]:
@@ -156,8 +161,8 @@ def _parts(model: mujoco.MjModel, name: str) -> tuple[int, int, int]:
 def compile_world(scenario: Scenario) -> mujoco.MjModel:
     """The static world alone (floor, light, obstacles; no robots, no movers), for the ideal world.
 
-    MuJoCo 4.0's model building grows quadratically with the number of bodies (about 25 s for
-    2000 robots on this machine), so a run without physics never builds the robots.
+    MuJoCo's compiler grows quadratically with the number of bodies (`mj_setConst`; `benchmarks/mujoco_upstream.py`),
+    so a run without physics never builds the robots.
     """
     try:
         model: mujoco.MjModel = world_spec(scenario).compile()

@@ -7,6 +7,8 @@ of them into plain data.
 
 from __future__ import annotations
 
+import math
+
 from mjnav import constants
 from mjnav.params import Param, in_range, non_negative, plain_name, positive
 
@@ -32,11 +34,20 @@ SCENARIO_PARAMS: dict[str, Param] = {
 }
 
 PHYSICS_PARAMS: dict[str, Param] = {
-    "timestep": Param("float", 0.002, "physics time step",
+    "timestep": Param("float", None, "physics time step; default: the control period cut into the fewest equal "
+                      "steps no longer than 4 ms (constants.MAX_DEFAULT_TIMESTEP: 4 ms at 50 Hz, 3.85 ms at 20 Hz)",
                       in_range(1e-5, 1.0, "10 us to 1 s: finer steps take forever, coarser ones are not physics"),
                       unit="s"),
     "integrator": Param("str", "implicitfast", "MuJoCo integrator", choices=INTEGRATORS),
 }
+
+
+
+def default_timestep(rate: float) -> float:
+    """The physics step a scenario gets when it names none: a whole number of steps per control period."""
+    period = 1.0 / rate
+    return period / math.ceil(period / constants.MAX_DEFAULT_TIMESTEP - 1e-9)
+
 
 ROBOT_PARAMS: dict[str, Param] = {
     "model": Param("str", str(constants.DEFAULT_ROBOT_MODEL), "robot MJCF file"),

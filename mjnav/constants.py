@@ -43,14 +43,23 @@ MAX_PILLARS = 10_000  # pillars of one <pillars> field: each is a static geom th
 MAX_WORLD_COPIES = 10_000  # copies nested <replicate> elements in <world> make of one element
 MAX_MOVER_RADIUS = 2.0  # m: a mover is an agent the robots sense and pass (a person, a cart, a robot)
 VALIDATE_BUILDS_UP_TO = 500  # robots `mjnav validate` builds whole; a larger fleet is checked one robot of each kind
-BUILD_S_PER_ROBOT_SQUARED = 25 / 2000**2  # MuJoCo 4's model building is quadratic: about 25 s for 2000 robots here
+# building a scene's model (`compose.build_seconds`): composing and parsing it is linear (`mjnav.fleet`), MuJoCo's
+# compiler quadratic (mj_setConst; `benchmarks/mujoco_upstream.py`); measured by `benchmarks/scaling.py`
+BUILD_S_PER_ROBOT = 0.4e-3
+BUILD_S_PER_ROBOT_SQUARED = 1.5e-6
+# The longest physics step a scenario gets by default (config.default_timestep): up to 4 ms the open-loop fidelity
+# figures hold (worst v error 1.09 %, omega 1.18 %, as at 2 ms; 5 ms: omega 1.51 %) and the physics costs half of
+# what 2 ms did (`benchmarks/physics_cost.py`, docs/performance.md "Physics")
+MAX_DEFAULT_TIMESTEP = 0.004
 # MuJoCo's arena (contacts, constraint rows, scratch) for a scene: ARENA_BASE_BYTES + ARENA_BYTES_PER_ROBOT each
 # + the scratch its collision broad phase takes, 4 bytes x nbody^2 (two int buffers sized for every pair of bodies,
 # mj_collision and its sweep-and-prune); MuJoCo's own default, 40 bytes x (nv + 500)^2, is 70x what 1000 robots use
 # and cannot be allocated for 4000 (`benchmarks/scaling.py` prints the use)
 ARENA_BASE_BYTES = 32 << 20
 ARENA_BYTES_PER_ROBOT = 64 << 10  # 20x what a robot's three floor contacts and their rows take
-MAX_RECORDING_BYTES = 4 << 30  # the recording is preallocated for the whole run before it starts
+MAX_RECORDING_BYTES = 4 << 30  # an in-memory recording is preallocated for the whole run before it starts
+RECORDING_FLUSH_S = 5.0  # s simulated between flushes of a recording streamed to a file (`record_to`, run --out)
+RECORDING_FLUSH_BYTES = 32 << 20  # sooner for a large fleet: at most this much of per-step rows held between flushes
 
 # What lxml may do with a scenario, a world include or <world>'s MJCF: no entities, no DTD, no network, no huge trees
 # (lxml's defaults already refuse external entities, entity bombs and XInclude, which is never processed).

@@ -39,7 +39,7 @@ class Setup:
     mass: float = 1.0
     max_wheel_speed: float = 20.0
     max_acceleration: float = 3.0
-    timestep: float = 0.002
+    timestep: float = C.MAX_DEFAULT_TIMESTEP  # the step a scenario gets by default (its rate is 1 / (10 dt))
     integrator: str = "implicitfast"
 
     def body(self) -> RobotBody:
@@ -270,7 +270,7 @@ def _cell(value: Any) -> str:
 SWEEP_MANOEUVRES = ("straight", "arc r=0.5", "spin", "arc r=2")
 
 
-def sweep(timesteps: Sequence[float] = (0.001, 0.002, 0.005, 0.01),
+def sweep(timesteps: Sequence[float] = (0.001, 0.002, 0.004, 0.005, 0.01),
           integrators: Sequence[str] = ("euler", "implicitfast", "rk4"),
           radii: Sequence[float] = (0.02, 0.033, 0.05, 0.1), tracks: Sequence[float] = (0.1, 0.16, 0.3, 0.5),
           base: Setup = Setup(),

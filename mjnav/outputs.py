@@ -93,19 +93,35 @@ def replacing(path: str | Path) -> Iterator[Path]:
     share it: the last to finish wins, whole. It keeps the target's suffix, for writers that choose the format by it.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem[:_STEM_KEPT]}.",
-                                    suffix=f"{TEMP_MARK}{path.suffix}")
-    temp = Path(name)
+    temp = temporary(path)
     try:
-        os.fchmod(handle, _new_file_mode())
-        os.close(handle)
         yield temp
-        _sync(temp)
-        os.replace(temp, path)
+        publish(temp, path)
     except BaseException:
         temp.unlink(missing_ok=True)
         raise
+
+
+def temporary(path: Path) -> Path:
+    """A fresh empty file beside `path` (its folder created if missing), hidden, with a unique name that keeps
+    `path`'s suffix and the mode a new file gets (`replacing`'s; a streamed recording starts in one too)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem[:_STEM_KEPT]}.",
+                                    suffix=f"{TEMP_MARK}{path.suffix}")
+    try:
+        os.fchmod(handle, _new_file_mode())
+    except BaseException:
+        os.close(handle)
+        Path(name).unlink(missing_ok=True)
+        raise
+    os.close(handle)
+    return Path(name)
+
+
+def publish(temp: Path, path: Path) -> None:
+    """Sync `temp` and rename it over `path`."""
+    _sync(temp)
+    os.replace(temp, path)
     with contextlib.suppress(OSError):  # the rename's entry; the file itself is whole already
         _sync(path.parent)
 

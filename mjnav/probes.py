@@ -3,6 +3,12 @@
 A probe is told when the run starts (`prepare`), after every control decision (`control`) and
 after every physics step (`physics`), and hands over copies of its arrays (`finalize`).
 Adding a per-step quantity is one probe: `Simulation(..., probes=lambda: [*default_probes(), Mine()])`.
+
+A run recorded to a file (`Simulation(..., record_to=path)`) streams instead: every few simulated seconds
+(`constants.RECORDING_FLUSH_S`), between two control periods, each probe hands over the rows it recorded since
+the last time (`take`: per-step rows, or events such as sensed pairs), which it then forgets, and its other
+arrays as they are now (`snapshot`: each bounded by the robots, not by the run's length). So a probe's memory
+does not grow with the run. A probe that does neither (only `finalize`) has its arrays written at the end.
 """
 
 from __future__ import annotations
@@ -58,10 +64,13 @@ class Field(NamedTuple):
 class Probe:
     """Base probe: every hook does nothing; `finalize` returns the probe's arrays by name.
 
-    `FIELDS` declares every array `finalize` returns (recordings store it with the array).
+    `FIELDS` declares every array `finalize` returns (recordings store it with the array); `STEP_ARRAYS` those of
+    them indexed by control step. A probe that streams (overrides `take` or `snapshot`) returns every array of
+    `FIELDS` from the one or the other.
     """
 
     FIELDS: ClassVar[dict[str, Field]] = {}
+    STEP_ARRAYS: ClassVar[frozenset[str]] = frozenset()
 
     def prepare(self, sim: Simulation) -> None:
         pass
@@ -73,6 +82,17 @@ class Probe:
         pass
 
     def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
+        return {}
+
+    def take(self, sim: Simulation) -> dict[str, np.ndarray]:
+        """A streamed run's rows recorded since the last call (or `prepare`), by array, which the probe then
+        forgets; called between control periods. Right after `prepare` the arrays are empty (their dtype and
+        row shape make the file's datasets)."""
+        return {}
+
+    def snapshot(self, sim: Simulation) -> dict[str, np.ndarray]:
+        """A streamed run's other arrays as they are now (each written over the last), without changing the
+        probe; called between control periods, after `take`."""
         return {}
 
 
@@ -88,11 +108,17 @@ def control_steps(duration: float, period: float) -> int:
 
 
 class PerStep(Probe):
-    """Arrays indexed [control step, robot, ...], preallocated for the whole run."""
+    """Arrays indexed [control step, robot, ...]: in memory, preallocated for the whole run; streamed to a file,
+    a buffer of one flush's rows (`sim.buffer_steps`) that `take` empties."""
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.STEP_ARRAYS = frozenset(cls.FIELDS)
 
     def prepare(self, sim: Simulation) -> None:
-        self.count = 0
-        self.capacity = control_steps(sim.duration, sim.scenario.control_period)
+        self.count = 0  # rows in the buffer: the run's, unless `take` emptied it
+        whole = control_steps(sim.duration, sim.scenario.control_period)
+        self.capacity = min(getattr(sim, "buffer_steps", whole), whole)
         self.arrays = {key: np.zeros((self.capacity, *shape), dtype=dtype)
                        for key, (shape, dtype) in self.layout(sim).items()}
 
@@ -107,12 +133,21 @@ class PerStep(Probe):
         raise NotImplementedError
 
     def control(self, sim: Simulation, state: StepState) -> None:
+        if self.count == self.capacity:  # a streamed run's buffer not yet taken: twice the rows
+            self.capacity = max(1, 2 * self.capacity)
+            self.arrays = {key: np.resize(value, (self.capacity, *value.shape[1:]))
+                           for key, value in self.arrays.items()}
         for key, value in self.values(sim, state).items():
             self.arrays[key][self.count] = value
         self.count += 1
 
     def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
         return {key: value[: self.count] for key, value in self.arrays.items()}
+
+    def take(self, sim: Simulation) -> dict[str, np.ndarray]:
+        rows = {key: value[: self.count].copy() for key, value in self.arrays.items()}
+        self.count = 0
+        return rows
 
 
 class Trajectory(PerStep):
@@ -188,6 +223,11 @@ class SensedAgents(Probe):
     def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
         return {"sensed_pairs": np.concatenate([np.empty((0, 3), dtype=np.int32), *self.parts])}
 
+    def take(self, sim: Simulation) -> dict[str, np.ndarray]:
+        rows = self.finalize(sim)
+        self.parts = []
+        return rows
+
 
 def sensed_pairs(sensed: sparse.csr_array) -> np.ndarray:
     """(k, 2) (robot, agent) of every nonzero of a (n, n + m) sensed matrix, in storage order."""
@@ -258,6 +298,7 @@ class Separation(Probe):
         "contact_pairs": Field("", "robot index pairs that touched (MuJoCo contact or overlapping bodies)"),
         "contact_time": Field("s", "first contact time of each contact pair"),
     }
+    STEP_ARRAYS: ClassVar[frozenset[str]] = frozenset({"min_gap"})
 
     def prepare(self, sim: Simulation) -> None:
         self.n = sim.n_robots
@@ -305,12 +346,21 @@ class Separation(Probe):
 
     def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
         self._merge()
+        return {"min_gap": np.array(self.min_gap, dtype=float), **self.snapshot(sim)}
+
+    def take(self, sim: Simulation) -> dict[str, np.ndarray]:
+        # between periods: the period that just ended is folded in, so every gap taken is final (the next
+        # `control` has nothing left to fold)
+        self._merge()
+        gaps, self.min_gap = np.array(self.min_gap, dtype=float), []
+        return {"min_gap": gaps}
+
+    def snapshot(self, sim: Simulation) -> dict[str, np.ndarray]:
         pairs = sorted(self.contacts)
-        return {"min_gap": np.array(self.min_gap),
-                "close_pairs": np.column_stack([self.keys // self.n, self.keys % self.n]).astype(int).reshape(-1, 2),
+        return {"close_pairs": np.column_stack([self.keys // self.n, self.keys % self.n]).astype(int).reshape(-1, 2),
                 "close_pair_gap": self.gaps.copy(),
                 "contact_pairs": np.array(pairs, dtype=int).reshape(-1, 2),
-                "contact_time": np.array([self.contacts[p] for p in pairs])}
+                "contact_time": np.array([self.contacts[p] for p in pairs], dtype=float)}
 
 
 class WorldContacts(Probe):
@@ -339,6 +389,9 @@ class WorldContacts(Probe):
                 self.movers[(int(i), int(k))] = bool(speed > BLAME_SPEED)
         self.obstacles.update((int(i), int(g)) for i, g in contacts.obstacles)
 
+    def snapshot(self, sim: Simulation) -> dict[str, np.ndarray]:
+        return self.finalize(sim)
+
     def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
         pairs = sorted(self.movers)
         return {"mover_contact_pairs": np.array(pairs, dtype=int).reshape(-1, 2),
@@ -362,6 +415,9 @@ class Arrival(Probe):
 
     def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
         return {"reach_time": self.reach_time.copy()}
+
+    def snapshot(self, sim: Simulation) -> dict[str, np.ndarray]:
+        return self.finalize(sim)
 
 
 class MoverTrajectory(PerStep):

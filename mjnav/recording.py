@@ -10,15 +10,37 @@ Saved as one self-describing HDF5 file (`Recording.save`, read back by `load_rec
     /movers/         names; one group per mover, by index (/movers/0, ...; names may hold any text):
                      path (k, 2) m, attributes name, radius, speed, loop
     /arrays/<name>   every probe array, attributes unit and description
+    /stream/         only while a streamed file is being written (and in one whose run was killed):
+                     rows (k,) int64, the rows of each streamed array at the last flush, attributes names
+                     and per_step (JSON lists: the arrays, in the order of rows; those indexed by control step)
+
+A run recorded to a file (`Simulation(..., record_to=path)`, `mjnav run --out`) streams it (`RecordingStream`):
+the file is created when the run starts, under a hidden temporary name, with its head (everything but the arrays'
+rows: complete false, reason `UNFINISHED`) and every array as an empty resizable, chunked dataset; it is renamed to
+`path` and switched to HDF5's single-writer/multiple-reader mode (SWMR), then every `RECORDING_FLUSH_S` simulated
+seconds the rows recorded since (per-step arrays, sensed pairs) are appended, the bounded arrays (close pairs,
+contacts, reach times) written over, `/stream/rows` last, and the file flushed. SWMR keeps the file readable at
+any instant: a reader (`load_recording`) opens it while it is written, or after its process was killed, and
+reads each array up to the last flush (per-step arrays cut to the same control steps), with complete false and a
+reason saying how far it goes. At the end the file is closed and opened again ("r+") for what SWMR cannot
+change: the attributes (complete, reason, sim_s, wall_s, warnings, metrics), the arrays of probes that do not
+stream; `/stream` is deleted, so a finished file reads as a saved one. Disk space is allocated before every write
+(`posix_fallocate`), so a full disk is an error before HDF5 writes (HDF5's own driver crashes on a failed write),
+and the file holds the run up to its last flush.
 """
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import errno
 import hashlib
 import json
 import math
+import os
 import platform
-from collections.abc import Iterator, Mapping
+import shutil
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from mjnav.outputs import replacing
+from mjnav.outputs import publish, replacing, temporary
 from mjnav.params import identifier
 from mjnav.probes import Field
 from mjnav.spec import MoverSpec
@@ -41,8 +63,32 @@ ROBOT_FIELDS = {
 }
 
 
+STREAM = "stream"  # the group of a streamed file's progress, while it is written
+UNFINISHED = "the run has not finished: the file is being written, or its run was killed"
+CHUNK_BYTES = 2 << 20  # bytes of the arrays `Recording.chunks` gives at a time
+EVENT_CHUNK_BYTES = 256 << 10  # bytes of a chunk of a streamed event array (sensed pairs) or bounded array
+RESERVE_BYTES = 1 << 20  # disk space allocated beyond a write's own bytes, for HDF5's metadata and the file's close
+# HDF5's cache of (decompressed) chunks, per open dataset: HDF5 2's default, 8 MiB, would hold 8 MiB of each array
+# a long recording is read or written through (a streamed chunk is written whole, and read once)
+CHUNK_CACHE_BYTES = 1 << 20
+
+
 class RecordingError(ValueError):
     """A file that is not a recording this mjnav can read."""
+
+
+class StreamError(OSError):
+    """The file a run streams its recording to could not be written (a full disk): it holds the run up to its last
+    flush, readable."""
+
+    def __init__(self, path: Path, err: BaseException) -> None:
+        code = err.errno if isinstance(err, OSError) else None
+        text = (err.strerror if isinstance(err, OSError) else None) or str(err)
+        super().__init__(code, text)
+        self.filename = str(path)
+
+    def __str__(self) -> str:
+        return f"cannot write the recording to {self.filename}: {self.strerror}"
 
 
 @dataclass(frozen=True)
@@ -90,7 +136,7 @@ class Recording:
     control_period: float
     goals: np.ndarray  # (n, 2)
     safety_radius: np.ndarray  # (n,)
-    arrays: dict[str, np.ndarray]
+    arrays: Mapping[str, np.ndarray]  # a dict, or `FileArrays` (a streamed run's, `load_recording(lazy=True)`)
     sim_s: float
     wall_s: float | None = None  # None when no stopwatch observed the run
     render_s: float = 0.0
@@ -111,6 +157,24 @@ class Recording:
     @property
     def n_robots(self) -> int:
         return len(self.names)
+
+    def rows(self, name: str) -> int:
+        """Rows of an array (its first dimension), without reading it."""
+        arrays = self.arrays
+        if isinstance(arrays, FileArrays):
+            return arrays.shape(name)[0]
+        return len(arrays[name])
+
+    def chunks(self, names: Sequence[str], rows: int | None = None) -> Iterator[dict[str, np.ndarray]]:
+        """The named arrays (of as many rows each) a slice of `rows` rows at a time (default: `CHUNK_BYTES` of
+        them): views of an in-memory recording's, read from the file for a file-backed one, so a long run's
+        arrays are gone through in bounded memory (`mjnav.metrics`)."""
+        arrays = self.arrays
+        if isinstance(arrays, FileArrays):
+            yield from arrays.chunks(names, rows)
+            return
+        chosen = {name: np.asarray(arrays[name]) for name in names}
+        yield from _slices(chosen, {name: a.shape for name, a in chosen.items()}, rows)
 
     @property
     def pair_min_gap(self) -> np.ndarray:
@@ -137,10 +201,15 @@ class Recording:
 
     def save(self, path: str | Path, metrics: Mapping[str, Any] | None = None) -> Path:
         """Write the recording (and the run's `metrics`, when given) to one HDF5 file, whole or not at all
-        (`outputs.replacing`: a failed or interrupted save leaves the previous file and no partial one)."""
+        (`outputs.replacing`: a failed or interrupted save leaves the previous file and no partial one).
+
+        A file-backed recording (a streamed run's) saved to its own file only has the metrics written into it;
+        to another path, the file is copied (a block at a time), then its metrics written."""
         import h5py
 
         path = Path(path)
+        if isinstance(self.arrays, FileArrays):
+            return self.arrays.save(path, metrics)
         # through a Python file: a failed write (a full disk) is a plain OSError, where HDF5's own driver fails
         # in its destructors (and has crashed the interpreter)
         with replacing(path) as temp, open(temp, "w+b") as file, h5py.File(file, "w") as h5:
@@ -149,28 +218,35 @@ class Recording:
 
     def _write(self, h5: Any, metrics: Mapping[str, Any] | None) -> None:
         self._write_head(h5, metrics)
-        robots = h5.create_group("robots")
-        _names(robots, self.names)
-        _dataset(robots, "goals", self.goals, ROBOT_FIELDS["goals"])
-        _dataset(robots, "safety_radius", self.safety_radius, ROBOT_FIELDS["safety_radius"])
-        self._write_movers(h5.create_group("movers"))
+        self._write_robots(h5)
         arrays = h5.create_group("arrays")
         for name, array in self.arrays.items():
             _dataset(arrays, name, array, self.fields.get(name, Field("", "")))
 
     def _write_head(self, h5: Any, metrics: Mapping[str, Any] | None) -> None:
-        attrs = h5.attrs
-        attrs.update({"format": FORMAT, "format_version": FORMAT_VERSION, "scenario": self.scenario,
-                      "control_period": self.control_period, "sim_s": self.sim_s,
-                      "wall_s": np.nan if self.wall_s is None else self.wall_s, "render_s": self.render_s,
-                      "complete": self.complete, "reason": self.reason,
-                      "warnings": _json(self.warnings), "metrics": _json(dict(metrics or {}))})
+        h5.attrs.update(self._attributes(metrics))
+        if self.run is not None:
+            h5["scenario_xml"] = self.run.scenario_xml
+
+    def _attributes(self, metrics: Mapping[str, Any] | None) -> dict[str, Any]:
+        attrs = {"format": FORMAT, "format_version": FORMAT_VERSION, "scenario": self.scenario,
+                 "control_period": self.control_period, "sim_s": self.sim_s,
+                 "wall_s": np.nan if self.wall_s is None else self.wall_s, "render_s": self.render_s,
+                 "complete": self.complete, "reason": self.reason,
+                 "warnings": _json(self.warnings), "metrics": _json(dict(metrics or {}))}
         if self.run is not None:
             run = self.run
             attrs.update({"seed": run.seed, "world": run.world, "duration": run.duration, "started": run.started,
                           "scenario_path": run.scenario_path or "", "versions": _json(run.versions),
                           "overrides": _json(run.overrides)})
-            h5["scenario_xml"] = run.scenario_xml
+        return attrs
+
+    def _write_robots(self, h5: Any) -> None:
+        robots = h5.create_group("robots")
+        _names(robots, self.names)
+        _dataset(robots, "goals", self.goals, ROBOT_FIELDS["goals"])
+        _dataset(robots, "safety_radius", self.safety_radius, ROBOT_FIELDS["safety_radius"])
+        self._write_movers(h5.create_group("movers"))
 
     def _write_movers(self, group: Any) -> None:
         _names(group, self.mover_names)
@@ -205,24 +281,32 @@ def _dataset(group: Any, name: str, array: np.ndarray, info: Field) -> None:
     dataset.attrs["unit"], dataset.attrs["description"] = info.unit, info.description
 
 
-def load_recording(path: str | Path) -> Recording:
-    """A recording saved by `Recording.save`, with every array as stored (dtype and shape)."""
-    with _open(Path(path)) as h5:
+def load_recording(path: str | Path, *, lazy: bool = False) -> Recording:
+    """A recording saved by `Recording.save` or streamed by a run, with every array as stored (dtype and shape).
+
+    A streamed file that is still being written, or whose run was killed, reads up to its last flush: complete
+    false, `reason` saying the time it reaches, per-step arrays cut to the same control steps. `lazy`: the arrays
+    stay in the file (`FileArrays`), read when asked, whole by name or a slice at a time (`Recording.chunks`)."""
+    path = Path(path)
+    with _open(path) as h5:
         try:
-            recording = _read(h5)
+            shapes = _shapes(h5)
+            files = FileArrays(path, shapes)
+            arrays: Mapping[str, np.ndarray] = files if lazy else files.read_all(h5)
+            recording = _read(h5, arrays)
         except (KeyError, OSError, TypeError, ValueError) as err:  # h5py's errors for missing or damaged parts
             raise RecordingError(f"{path}: a damaged or truncated recording ({err})") from None
-    _check_read(Path(path), recording)
+    _check_read(path, recording, check_poses=not lazy)
     return recording
 
 
-def _check_read(path: Path, rec: Recording) -> None:
+def _check_read(path: Path, rec: Recording, check_poses: bool = True) -> None:
     """What readers rely on: outputs are named after the scenario, times step by the control period."""
     if problem := identifier(rec.scenario):
         raise RecordingError(f"{path}: the recorded scenario name {problem}")
     if not (math.isfinite(rec.control_period) and rec.control_period > 0):
         raise RecordingError(f"{path}: the recorded control_period must be a number > 0, got {rec.control_period}")
-    pose = rec.arrays.get("pose")
+    pose = rec.arrays.get("pose") if check_poses else None
     if rec.complete and pose is not None and not np.isfinite(pose).all():
         raise RecordingError(f"{path}: a complete recording whose poses are not all finite: it is damaged")
 
@@ -245,9 +329,12 @@ def _open(path: Path) -> Iterator[Any]:
         raise RecordingError(f"{path}: not an mjnav recording (expected HDF5; .npz recordings of mjnav "
                              f"before the self-describing format cannot be read: run the scene again)")
     try:
-        h5 = h5py.File(path, "r")
+        h5 = h5py.File(path, "r", rdcc_nbytes=CHUNK_CACHE_BYTES)
     except OSError as err:
-        raise RecordingError(f"{path}: a damaged or truncated recording ({err})") from None
+        try:  # a streamed file still marked open by its writer (running, or killed): SWMR reads it
+            h5 = h5py.File(path, "r", swmr=True, rdcc_nbytes=CHUNK_CACHE_BYTES)
+        except OSError:
+            raise RecordingError(f"{path}: a damaged or truncated recording ({err})") from None
     with h5:
         _check_format(path, h5.attrs)
         yield h5
@@ -264,12 +351,11 @@ def _check_format(path: Path, attrs: Any) -> None:
                              f"({FORMAT_VERSION}): upgrade mjnav")
 
 
-def _read(h5: Any) -> Recording:
+def _read(h5: Any, arrays: Mapping[str, np.ndarray]) -> Recording:
     attrs = h5.attrs
-    arrays = {name: ds[()] for name, ds in h5["arrays"].items()}
     fields = {name: Field(str(ds.attrs["unit"]), str(ds.attrs["description"])) for name, ds in h5["arrays"].items()}
     wall_s = float(attrs["wall_s"])
-    return Recording(
+    recording = Recording(
         scenario=str(attrs["scenario"]),
         names=_strings(h5["robots/names"]),
         mover_names=_strings(h5["movers/names"]),
@@ -287,6 +373,138 @@ def _read(h5: Any) -> Recording:
         complete=bool(attrs["complete"]),
         reason=str(attrs["reason"]),
     )
+    if STREAM in h5:  # unfinished: it holds the run up to its last flush
+        steps = _streamed_steps(h5)
+        reached = float(h5["arrays/time"][steps - 1]) if steps and "time" in h5["arrays"] else 0.0
+        recording = dataclasses.replace(
+            recording, complete=False, sim_s=reached,
+            reason=f"the run stopped before it finished, or is still running (the file holds t <= {reached:g} s)")
+    return recording
+
+
+def _streamed(h5: Any) -> dict[str, int]:
+    """Rows of each streamed array at a streamed file's last flush."""
+    group = h5[STREAM]
+    return dict(zip(json.loads(group.attrs["names"]), (int(r) for r in group["rows"][()]), strict=True))
+
+
+def _streamed_steps(h5: Any) -> int:
+    """Control steps a streamed file holds whole: the fewest rows of its per-step arrays."""
+    rows = _streamed(h5)
+    per_step = json.loads(h5[STREAM].attrs["per_step"])
+    return min((rows[name] for name in per_step if name in rows), default=0)
+
+
+def _shapes(h5: Any) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Shape and dtype of every array as it reads: a streamed file's cut at its last flush (per-step arrays to the
+    same control steps; an array of empty rows, not streamed, given its rows)."""
+    shapes = {name: (tuple(ds.shape), ds.dtype) for name, ds in h5["arrays"].items()}
+    if STREAM not in h5:
+        return shapes
+    steps = _streamed_steps(h5)
+    for name, rows in _streamed(h5).items():
+        shape, dtype = shapes[name]
+        shapes[name] = ((min(shape[0], rows), *shape[1:]), dtype)
+    for name in json.loads(h5[STREAM].attrs["per_step"]):
+        shape, dtype = shapes[name]
+        shapes[name] = ((steps, *shape[1:]), dtype)
+    return shapes
+
+
+class FileArrays(Mapping[str, np.ndarray]):
+    """The arrays of a recording file, read from it when asked: whole by name (`arrays["pose"]`), or a slice of
+    rows at a time (`Recording.chunks`). A streamed run's `Result.recording` holds these, so its arrays stay on
+    disk; `handle`: an open file to read through (else each read opens the file)."""
+
+    def __init__(self, path: Path, shapes: dict[str, tuple[tuple[int, ...], np.dtype]], handle: Any = None) -> None:
+        self.path = Path(path)
+        self._shapes = shapes
+        self._handle = handle
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self._shapes:
+            raise KeyError(name)
+        with self._group() as group:
+            return _read_array(group[name], self._shapes[name])
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._shapes)
+
+    def __len__(self) -> int:
+        return len(self._shapes)
+
+    def shape(self, name: str) -> tuple[int, ...]:
+        return self._shapes[name][0]
+
+    def dtype(self, name: str) -> np.dtype:
+        return self._shapes[name][1]
+
+    def read_all(self, h5: Any) -> dict[str, np.ndarray]:
+        """Every array, read whole through the open file `h5`."""
+        return {name: _read_array(ds, self._shapes[name]) for name, ds in h5["arrays"].items()}
+
+    def chunks(self, names: Sequence[str], rows: int | None = None) -> Iterator[dict[str, np.ndarray]]:
+        with self._group() as group:
+            yield from _slices({name: group[name] for name in names}, {name: self.shape(name) for name in names},
+                               rows, {name: self._shapes[name][1] for name in names})
+
+    @contextmanager
+    def _group(self) -> Iterator[Any]:
+        if self._handle is not None:
+            yield self._handle["arrays"]
+            return
+        with _open(self.path) as h5:
+            yield h5["arrays"]
+
+    def save(self, path: Path, metrics: Mapping[str, Any] | None) -> Path:
+        """`Recording.save` of a file-backed recording: its metrics written into its own file, or into a copy."""
+        if path.exists() and path.resolve() == self.path.resolve():
+            _write_metrics(path, metrics)
+            return path
+        with replacing(path) as temp:
+            shutil.copyfile(self.path, temp)
+            _write_metrics(temp, metrics)
+        return path
+
+
+def _read_array(ds: Any, info: tuple[tuple[int, ...], np.dtype]) -> np.ndarray:
+    shape, dtype = info
+    if not shape:
+        return np.asarray(ds[()])
+    if ds.shape[0] < shape[0]:  # rows of no values (an array of no robots' or movers'), not streamed
+        return np.zeros(shape, dtype=dtype)
+    return np.asarray(ds[: shape[0]])
+
+
+def _slices(arrays: Mapping[str, Any], shapes: Mapping[str, tuple[int, ...]], rows: int | None = None,
+            dtypes: Mapping[str, np.dtype] | None = None) -> Iterator[dict[str, np.ndarray]]:
+    """Rows [a, b) of every array at a time; `rows` default: `CHUNK_BYTES` of them."""
+    if not arrays:
+        return
+    total = min(shape[0] for shape in shapes.values())
+    if rows is None:
+        kinds = dtypes or {name: a.dtype for name, a in arrays.items()}
+        row_bytes = sum(math.prod(shapes[name][1:]) * np.dtype(kinds[name]).itemsize for name in arrays)
+        rows = max(1, CHUNK_BYTES // max(row_bytes, 1))
+    for start in range(0, total, rows):
+        stop = min(start + rows, total)
+        yield {name: _rows(array, shapes[name], start, stop) for name, array in arrays.items()}
+
+
+def _rows(array: Any, shape: tuple[int, ...], start: int, stop: int) -> np.ndarray:
+    if len(array) < shape[0]:  # empty rows, not stored (`_read_array`)
+        return np.zeros((stop - start, *shape[1:]), dtype=array.dtype)
+    return np.asarray(array[start:stop])
+
+
+def _write_metrics(path: Path, metrics: Mapping[str, Any] | None) -> None:
+    import h5py
+
+    text = _json(dict(metrics or {}))
+    _reserve_file(path, len(text.encode()))
+    with h5py.File(path, "r+", rdcc_nbytes=CHUNK_CACHE_BYTES) as h5:
+        h5.attrs["metrics"] = text
+    _trim(path)
 
 
 def _run_info(h5: Any) -> RunInfo | None:
@@ -312,3 +530,234 @@ def _mover(group: Any) -> MoverSpec:
 
 def _strings(dataset: Any) -> tuple[str, ...]:
     return tuple(str(s) for s in dataset.asstr()[()])
+
+
+# -- streaming: a run's recording written as the run goes (`Simulation(..., record_to=path)`) --------------------
+
+
+class RecordingStream:
+    """The HDF5 file a run streams its recording to (see the module's docstring): `create` it when the run
+    starts, `write` each flush's rows, `finish` it at the end."""
+
+    def __init__(self, path: Path, h5: Any, per_step: frozenset[str], names: list[str],
+                 empty: dict[str, tuple[tuple[int, ...], np.dtype]]) -> None:
+        self.path = path
+        self._h5: Any = h5
+        self._per_step = per_step
+        self._names = names  # the streamed arrays, in the order of /stream/rows
+        self._empty = empty  # arrays of empty rows (no robots' or movers'): only their rows are counted
+        self.rows = dict.fromkeys([*names, *empty], 0)  # of each array at the last flush
+        self._pending: tuple[dict[str, list[np.ndarray]], dict[str, np.ndarray]] | None = None
+        self.error: StreamError | None = None  # the write that failed, if one did
+
+    @classmethod
+    def create(cls, path: str | Path, head: Recording, appended: Mapping[str, np.ndarray],
+               bounded: Mapping[str, np.ndarray], per_step: frozenset[str], step_rows: int) -> RecordingStream:
+        """The file, with its head and every array: `appended` (empty: their dtype and row shape; per-step ones
+        chunked by `step_rows`, a flush's), `bounded` (as they are now). It is made under a temporary name and
+        renamed to `path` once whole, so an existing file is replaced only by a readable one."""
+        import h5py
+
+        path = Path(path)
+        try:
+            temp = temporary(path)
+        except OSError as err:
+            raise StreamError(path, err) from None
+        try:
+            with open(temp, "r+b") as file:  # the disk must hold the head before HDF5 is asked to write it
+                _reserve(file.fileno(), 0, _head_bytes(head))
+            h5 = h5py.File(temp, "w", libver="latest", rdcc_nbytes=CHUNK_CACHE_BYTES)
+        except OSError as err:
+            temp.unlink(missing_ok=True)
+            raise StreamError(path, err) from None
+        try:
+            _reserve(h5.id.get_vfd_handle(), h5.id.get_filesize(), _head_bytes(head))
+            stream = cls._layout(path, h5, head, appended, bounded, per_step, step_rows)
+            h5.swmr_mode = True
+            stream.write({}, bounded)
+        except BaseException as err:
+            with contextlib.suppress(Exception):  # the error to tell is the first one
+                h5.close()
+            temp.unlink(missing_ok=True)
+            if isinstance(err, OSError | RuntimeError):
+                raise StreamError(path, err) from None
+            raise
+        try:
+            publish(temp, path)
+        except OSError as err:
+            stream.close()
+            temp.unlink(missing_ok=True)
+            raise StreamError(path, err) from None
+        return stream
+
+    @classmethod
+    def _layout(cls, path: Path, h5: Any, head: Recording, appended: Mapping[str, np.ndarray],
+                bounded: Mapping[str, np.ndarray], per_step: frozenset[str], step_rows: int) -> RecordingStream:
+        head._write_head(h5, None)
+        head._write_robots(h5)
+        group = h5.create_group("arrays")
+        names, empty = [], {}
+        for name, array in {**appended, **bounded}.items():
+            info = head.fields.get(name, Field("", ""))
+            shape = array.shape[1:]
+            if math.prod(shape) == 0:  # rows of no values: a plain dataset, given its rows at the end
+                _dataset(group, name, array, info)
+                empty[name] = (shape, array.dtype)
+                continue
+            row_bytes = math.prod(shape) * array.dtype.itemsize
+            rows = step_rows if name in per_step else max(1, EVENT_CHUNK_BYTES // row_bytes)
+            compress = {"compression": "gzip", "compression_opts": 4} if rows * math.prod(shape) > 1024 else {}
+            fill = {"fillvalue": np.nan} if array.dtype.kind == "f" else {}
+            dataset = group.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape), chunks=(rows, *shape),
+                                           dtype=array.dtype, **compress, **fill)
+            dataset.attrs["unit"], dataset.attrs["description"] = info.unit, info.description
+            names.append(name)
+        stream = h5.create_group(STREAM)
+        stream.attrs["names"] = json.dumps(names)
+        stream.attrs["per_step"] = json.dumps(sorted(per_step & {*appended}))
+        stream.create_dataset("rows", data=np.zeros(len(names), dtype=np.int64))
+        return cls(path, h5, per_step, names, empty)
+
+    def write(self, appended: Mapping[str, np.ndarray], bounded: Mapping[str, np.ndarray]) -> None:
+        """One flush: `appended` rows added, `bounded` arrays written over, `/stream/rows` last, the file flushed.
+        A flush that fails (or is interrupted) is done again whole by the next one."""
+        if self._pending is None:
+            self._pending = ({}, {})
+        rows_to_add, latest = self._pending
+        for name, array in appended.items():
+            rows_to_add.setdefault(name, []).append(array)
+        latest.update(bounded)
+        h5 = self._h5
+        size = sum(a.nbytes for parts in rows_to_add.values() for a in parts) + sum(a.nbytes for a in latest.values())
+        try:
+            _reserve(h5.id.get_vfd_handle(), h5.id.get_filesize(), 2 * size + RESERVE_BYTES)
+            rows = dict(self.rows)
+            arrays = h5["arrays"]
+            for name, parts in rows_to_add.items():
+                added = np.concatenate(parts) if len(parts) > 1 else parts[0]
+                rows[name] = self.rows[name] + len(added)
+                if name in self._empty or not len(added):
+                    continue
+                dataset = arrays[name]
+                dataset.resize(rows[name], axis=0)
+                dataset[self.rows[name]:rows[name]] = added
+            for name, array in latest.items():
+                rows[name] = len(array)
+                if name in self._empty:
+                    continue
+                dataset = arrays[name]
+                dataset.resize(len(array), axis=0)
+                if len(array):
+                    dataset[:] = array
+            h5[f"{STREAM}/rows"][:] = [rows[name] for name in self._names]
+            h5.flush()
+        except (OSError, RuntimeError) as err:
+            self.error = StreamError(self.path, err)
+            raise self.error from None
+        self.rows, self._pending = rows, None
+
+    def close(self) -> None:
+        """Close the file (idempotent); it stays readable, as of the last flush."""
+        if self._h5 is not None:
+            h5, self._h5 = self._h5, None
+            try:
+                h5.close()
+            except (OSError, RuntimeError) as err:
+                self.error = self.error or StreamError(self.path, err)
+
+    def finish(self, head: Recording, extra: Mapping[str, np.ndarray],
+               metrics: Callable[[Recording], dict[str, Any]]) -> tuple[Recording, dict[str, Any]]:
+        """Close the file and write its end: `head`'s attributes (complete, reason, times, warnings), `extra` (the
+        arrays of probes that do not stream) and the `metrics` of the recording, computed from the file a chunk
+        at a time. Returns the recording (file-backed) and its metrics. When the end cannot be written (a full
+        disk, or a flush failed), the file is left as of its last flush, and the recording read from it says so."""
+        import h5py
+
+        self.close()
+        if self.error is None:
+            try:
+                _reserve_file(self.path, 2 * sum(a.nbytes for a in extra.values()))
+            except OSError as err:
+                self.error = StreamError(self.path, err)
+        if self.error is not None:
+            return self._unfinished(head, metrics)
+        try:
+            with h5py.File(self.path, "r+", rdcc_nbytes=CHUNK_CACHE_BYTES) as h5:
+                h5.attrs.update(head._attributes(None))
+                arrays = h5["arrays"]
+                steps = min((self.rows[name] for name in self._per_step if name in self.rows), default=0)
+                for name, (shape, dtype) in self._empty.items():
+                    rows = steps if name in self._per_step else self.rows[name]
+                    info = Field(str(arrays[name].attrs["unit"]), str(arrays[name].attrs["description"]))
+                    del arrays[name]
+                    _dataset(arrays, name, np.zeros((rows, *shape), dtype=dtype), info)
+                for name, array in extra.items():
+                    _dataset(arrays, name, array, head.fields.get(name, Field("", "")))
+                del h5[STREAM]
+                shapes = _shapes(h5)
+                recording = _read(h5, FileArrays(self.path, shapes, handle=h5))
+                values = metrics(recording)
+                h5.attrs["metrics"] = _json(values)
+        except (OSError, RuntimeError) as err:
+            self.error = StreamError(self.path, err)
+            raise self.error from None
+        _trim(self.path)
+        return dataclasses.replace(recording, arrays=FileArrays(self.path, shapes)), values
+
+    def _unfinished(self, head: Recording, metrics: Callable[[Recording], dict[str, Any]],
+                    ) -> tuple[Recording, dict[str, Any]]:
+        """The recording of a file whose end could not be written: as far as it goes, marked incomplete."""
+        assert self.error is not None
+        kept = load_recording(self.path, lazy=True)
+        why = (head.reason if head.reason == str(self.error) else
+               f"{head.reason or 'the run finished'}, but the end of its recording could not be written "
+               f"({self.error.strerror})")
+        recording = dataclasses.replace(head, arrays=kept.arrays, complete=False, sim_s=kept.sim_s,
+                                        reason=f"{why}: the file holds t <= {kept.sim_s:g} s")
+        return recording, metrics(recording)
+
+
+def _head_bytes(head: Recording) -> int:
+    """A bound on the bytes of a streamed file's head."""
+    text = head.run.scenario_xml if head.run is not None else ""
+    return RESERVE_BYTES + 2 * (len(text.encode()) + head.goals.nbytes + head.safety_radius.nbytes
+                                + sum(len(name.encode()) for name in (*head.names, *head.mover_names))
+                                + sum(16 * len(m.path) for m in head.movers))
+
+
+def _reserve(fd: int, start: int, length: int) -> None:
+    """Disk space for bytes [start, start + length) of the file, allocated now (the file grows to hold them): HDF5's
+    writes within it cannot fail for want of space. A full disk (or a file size limit) is an OSError here, before
+    HDF5 is asked to write, where HDF5's own driver would crash. A filesystem without the call is not guarded."""
+    try:
+        os.posix_fallocate(fd, start, max(length, 1))
+    except OSError as err:
+        if err.errno not in (errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
+            raise
+
+
+def _reserve_file(path: Path, length: int) -> None:
+    """`_reserve` beyond the end of a closed HDF5 file's data, for `length` bytes and HDF5's own."""
+    with open(path, "r+b") as file:
+        end = _allocated_end(path) or os.fstat(file.fileno()).st_size
+        _reserve(file.fileno(), end, length + RESERVE_BYTES)
+
+
+_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def _allocated_end(path: Path) -> int | None:
+    """Where a closed HDF5 file's data end (its superblock's end-of-file address), if its superblock says (the
+    version 2 and 3 superblocks of `libver="latest"`, 8-byte addresses); the file may be longer (`_reserve`)."""
+    with open(path, "rb") as file:
+        block = file.read(48)
+    if len(block) < 48 or block[:8] != _SIGNATURE or block[8] not in (2, 3) or block[9] != 8:
+        return None
+    return int.from_bytes(block[12:20], "little") + int.from_bytes(block[28:36], "little")
+
+
+def _trim(path: Path) -> None:
+    """Give back the space reserved beyond a closed HDF5 file's data."""
+    end = _allocated_end(path)
+    if end is not None and os.path.getsize(path) > end:
+        os.truncate(path, end)

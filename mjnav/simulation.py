@@ -8,10 +8,15 @@
 
 Recording is done by probes (`mjnav.probes`); anything else that wants to watch the loop (a
 progress bar, a stopwatch, a video) is an `Observer`, never part of the loop itself.
+
+`Simulation(scenario, record_to="run.h5")` streams the recording to that file as the run goes (`mjnav.recording`:
+memory flat in the run's length, the file readable even after a kill); without it the recording is held in
+memory and `result().recording.save(path)` writes it at the end.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import signal
@@ -27,12 +32,12 @@ import numpy as np
 from mjnav import config, kinematics, metrics
 from mjnav.actuation import PROFILES, WheelProfiles
 from mjnav.compose import CompiledScene, compile_scene
-from mjnav.constants import MAX_RECORDING_BYTES
+from mjnav.constants import MAX_RECORDING_BYTES, RECORDING_FLUSH_BYTES, RECORDING_FLUSH_S
 from mjnav.controllers import Controller, make_controller
 from mjnav.controllers.base import Decisions, GroupDecider, Observations
 from mjnav.probes import Arrival, PerStep, Probe, StepState, control_periods, control_steps, default_probes
 from mjnav.recording import SUFFIX as RECORDING_SUFFIX
-from mjnav.recording import Recording, RunInfo, versions
+from mjnav.recording import UNFINISHED, Recording, RecordingStream, RunInfo, StreamError, versions
 from mjnav.sensing import Sensed, Sensing
 from mjnav.sensors import Snapshot
 from mjnav.spec import Scenario, ScenarioError, option_source
@@ -116,12 +121,20 @@ class Simulation:
     `duration` (default: the scenario's) is honoured exactly: the run stops at the last whole control period not
     beyond it (`end_time`; 0.55 s at 10 Hz runs 0.5 s), and its recording and metrics say the time simulated
     (`sim_s`). A duration shorter than one control period is an error that names the least.
+
+    `record_to`: an HDF5 file the recording is streamed to as the run goes (created at every `reset`, flushed
+    every `RECORDING_FLUSH_S` simulated seconds, finished by `result`), so memory does not grow with the run's
+    length and a killed run leaves a readable file; `result().recording` then reads its arrays from the file.
+    Without it the recording is held in memory, at most `MAX_RECORDING_BYTES`.
     """
 
     def __init__(self, scenario: Scenario, *, world: str = "mujoco", duration: float | None = None,
                  observers: Sequence[Observer] = (), scene: CompiledScene | None = None,
-                 probes: Callable[[], list[Probe]] = default_probes) -> None:
+                 probes: Callable[[], list[Probe]] = default_probes, record_to: str | Path | None = None) -> None:
         self.scenario = scenario
+        self.record_to = None if record_to is None else Path(record_to)
+        self._stream: RecordingStream | None = None
+        self._streamed: Result | None = None  # the finished stream's result
         self._scene = scene
         self.world_kind = world
         self.duration = scenario.duration if duration is None else duration
@@ -129,14 +142,24 @@ class Simulation:
         self.n_robots = len(scenario.robots)
         self.n_agents = self.n_robots + len(scenario.movers)
         self.make_probes = probes  # a factory: every reset starts fresh probes
+        # control steps between two flushes of a streamed recording: RECORDING_FLUSH_S, or fewer for a large fleet
+        step_bytes = sum(p.step_bytes(self) for p in probes() if isinstance(p, PerStep))
+        self.flush_steps = max(1, min(round(RECORDING_FLUSH_S / scenario.control_period),
+                                      RECORDING_FLUSH_BYTES // max(step_bytes, 1)))
         self._check_recording(own_duration=duration is None)
         self._wheel_radius = np.array([r.body.wheel_radius for r in scenario.robots])
         self._track_width = np.array([r.body.track_width for r in scenario.robots])
         self._started = False
         self._closed = False
 
+    @property
+    def buffer_steps(self) -> int:
+        """Control steps a per-step probe holds: the whole run's in memory, a flush's when streamed to a file."""
+        whole = control_steps(self.duration, self.scenario.control_period)
+        return whole if self.record_to is None else min(self.flush_steps, whole)
+
     def recording_bytes(self) -> int:
-        """Bytes the per-step probes preallocate for the whole run."""
+        """Bytes the per-step probes preallocate for the whole run, when it is recorded in memory."""
         steps = control_steps(self.duration, self.scenario.control_period)
         return steps * sum(p.step_bytes(self) for p in self.make_probes() if isinstance(p, PerStep))
 
@@ -148,11 +171,13 @@ class Simulation:
         if control_periods(self.duration, period) < 1:
             message = (f"shorter than one control period (1/{self.scenario.control_rate:g} Hz = {period:g} s): "
                        f"at least {period:g} s")
-        elif needed > MAX_RECORDING_BYTES:
+        elif self.record_to is None and needed > MAX_RECORDING_BYTES:
             message = (f"the recording of {self.n_robots} robots over {self.duration:g} s at "
                        f"{self.scenario.control_rate:g} Hz would need {needed / GIB:.3g} GiB, more than "
-                       f"{MAX_RECORDING_BYTES / GIB:g} GiB (mjnav.constants.MAX_RECORDING_BYTES: it is allocated "
-                       "before the run starts); shorten the run or lower the control rate")
+                       f"{MAX_RECORDING_BYTES / GIB:g} GiB (mjnav.constants.MAX_RECORDING_BYTES: held in memory, it "
+                       "is allocated before the run starts); stream it to a file instead, which takes any length "
+                       "(mjnav run --out DIR, or Simulation(..., record_to=path)), or shorten the run or lower the "
+                       "control rate")
         else:
             return
         scn = self.scenario
@@ -208,6 +233,7 @@ class Simulation:
             probe.prepare(self)
         self.reached = self.task.reached(self.world.poses())
         self.arrival.update(self.world.time, self.reached)
+        self._open_stream()
         self.last_state: StepState | None = None
         self._sensed: tuple[Snapshot, Sensed, Observations] | None = None  # `observe`'s, for the state now
         # wall seconds spent so far in each stage of the loop (observers excluded)
@@ -254,6 +280,9 @@ class Simulation:
             self.reset()
         if self.done:
             raise RuntimeError("the simulation is done: reset() to run it again")
+        if self._streamed is not None:
+            raise RuntimeError(f"the recording streamed to {self.record_to} was finished by result(): reset() to run "
+                               "again")
         world, stages, tick = self.world, self.stage_s, clock.perf_counter
         started = tick()
         observations = self.observe()
@@ -301,6 +330,12 @@ class Simulation:
         self._check_divergence(snap.time, poses)
         self.reached = self.task.reached(poses)
         self.arrival.update(world.time, self.reached)
+        if self._stream is not None:
+            self._unflushed += 1
+            if self._unflushed >= self.flush_steps:
+                before = tick()
+                self._flush()
+                stages["record"] += tick() - before
         state = dataclasses.replace(state, reached=self.reached)
         self.last_state = state
         for observer in self.observers:
@@ -357,9 +392,17 @@ class Simulation:
                 observer.on_close(self)
 
     def recording(self) -> Recording:
+        """The recording held in memory so far (a streamed run's is its file: `result()` finishes it)."""
+        if self.record_to is not None:
+            raise RuntimeError(f"this run's recording is streamed to {self.record_to}: result() finishes it "
+                               "(mjnav.load_recording reads it meanwhile)")
         arrays: dict[str, np.ndarray] = {}
         for probe in (*self.probes, self.arrival):
             arrays.update(probe.finalize(self))
+        return dataclasses.replace(self._head(), arrays=arrays)
+
+    def _head(self) -> Recording:
+        """The recording without its arrays: what the run is, and how far it went."""
         fields = {name: info for probe in (*self.probes, self.arrival) for name, info in type(probe).FIELDS.items()}
         robots = self.scenario.robots
         timing = [o for o in self.observers if isinstance(o, Stopwatch)]
@@ -370,7 +413,7 @@ class Simulation:
             control_period=self.scenario.control_period,
             goals=np.array([r.goal.center for r in robots], dtype=float),
             safety_radius=np.array([r.controller.safety_radius for r in robots]),
-            arrays=arrays,
+            arrays={},
             sim_s=self.world.time,
             wall_s=timing[0].wall_s if timing else None,
             render_s=sum(getattr(o, "render_s", 0.0) for o in self.observers),
@@ -380,6 +423,64 @@ class Simulation:
             movers=self.scenario.movers,
         )
 
+    # -- a recording streamed to a file (`record_to`) -----------------------------------------------------------
+
+    def _streaming(self) -> list[Probe]:
+        """The probes that stream (`Probe.take`, `Probe.snapshot`); the others' arrays are written at the end."""
+        return [p for p in (*self.probes, self.arrival) if _overrides(p, Probe, "take") or _overrides(p, Probe,
+                                                                                                       "snapshot")]
+
+    def _open_stream(self) -> None:
+        """A fresh file for the run that starts (the previous run's, if any, is closed as it stands)."""
+        if self._stream is not None:
+            self._stream.close()
+        self._stream, self._streamed, self._unflushed = None, None, 0
+        if self.record_to is None:
+            return
+        appended: dict[str, np.ndarray] = {}
+        bounded: dict[str, np.ndarray] = {}
+        per_step: set[str] = set()
+        for probe in self._streaming():
+            taken, now = probe.take(self), probe.snapshot(self)
+            missing = set(type(probe).FIELDS) - set(taken) - set(now)
+            if missing:
+                raise TypeError(f"{type(probe).__name__} streams, but neither take() nor snapshot() returns "
+                                f"{', '.join(sorted(missing))}")
+            appended.update(taken)
+            bounded.update(now)
+            per_step |= type(probe).STEP_ARRAYS
+        head = dataclasses.replace(self._head(), sim_s=0.0, wall_s=None, render_s=0.0, warnings={}, complete=False,
+                                   reason=UNFINISHED)
+        self._stream = RecordingStream.create(self.record_to, head, appended, bounded, frozenset(per_step),
+                                              self.flush_steps)
+
+    def _flush(self) -> None:
+        """The rows recorded since the last flush, and the bounded arrays as they are, into the file (between two
+        control periods)."""
+        assert self._stream is not None
+        appended: dict[str, np.ndarray] = {}
+        bounded: dict[str, np.ndarray] = {}
+        for probe in self._streaming():
+            appended.update(probe.take(self))
+            bounded.update(probe.snapshot(self))
+        self._unflushed = 0
+        self._stream.write(appended, bounded)
+
+    def _finish_stream(self, reason: str | None) -> Result:
+        assert self._stream is not None
+        stream = self._stream
+        if stream.error is None:
+            with contextlib.suppress(StreamError):  # noted in `stream.error`: the file ends at its last flush
+                self._flush()
+        streaming = self._streaming()
+        extra: dict[str, np.ndarray] = {}
+        for probe in (*self.probes, self.arrival):
+            if probe not in streaming:
+                extra.update(probe.finalize(self))
+        head = dataclasses.replace(self._head(), complete=reason is None, reason=reason or "")
+        recording, values = stream.finish(head, extra, metrics.compute)
+        return Result(values, recording)
+
     def run_info(self) -> RunInfo:
         """What made this run (for its recording)."""
         scn = self.scenario
@@ -388,8 +489,15 @@ class Simulation:
                        duration=self.duration, versions=versions(), started=self.started_at)
 
     def result(self, reason: str | None = None) -> Result:
-        """Metrics and recording of the run so far (the run need not be done); `reason`: why it stopped early."""
+        """Metrics and recording of the run so far (the run need not be done); `reason`: why it stopped early.
+
+        A streamed run's file is finished here: its result is the same on every further call, and the run cannot
+        go on (reset() starts a new one)."""
         self.close()
+        if self._stream is not None:
+            if self._streamed is None:
+                self._streamed = self._finish_stream(reason)
+            return self._streamed
         recording = dataclasses.replace(self.recording(), complete=reason is None, reason=reason or "")
         return Result(metrics.compute(recording), recording)
 
@@ -402,13 +510,16 @@ class Simulation:
             try:
                 while not self.done:
                     self.step()
-            except Divergence as err:
+            except (Divergence, StreamError) as err:
                 raise RunStopped(str(err), self.result(str(err))) from err
             except KeyboardInterrupt as err:
                 signum = getattr(err, "signum", signal.SIGINT)
                 reason = f"interrupted by {signal.Signals(signum).name} at t = {self.time:.3f} s"
                 raise RunInterrupted(reason, self.result(reason), signum) from err
-            return self.result()
+            result = self.result()
+            if self._stream is not None and self._stream.error is not None:  # the end could not be written
+                raise RunStopped(str(self._stream.error), result)
+            return result
         finally:
             self.close()
             for observer in added:

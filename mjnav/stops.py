@@ -4,7 +4,8 @@ The first one interrupts the run: `Terminated` is raised in its loop, and the ru
 partial result kept and written. Any later one, and any that comes once the run has closed (its result being
 assembled and its outputs written), is only noted: the outputs are finished whole, then the command exits with the
 first signal's status (128 + its number). SIGKILL cannot be handled; the outputs are written whole or not at all
-(`mjnav.outputs.replacing`), so even it leaves no partial file under an output's name.
+(`mjnav.outputs.replacing`), so even it leaves no partial file under an output's name, but for the recording of
+`run --out`: streamed as the run goes, it is left readable up to its last flush, and says it is incomplete.
 """
 
 from __future__ import annotations

@@ -1,6 +1,5 @@
 <!-- Two groups of 8 crossing at right angles: one column drives east, the other north. -->
 <scenario name="crossing" duration="60">
-  <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
   <controller type="ma-clf-qp" rate="50" safety_radius="0.3"/>
   <sensor radius="1.5"/>

@@ -1,6 +1,5 @@
 <!-- Two groups of 6 pass through one doorway, 0.7 m wide (3.5 robot widths), in opposite directions. -->
 <scenario name="doorway" duration="90">
-  <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
   <controller type="ma-clf-qp" rate="50" safety_radius="0.3"/>
   <sensor radius="1.5"/>

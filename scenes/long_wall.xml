@@ -1,7 +1,6 @@
 <!-- A 7 m wall between three robots and their goals right behind it, and three more coming the
      other way: every robot must go round an end of the wall. -->
 <scenario name="long_wall" duration="60">
-  <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
   <controller type="ma-clf-qp" rate="50" safety_radius="0.3"/>
   <sensor radius="1.5"/>

@@ -1,6 +1,5 @@
 <!-- Eight robots cross a hall while six pedestrians (movers, non-cooperative) walk through it. -->
 <scenario name="pedestrians" duration="60">
-  <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
   <controller type="ma-clf-qp" rate="50" safety_radius="0.3"/>
   <sensor radius="2.0"/>

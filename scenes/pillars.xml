@@ -1,7 +1,6 @@
 <!-- A random pillar field (18 pillars in a 10 x 10 m square) with 30 robots going to random goals,
      drawn by the seeded <pillars> generator. -->
 <scenario name="pillars" duration="90">
-  <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
   <controller type="ma-clf-qp" rate="50" safety_radius="0.3"/>
   <sensor radius="1.5"/>

@@ -1,6 +1,5 @@
 <!-- Two robots exactly head-on: the symmetric case that freezes a naive controller. -->
 <scenario name="swap_2" duration="30">
-  <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
   <controller type="ma-clf-qp" rate="50" safety_radius="0.3"/>
   <sensor radius="1.5"/>

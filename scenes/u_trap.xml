@@ -2,7 +2,6 @@
      straight for the goal leads into the closed end (a local minimum of the CLF). Two robots
      cross the other way, around the trap. -->
 <scenario name="u_trap" duration="60">
-  <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
   <controller type="ma-clf-qp" rate="50" safety_radius="0.3"/>
   <sensor radius="1.5"/>

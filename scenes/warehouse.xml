@@ -1,7 +1,6 @@
 <!-- A warehouse: four shelf rows make five aisles; 20 robots cross to goals in other aisles.
      Line-of-sight sensing: shelves hide most robots from each other. -->
 <scenario name="warehouse" duration="120">
-  <physics timestep="0.002"/>
   <robot_defaults model="../models/diffdrive/diffdrive.xml"/>
   <controller type="ma-clf-qp" rate="50" safety_radius="0.3"/>
   <sensor type="line_of_sight" radius="2.0" rays="72"/>

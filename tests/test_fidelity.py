@@ -88,7 +88,7 @@ def test_ideal_world_drives_exact_arcs():
     world = UnicycleWorld(compose.compile_scene(scn))
     w = kinematics.unicycle_to_wheels(0.4, 0.8, 0.033, 0.16)
     world.set_wheel_speeds(np.array([w]))
-    for _ in range(500):
+    for _ in range(round(1.0 / scn.timestep)):
         world.step()
     expected = kinematics.integrate_arc(np.array([0.0, 0.0, 0.0]), 0.4, 0.8, 1.0)
     assert world.poses()[0] == pytest.approx(expected, abs=1e-9)

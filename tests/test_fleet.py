@@ -60,7 +60,8 @@ def test_a_shipped_scene_compiles_to_exactly_the_attached_model(name):
 
 
 def test_robots_of_several_kinds_and_controllers_keep_their_own_sizes_and_order():
-    robots = ('<robot name="big" pos="0 0" goal="3 0" wheel_radius="0.05" track_width="0.3" body_radius="0.2" safety_radius="0.5"/>'
+    robots = ('<robot name="big" pos="0 0" goal="3 0" wheel_radius="0.05" track_width="0.3" body_radius="0.2" '
+              'safety_radius="0.5"/>'
               '<robot name="small" pos="0 1" goal="3 1" type="go-to-goal"/>'
               '<robot name="look" pos="0 2" goal="3 2" lookahead="0.12"/>'
               '<robot name="big2" pos="0 -1" yaw="2.5" goal="3 -1" wheel_radius="0.05" track_width="0.3" '
@@ -74,7 +75,7 @@ def test_robots_of_several_kinds_and_controllers_keep_their_own_sizes_and_order(
 
 def test_a_robot_model_with_assets_classes_and_degrees_is_carried_whole(tmp_path):
     model = Path(MODEL).read_text()
-    model = model.replace('<compiler angle="radian" autolimits="true"/>', '<compiler angle="degree" autolimits="true"/>')
+    model = model.replace('angle="radian"', 'angle="degree"')
     model = model.replace("<default>", '<asset><texture name="dots" type="2d" builtin="checker" width="8" height="8"/>'
                           '<material name="paint" texture="dots"/></asset><default>')
     model = model.replace('<geom name="chassis"', '<geom name="chassis" material="paint" euler="0 0 90"')

@@ -123,7 +123,7 @@ def test_a_large_fleet_is_checked_from_one_robot_of_each_kind(monkeypatch):
     monkeypatch.setattr(compose.C, "VALIDATE_BUILDS_UP_TO", 1)
     size = compose.check_scene(scn)
     assert (size.bodies, size.geoms, size.actuators) == (whole.nbody, whole.ngeom, whole.nu)
-    assert size.build_s == pytest.approx(compose.C.BUILD_S_PER_ROBOT_SQUARED * 12**2)
+    assert size.build_s == pytest.approx(compose.build_seconds(12))
 
 
 def test_a_large_fleet_still_has_every_placement_checked(monkeypatch):
@@ -140,7 +140,7 @@ def test_validate_answers_a_fleet_of_thousands_in_seconds_with_the_build_time(wr
     assert time.perf_counter() - started < 30  # building the model took minutes
     out = capsys.readouterr().out
     assert code == 0 and "3000 robots, 9001 bodies, 15001 geoms, 6000 actuators" in out
-    assert "building it takes about 56 s (one robot of each kind built)" in out
+    assert f"building it takes about {compose.build_seconds(3000):.0f} s (one robot of each kind built)" in out
 
 
 # -- metrics that agree with each other ------------------------------------------------------------

@@ -22,7 +22,14 @@ def test_defaults_and_overrides():
     assert a.controller.params["alpha"] == 1.0 and b.controller.params["alpha"] == 2.0
     assert b.controller.safety_radius == 0.4 and a.controller.safety_radius == 0.3
     assert a.yaw == pytest.approx(0.0) and b.yaw == 0.5  # default yaw faces the goal
-    assert scn.control_rate == 50 and scn.substeps == 10
+    assert scn.control_rate == 50 and scn.substeps == 5 and scn.timestep == pytest.approx(0.004)
+
+
+@pytest.mark.parametrize(("rate", "substeps"), [(50, 5), (20, 13), (30, 9), (100, 3), (400, 1), (1000, 1)])
+def test_the_default_timestep_cuts_the_control_period_into_whole_steps_of_at_most_4_ms(rate, substeps):
+    scn = scenario.loads(scenario_xml(ROBOT, controller=f'rate="{rate}"'))
+    assert scn.substeps == substeps and scn.timestep * substeps == pytest.approx(1 / rate)
+    assert scn.timestep <= 0.004 + 1e-12
 
 
 def test_circle_generator_sends_each_robot_to_its_antipode():
@@ -69,7 +76,8 @@ def error_of(text: str) -> scenario.ScenarioError:
         (scenario_xml(ROBOT + '<robot name="b" pos="0.1 0.05" goal="2 2"/>'), "robot", "pos", "overlapping"),
         (scenario_xml(ROBOT + '<robot name="b" pos="0 2" goal="2.1 0"/>'), "robot", "goal", "cannot be reached"),
         (scenario_xml(ROBOT + '<robot name="a" pos="0 2" goal="2 2"/>'), "robot", "name", "duplicate"),
-        (scenario_xml(ROBOT, controller='rate="33"'), "controller", "rate", "whole number"),
+        (scenario_xml(ROBOT, controller='rate="33"', physics='timestep="0.002"'), "controller", "rate",
+         "whole number"),
         (scenario_xml('<robot name="a" pos="0 0" goal="2 0" rate="10"/>'), "robot name='a'", "rate", "per robot"),
         (scenario_xml(ROBOT, defaults='track_width="0.5"'), "robot_defaults", "track_width", "fit inside"),
         (scenario_xml(ROBOT, head='duration="-1"'), "scenario", "duration", "> 0"),

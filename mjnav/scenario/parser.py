@@ -274,8 +274,11 @@ class _Parser:
         physics = self.attempt(None, self.attributes, sections.get("physics"), config.PHYSICS_PARAMS)
         defaults, defaults_ok = self.scenario_defaults(sections)
         if physics is not None and defaults_ok:
-            self.attempt(None, self.check_rate, defaults.controller["rate"], physics["timestep"],
-                         sections.get("controller"))
+            if physics["timestep"] is None:
+                physics["timestep"] = config.default_timestep(defaults.controller["rate"])
+            else:
+                self.attempt(None, self.check_rate, defaults.controller["rate"], physics["timestep"],
+                             sections.get("controller"))
         robots: tuple[RobotSpec, ...] = ()
         extra_geoms: list[StaticGeom] = []
         if "robots" not in sections:

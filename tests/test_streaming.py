@@ -1,0 +1,298 @@
+"""Issue 24, streaming recordings: a run recorded to a file writes it as it goes (memory flat in the run's length),
+the file reads the same as the in-memory recording, and a killed run's file reads up to its last flush."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+import mjnav
+from mjnav import constants, metrics, recording, scenario
+from mjnav.cli import main
+from mjnav.probes import default_probes
+from mjnav.recording import STREAM, FileArrays, load_metrics
+from mjnav.simulation import RunStopped, Simulation
+from tests.conftest import scenario_xml
+
+SWAP = str(constants.SCENES_DIR / "swap_2.xml")
+# robots that touch each other, an obstacle and a mover (go-to-goal), two that avoid each other (ma-clf-qp)
+ROBOTS = ('<robot name="a" pos="-2 0" goal="2 0" type="go-to-goal"/>'
+          '<robot name="b" pos="2 0" yaw="3.14159" goal="-2 0" type="go-to-goal"/>'
+          '<robot name="c" pos="-2 3" goal="2 3" type="go-to-goal"/>'
+          '<robot name="d" pos="-2 -3" goal="2 -3"/>'
+          '<robot name="e" pos="2 -3" yaw="3.14159" goal="-2 -3"/>'
+          '<robot name="f" pos="-2 6" goal="2 6" type="go-to-goal"/>')
+CRATE = '<geom name="crate" type="box" size="0.3 0.3 0.2" pos="0 3 0.2"/>'
+MOVER = '</robots><movers><mover name="m" radius="0.3" speed="0.6" path="2.5 6; -1 6"/></movers>'
+TIMINGS = {"solve_us", "decide_us"}  # wall-clock times: never the same twice
+TIMED = {"qp_solve_us_median", "qp_solve_us_p99", "control_us_median", "wall_s", "realtime_factor", "provenance"}
+# swap_2 on ideal unicycles at 10 Hz, too slow to arrive: a flush every 50 control steps, the run as long as asked
+SLOW = ("--world", "unicycle", "--set", "max_wheel_speed=0.5", "--set", "rate=10", "--set", "timestep=0.02")
+FLUSH_STEPS = 40  # a test's flushes: every 0.8 s at 50 Hz (the default, RECORDING_FLUSH_S, is 5 s)
+
+
+@pytest.fixture(scope="module")
+def everything():
+    """A scene whose run fills every array: contacts of every kind, close pairs, sensed pairs, a mover."""
+    text = scenario_xml(ROBOTS, head='name="everything" duration="4"', world=CRATE, sensor='radius="2"')
+    return scenario.loads(text.replace("</robots>", MOVER))
+
+
+def streamed(scn, path, duration=None, seed=3):
+    sim = Simulation(scn, world="unicycle", duration=duration, record_to=path)
+    sim.flush_steps = FLUSH_STEPS
+    return sim.run(seed=seed)
+
+
+@pytest.fixture(scope="module")
+def pair(everything, tmp_path_factory):
+    """The same run in memory and streamed to a file (several flushes)."""
+    path = tmp_path_factory.mktemp("stream") / "everything.h5"
+    return Simulation(everything, world="unicycle").run(seed=3), streamed(everything, path), path
+
+
+def untimed(values):
+    return {k: v for k, v in values.items() if k not in TIMED}
+
+
+def test_a_streamed_file_loads_to_the_same_arrays_as_the_run_in_memory(pair):
+    memory, _, path = pair
+    loaded = mjnav.load_recording(path)
+    assert set(loaded.arrays) == set(memory.recording.arrays) and loaded.fields == memory.recording.fields
+    for name, array in memory.recording.arrays.items():
+        assert loaded.arrays[name].dtype == array.dtype and loaded.arrays[name].shape == array.shape, name
+        if name not in TIMINGS:
+            np.testing.assert_array_equal(loaded.arrays[name], array, err_msg=name)
+    rec = memory.recording
+    assert len(rec.time) > 2 * FLUSH_STEPS and len(rec.sensed_pairs) and len(rec.close_pairs)
+    assert len(rec.contact_pairs) and len(rec.obstacle_contact_pairs) and len(rec.mover_contact_pairs)
+    assert loaded.complete and loaded.reason == "" and loaded.sim_s == rec.sim_s and loaded.run.seed == 3
+    with h5py.File(path) as h5:  # finished: no trace of the streaming left, and no space reserved beyond the data
+        assert STREAM not in h5 and h5["arrays/pose"].chunks[0] == FLUSH_STEPS
+    assert recording._allocated_end(path) == os.path.getsize(path)
+
+
+def test_a_streamed_run_has_the_same_metrics_as_the_run_in_memory(pair):
+    memory, result, path = pair
+    assert untimed(result.metrics) == untimed(memory.metrics)
+    assert {k: v for k, v in result.metrics["provenance"].items() if k != "started"} == \
+        {k: v for k, v in memory.metrics["provenance"].items() if k != "started"}
+    assert load_metrics(path) == result.metrics
+    # the timing metrics are the same function of the same arrays: the file's, read back whole
+    loaded = mjnav.load_recording(path)
+    assert metrics.compute(loaded) == result.metrics
+    assert result.metrics["qp_solve_us_median"] == round(float(np.median(loaded.solve_us)), 6)
+    assert result.metrics["qp_solve_us_p99"] == round(float(np.percentile(loaded.solve_us, 99)), 6)
+    assert result.metrics["control_us_median"] == round(float(np.median(loaded.decide_us)), 6)
+
+
+def test_a_streamed_result_reads_its_arrays_from_the_file(pair, tmp_path, monkeypatch):
+    memory, result, _ = pair
+    rec = result.recording
+    assert isinstance(rec.arrays, FileArrays) and rec.rows("time") == len(memory.recording.time)
+    np.testing.assert_array_equal(rec.pose, memory.recording.pose)
+    monkeypatch.setattr(recording, "CHUNK_BYTES", 1000)  # many chunks: the same totals
+    assert metrics.compute(rec) == result.metrics
+    assert metrics.sensed_fraction(rec) == metrics.sensed_fraction(memory.recording) == _sensed_fraction(rec)
+    saved = result.save(tmp_path)  # elsewhere: a copy, with the metrics
+    assert load_metrics(saved["recording"]) == result.metrics
+    assert json.loads(saved["metrics"].read_text())["n_robots"] == 6
+
+
+def _sensed_fraction(rec):
+    """The fraction of steps each robot sensed each agent, all pairs at once (as metrics computed it before)."""
+    agents = (*rec.names, *rec.mover_names)
+    pairs, counts = np.unique(rec.sensed_pairs[:, 1:], axis=0, return_counts=True)
+    result = {name: {} for name in rec.names}
+    for (i, j), count in zip(pairs, counts, strict=True):
+        result[rec.names[i]][agents[j]] = round(float(count / len(rec.time)), 4)
+    return result
+
+
+def test_every_probe_streams_what_it_declares():
+    sim = mjnav.load(SWAP, world="unicycle", duration=0.1)
+    sim.reset()
+    for probe in default_probes():
+        probe.prepare(sim)
+        assert set(probe.take(sim)) | set(probe.snapshot(sim)) == set(type(probe).FIELDS), type(probe).__name__
+
+
+def in_chunks(values, size):
+    """A fresh pass over the values, `size` at a time, each call."""
+    return lambda: (values[k:k + size] for k in range(0, len(values), size))
+
+
+@pytest.mark.parametrize("size", [1, 2, 3, 10, 101, 1000, 4097])
+def test_percentiles_are_numpys_exactly(size):
+    rng = np.random.default_rng(size)
+    samples = [rng.lognormal(3, 1, size), rng.integers(0, 4, size).astype(float),  # many equal values
+               rng.normal(0, 1, size) * 10.0 ** rng.integers(-300, 300, size), np.full(size, -0.0)]
+    for values in samples:
+        values[:: max(1, size // 7)] *= -1
+        for gathered in (1, 5, metrics.GATHERED):  # the smallest: every pass a histogram, down to the last bit
+            median, p99, p0 = metrics.percentiles(in_chunks(values, max(7, size // 9)), (None, 99, 0), gathered)
+            assert median == float(np.median(values)) and p99 == float(np.percentile(values, 99))
+            assert p0 == float(values.min())
+    with_inf = np.array([1.0, np.inf, 3.0, -np.inf])
+    with np.errstate(invalid="ignore"):  # inf - inf
+        np.testing.assert_equal(metrics.percentiles(lambda: [with_inf], (None, 99), 1),
+                                [float(np.median(with_inf)), float(np.percentile(with_inf, 99))])
+    assert all(np.isnan(metrics.percentiles(lambda: [np.array([1.0, np.nan])], (None, 99))))
+    assert metrics.percentiles(lambda: [np.empty(0)], (None, 99)) == [None, None]
+
+
+def test_a_long_run_to_a_file_is_not_refused_for_its_length(tmp_path):
+    scn = scenario.loads(scenario_xml('<robot name="a" pos="0 0" goal="1 0"/>', head='name="long" duration="1e8"'))
+    with pytest.raises(scenario.ScenarioError, match=r"stream it to a file instead.*record_to"):
+        Simulation(scn)
+    Simulation(scn, record_to=tmp_path / "long.h5")  # no error: it needs a flush's memory, not the run's
+
+
+def test_a_streamed_file_is_readable_while_it_is_written(everything, tmp_path):
+    path = tmp_path / "live.h5"
+    sim = Simulation(everything, world="unicycle", record_to=path)
+    sim.flush_steps = FLUSH_STEPS
+    sim.reset(seed=3)
+    for _ in range(FLUSH_STEPS + 5):
+        sim.step()
+    live = mjnav.load_recording(path)
+    assert not live.complete and "stopped before it finished, or is still running" in live.reason
+    assert len(live.time) == len(live.min_gap) == FLUSH_STEPS and live.reach_time.shape == (6,)
+    assert (live.sensed_pairs[:, 0] < FLUSH_STEPS).all() and live.mover_position.shape == (FLUSH_STEPS, 1, 2)
+    with pytest.raises(RuntimeError, match="streamed"):
+        sim.recording()
+    result = sim.result()
+    assert result.recording.complete and len(result.recording.time) == FLUSH_STEPS + 5
+    assert sim.result() is result  # finished once
+    with pytest.raises(RuntimeError, match="finished by result"):
+        sim.step()
+
+
+def _rows(path):
+    """Control steps a streamed file held at its last flush (None before it exists)."""
+    try:
+        with h5py.File(path, "r", swmr=True) as h5:
+            return int(h5[f"{STREAM}/rows"][json.loads(h5[STREAM].attrs["names"]).index("time")])
+    except (OSError, KeyError):
+        return None
+
+
+def test_a_killed_run_leaves_a_file_that_reads_up_to_its_last_flush(tmp_path, capsys):
+    out = tmp_path / "out"
+    path, flush = out / "swap_2.h5", round(constants.RECORDING_FLUSH_S * 10)
+    process = subprocess.Popen([sys.executable, "-m", "mjnav", "run", SWAP, "--no-video", "--quiet", *SLOW,
+                                "--duration", "600", "--out", str(out)], stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        while (_rows(path) or 0) < 2 * flush and time.monotonic() < deadline and process.poll() is None:
+            time.sleep(0.02)
+    finally:
+        process.kill()  # SIGKILL: nothing of the process runs after it
+        process.wait()
+    assert process.returncode == -signal.SIGKILL
+    rec = mjnav.load_recording(path)
+    steps = len(rec.time)
+    assert steps >= 2 * flush and steps % flush == 0  # cut at a flush
+    assert not rec.complete and f"the file holds t <= {rec.time[-1]:g} s" in rec.reason
+    assert rec.pose.shape == (steps, 2, 3) and len(rec.min_gap) == len(rec.status) == steps
+    assert np.isfinite(rec.pose).all() and np.all(np.diff(rec.time) > 0)
+    assert rec.reach_time.shape == (2,) and rec.mover_position.shape == (steps, 0, 2)
+    for argv in (["plot", str(path), "-o", str(tmp_path / "plots")],
+                 ["replay", str(path), "--html", str(tmp_path / "page.html")]):
+        assert main(argv) == 0
+        assert f"{path} is incomplete: the run stopped before it finished" in capsys.readouterr().err
+    assert len(list((tmp_path / "plots").glob("swap_2_*.png"))) == 4 and (tmp_path / "page.html").stat().st_size
+
+
+def test_a_full_disk_stops_the_run_and_keeps_what_was_flushed(tmp_path):
+    """A file size limit (a full disk) that the head fits in but not the run: the run stops cleanly, the file
+    keeps every flushed step, the metrics are written."""
+    code = textwrap.dedent(f"""
+        import resource, signal, sys
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        from mjnav.cli import main
+        resource.setrlimit(resource.RLIMIT_FSIZE, ({recording.RESERVE_BYTES} + 60_000,) * 2)
+        sys.exit(main(["run", {SWAP!r}, "--no-video", "--quiet", *{SLOW!r}, "--duration", "600", "--out", "out",
+                       "--metrics", "m.json"]))
+        """)
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")  # numba's cache files would not fit either
+    done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr
+    assert f"cannot write the recording to {os.path.join('out', 'swap_2.h5')}: File too large" in done.stderr
+    rec = mjnav.load_recording(tmp_path / "out" / "swap_2.h5")
+    report = json.loads((tmp_path / "m.json").read_text())
+    assert not rec.complete and len(rec.time) >= 50 and len(rec.time) % 50 == 0 and report["complete"] is False
+    assert "File too large" in report["reason"] and report["control_steps"] == 2 * len(rec.time)
+
+
+def test_a_file_that_cannot_be_created_is_an_error_before_the_run(tmp_path, monkeypatch):
+    def full(fd, offset, length):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "posix_fallocate", full)
+    with pytest.raises(OSError, match=r"cannot write the recording to .*: No space left on device"):
+        streamed(scenario.loads(scenario_xml('<robot name="a" pos="0 0" goal="1 0"/>')), tmp_path / "r.h5")
+    assert list(tmp_path.iterdir()) == []  # nothing left behind
+
+
+def test_a_flush_that_fails_stops_the_run_with_what_was_flushed(everything, tmp_path, monkeypatch):
+    path = tmp_path / "r.h5"
+    reserve, calls = recording._reserve, []
+
+    def full_disk(fd, start, length):  # space for the head (two calls), its arrays and the first flush only
+        calls.append(1)
+        if len(calls) > 4:
+            raise OSError(28, "No space left on device")
+        reserve(fd, start, length)
+
+    monkeypatch.setattr(recording, "_reserve", full_disk)
+    with pytest.raises(RunStopped) as stop:
+        streamed(everything, path)
+    rec = stop.value.result.recording
+    assert not rec.complete and len(rec.time) == FLUSH_STEPS and rec.reason.startswith(
+        f"cannot write the recording to {path}: No space left on device: the file holds t <= ")
+    assert stop.value.result.metrics["control_steps"] == 6 * FLUSH_STEPS
+    assert mjnav.load_recording(path).reason.startswith("the run stopped before it finished")
+
+
+MEMORY = textwrap.dedent("""
+    import resource, sys
+    from mjnav import scenario
+    from mjnav.simulation import Simulation
+    from tests.conftest import scenario_xml
+
+    robots = '<line count="50" from="0 0" to="0 245" shift="1000 0"/>'  # 5 m apart, goals far away
+    text = scenario_xml(robots, head=f'name="flat" duration="{sys.argv[1]}"', physics='timestep="0.05"',
+                        sensor='radius="1000"',
+                        controller='rate="10"').replace('type="ma-clf-qp"', 'type="go-to-goal"')
+    result = Simulation(scenario.loads(text), world="unicycle", record_to=sys.argv[2]).run()
+    print(result.metrics["control_steps"], resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+    """)
+
+
+def test_memory_is_flat_in_the_length_of_a_streamed_run(tmp_path):
+    """50 robots each sensing the 49 others: about 36 kB a control step in memory. Ten times the run (2 and 20
+    flushes of 50 steps at 10 Hz), the same peak memory when it is streamed to a file."""
+    peaks, held = [], []
+    for seconds in (10, 100):
+        path = tmp_path / f"run_{seconds}.h5"
+        done = subprocess.run([sys.executable, "-c", MEMORY, str(seconds), str(path)], capture_output=True,
+                              text=True, timeout=300, cwd=constants.REPO_DIR)
+        assert done.returncode == 0, done.stderr
+        steps, peak = map(int, done.stdout.split())
+        assert steps == 50 * seconds * 10  # robots times control periods: nobody arrives
+        peaks.append(peak)
+        arrays = mjnav.load_recording(path, lazy=True).arrays  # what the in-memory recording would hold
+        held.append(sum(math.prod(arrays.shape(name)) * arrays.dtype(name).itemsize for name in arrays))
+    grown, would_grow = peaks[1] - peaks[0], held[1] - held[0]
+    assert would_grow > 30e6 and grown < 8e6, (grown, would_grow)
