@@ -308,13 +308,14 @@ def _run(args: argparse.Namespace) -> int:
     recording = args.out / f"{scn.name}{RECORDING_SUFFIX}" if args.out is not None else None
     # the recording is streamed to its file as the run goes (memory flat in the run's length, kept if killed)
     sim = mjnav.Simulation(scn, world=args.world, duration=args.duration, record_to=recording)
+    sim.measure = _report  # the metrics with sensed_fraction: stored once, at the end of the streamed file
     plan = _plan_outputs(args, sim)
     status, stopped = 0, None
     video = _video_recorder(sim, plan, options)
     with stops.handled() as signals, warnings_to_stderr():
         try:
             result = _simulate(sim, args, video, signals)
-        except StreamError as err:  # the file could not be created: nothing was simulated
+        except StreamError as err:  # the file could not be created (nothing was simulated), or not even read
             _error(err)
             return EXIT_BAD_INPUT
         except RunStopped as stop:
@@ -323,13 +324,18 @@ def _run(args: argparse.Namespace) -> int:
             result, status, stopped = stop.result, EXIT_SIGNAL + stop.signum, stop.reason
         signals.disarm()  # a signal from here on waits for the outputs
         written, lines = _write_outputs(result, plan)
-    print(metrics.table(result.metrics))
+    print(metrics.table({k: v for k, v in result.metrics.items() if k != "sensed_fraction"}))
     print("\n".join(lines))
     if video is not None:
         written = _report_video(video, plan) and written
     if stopped is not None:
         _error(f"{stopped}; what was recorded until then is kept, marked incomplete")
     return status or _late_signal(signals) or (0 if written else EXIT_BAD_INPUT)
+
+
+def _report(recording: Any) -> dict[str, Any]:
+    """A run's metrics as `run` writes them: with the fraction of steps each robot sensed each agent."""
+    return dict(metrics.compute(recording), sensed_fraction=metrics.sensed_fraction(recording))
 
 
 def _late_signal(signals: stops.Stops) -> int:
@@ -391,7 +397,8 @@ def _write_outputs(result: Result, plan: _Outputs) -> tuple[bool, list[str]]:
 
     The recording comes first: it holds the metrics too, so a kill between the two leaves a whole recording
     and no metrics file, never a metrics file that says `complete` beside no recording."""
-    report = dict(result.metrics, sensed_fraction=metrics.sensed_fraction(result.recording))
+    report = (result.metrics if "sensed_fraction" in result.metrics else
+              dict(result.metrics, sensed_fraction=metrics.sensed_fraction(result.recording)))
     writers: list[tuple[str, Path | None, Callable[[Path], Path]]] = [
         ("recording", plan.recording, functools.partial(result.recording.save, metrics=report)),
         ("metrics", plan.metrics, functools.partial(metrics.write_json, report)),

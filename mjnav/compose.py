@@ -1,7 +1,8 @@
 """Validated `Scenario` -> one compiled MuJoCo model holding the world and every robot.
 
-The world's MJCF is parsed by MuJoCo itself; each robot is a fresh copy of its model file,
-sized by `robot_model.build_robot` and attached at its start pose under the prefix "name/".
+The world's MJCF is parsed by MuJoCo itself; each kind of robot is its model file sized by
+`robot_model.build_robot`, and every robot a copy of its kind's MJCF at its start pose, named "name/..."
+(`mjnav.fleet`: linear in the number of robots).
 """
 
 from __future__ import annotations
@@ -67,8 +68,7 @@ class CompiledScene:
     movers: MoverIndex
 
     def to_xml(self) -> str:
-        xml: str = self.spec.to_xml()
-        return xml
+        return fleet.to_xml(self.spec)
 
 
 def compile_scene(scenario: Scenario) -> CompiledScene:
@@ -210,13 +210,6 @@ def check_bounded(scenario: Scenario, model: mujoco.MjModel) -> None:
 
 def _shown(values: np.ndarray) -> str:
     return " ".join(f"{v:g}" for v in values)
-
-
-def _take_options(child: mujoco.MjSpec, parent: mujoco.MjSpec) -> None:
-    """The scene's physics options on the robot spec too: MuJoCo keeps the parent's on attaching either way,
-    but warns of every difference (a robot file's own timestep, under `<physics timestep="0.001"/>`)."""
-    for name in fleet.option_fields():
-        setattr(child.option, name, getattr(parent.option, name))
 
 
 def world_spec(scenario: Scenario) -> mujoco.MjSpec:

@@ -35,7 +35,8 @@ SCENARIO_PARAMS: dict[str, Param] = {
 
 PHYSICS_PARAMS: dict[str, Param] = {
     "timestep": Param("float", None, "physics time step; default: the control period cut into the fewest equal "
-                      "steps no longer than 4 ms (constants.MAX_DEFAULT_TIMESTEP: 4 ms at 50 Hz, 3.85 ms at 20 Hz)",
+                      "steps no longer than 2 ms (constants.MAX_DEFAULT_TIMESTEP: 2 ms at 50, 20 and 10 Hz, "
+                      "1.96 ms at 30 Hz)",
                       in_range(1e-5, 1.0, "10 us to 1 s: finer steps take forever, coarser ones are not physics"),
                       unit="s"),
     "integrator": Param("str", "implicitfast", "MuJoCo integrator", choices=INTEGRATORS),

@@ -47,10 +47,11 @@ VALIDATE_BUILDS_UP_TO = 500  # robots `mjnav validate` builds whole; a larger fl
 # compiler quadratic (mj_setConst; `benchmarks/mujoco_upstream.py`); measured by `benchmarks/scaling.py`
 BUILD_S_PER_ROBOT = 0.4e-3
 BUILD_S_PER_ROBOT_SQUARED = 1.5e-6
-# The longest physics step a scenario gets by default (config.default_timestep): up to 4 ms the open-loop fidelity
-# figures hold (worst v error 1.09 %, omega 1.18 %, as at 2 ms; 5 ms: omega 1.51 %) and the physics costs half of
-# what 2 ms did (`benchmarks/physics_cost.py`, docs/performance.md "Physics")
-MAX_DEFAULT_TIMESTEP = 0.004
+# The longest physics step a scenario gets by default (config.default_timestep): any control rate gets whole steps.
+# 4 ms would halve the physics and keeps the open-loop fidelity figures, but doubles the wheel servo's tracking error
+# at the end of a period (7.2 -> 12.5 mm/s), which is outside the filter's margin, and the stress suite then finds
+# contacts at 10 Hz with sensor noise (`benchmarks/physics_cost.py`; docs/performance.md "Physics")
+MAX_DEFAULT_TIMESTEP = 0.002
 # MuJoCo's arena (contacts, constraint rows, scratch) for a scene: ARENA_BASE_BYTES + ARENA_BYTES_PER_ROBOT each
 # + the scratch its collision broad phase takes, 4 bytes x nbody^2 (two int buffers sized for every pair of bodies,
 # mj_collision and its sweep-and-prune); MuJoCo's own default, 40 bytes x (nv + 500)^2, is 70x what 1000 robots use

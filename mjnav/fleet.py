@@ -6,7 +6,8 @@ machine, 0.27 s for parsing the same model as text). So each kind of robot (mode
 profile) is attached once, under a placeholder prefix, into an empty spec; the MJCF MuJoCo writes for it is the
 template every robot of that kind copies, the placeholder replaced by "name/". The scene's document (the world
 as MuJoCo writes it, then the robots in scenario order) is parsed once: the compiled model is the one attaching
-each robot would give (`tests/test_fleet.py` compares them array by array).
+each robot would give, but that the robots of a kind share its assets (one mesh, material, texture), where
+attaching copies them per robot (`tests/test_fleet.py` compares them array by array).
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ def template(child: mujoco.MjSpec, kind: int) -> Template:
     holder = mujoco.MjSpec()
     for name in option_fields():
         setattr(child.option, name, getattr(holder.option, name))
+    _absolute_files(child)
     holder.attach(child, frame=holder.worldbody.add_frame(), prefix=PLACEHOLDER)
     root = parse(to_xml(holder))
     unsupported = [e.tag for e in root if isinstance(e.tag, str) and e.tag not in (*SECTIONS, *SCENE_OWNED, "worldbody")
@@ -71,6 +73,20 @@ def template(child: mujoco.MjSpec, kind: int) -> Template:
     bodies = tuple(_renamed(e, kind_prefix, SHARED_REFERENCES) for e in worldbody)
     parts = {tag: tuple(_renamed(e, kind_prefix, SHARED_REFERENCES) for e in found) for tag, found in sections.items()}
     return Template(shared, bodies, parts)
+
+
+def _absolute_files(spec: mujoco.MjSpec) -> None:
+    """Every asset file of `spec` as an absolute path: the composed text is parsed with no directory of its own."""
+    base = Path(spec.modelfiledir or ".")
+    folders = {"meshes": spec.meshdir, "hfields": spec.meshdir, "skins": spec.meshdir, "textures": spec.texturedir}
+    for kind, folder in folders.items():
+        for asset in getattr(spec, kind):
+            if asset.file and not Path(asset.file).is_absolute():
+                asset.file = str((base / (folder or "") / asset.file).resolve())
+            if kind == "textures" and any(asset.cubefiles):
+                asset.cubefiles = [f if not f or Path(f).is_absolute() else str((base / (folder or "") / f).resolve())
+                                   for f in asset.cubefiles]
+    spec.meshdir = spec.texturedir = ""
 
 
 @dataclass(frozen=True)
@@ -98,37 +114,27 @@ def compose(world: mujoco.MjSpec, templates: Sequence[Template], robots: Sequenc
         prefix = f"{robot.name}/"
         frame = etree.SubElement(worldbody, "frame", pos=_numbers((*robot.pos, 0.0)), quat=_numbers(robot.yaw_quat))
         for body in kind.bodies:
-            frame.append(_named(body, prefix, chassis, robot.rgba))
+            frame.append(_renamed(body, prefix, chassis=chassis, rgba=robot.rgba))
         for tag, elements in kind.parts.items():
             for element in elements:
-                sections[tag].append(_named(element, prefix))
+                sections[tag].append(_renamed(element, prefix))
     for section in sections.values():
         if len(section) == 0:
             root.remove(section)
     return mujoco.MjSpec.from_string(etree.tostring(root, encoding="unicode"))
 
 
-def _renamed(element: etree._Element, prefix: str, keys: frozenset[str] | None = None) -> etree._Element:
-    """A copy of `element` whose PLACEHOLDER names in the attributes `keys` (all if None) start with `prefix`."""
-    out = copy.deepcopy(element)
-    for node in out.iter():
-        attrib = node.attrib
-        for key, value in attrib.items():
-            if (keys is None or key in keys) and PLACEHOLDER in value:
-                attrib[key] = value.replace(PLACEHOLDER, prefix)
-    return out
-
-
-def _named(element: etree._Element, prefix: str, chassis: str = "",
-           rgba: tuple[float, float, float] | None = None) -> etree._Element:
-    """A copy of `element` whose names and references start with `prefix`; the chassis geom coloured `rgba`."""
+def _renamed(element: etree._Element, prefix: str, keys: frozenset[str] | None = None, chassis: str = "",
+             rgba: tuple[float, float, float] | None = None) -> etree._Element:
+    """A copy of `element` whose PLACEHOLDER names in the attributes `keys` (all if None) start with `prefix`, the
+    geom named `chassis` coloured `rgba`."""
     out = copy.deepcopy(element)
     for node in out.iter():
         attrib = node.attrib
         if rgba is not None and attrib.get("name") == chassis:
             attrib["rgba"] = _numbers((*rgba, 1.0))
         for key, value in attrib.items():
-            if PLACEHOLDER in value:
+            if (keys is None or key in keys) and PLACEHOLDER in value:
                 attrib[key] = value.replace(PLACEHOLDER, prefix)
     return out
 

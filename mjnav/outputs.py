@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -77,6 +78,25 @@ def _limit(path: Path, name: str) -> int:
 
 
 # -- writing: whole files or none ---------------------------------------------------------------
+
+# the signals that stop a command (`mjnav.stops`): SIGINT (Ctrl-C), SIGTERM, SIGHUP and SIGQUIT
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
+
+
+@contextlib.contextmanager
+def deferred_signals() -> Iterator[None]:
+    """`SIGNALS` held back inside the block (blocked for this thread) and delivered once it ends, so a handler
+    that raises (Ctrl-C's KeyboardInterrupt, `mjnav.stops`' Terminated) cannot stop a write halfway: a flush of a
+    streamed recording, the end of its file. Where threads cannot block signals (Windows), nothing is deferred."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, [])  # only asks: an interrupt here changes nothing
+    try:
+        signal.pthread_sigmask(signal.SIG_BLOCK, SIGNALS)
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)  # a signal that came meanwhile is delivered now
 
 TEMP_MARK = ".partial"  # in the hidden temporary name of a file being written: .<stem>.<random>.partial<suffix>
 _STEM_KEPT = 200  # characters of the target's stem kept in a temporary name (a long target's stays within NAME_MAX)

@@ -95,6 +95,11 @@ class Probe:
         probe; called between control periods, after `take`."""
         return {}
 
+    def held_bytes(self) -> int:
+        """Bytes of the events `take` would hand over now (rows not per control step, such as sensed pairs): a
+        streamed run flushes sooner when they pass `constants.RECORDING_FLUSH_BYTES`."""
+        return 0
+
 
 def control_periods(duration: float, period: float) -> int:
     """Whole control periods a run of `duration` simulates: it stops at the last one not beyond the duration
@@ -214,10 +219,12 @@ class SensedAgents(Probe):
     def prepare(self, sim: Simulation) -> None:
         self.parts: list[np.ndarray] = []
         self.count = 0
+        self.held = 0  # bytes of `parts`
 
     def control(self, sim: Simulation, state: StepState) -> None:
         pairs = sensed_pairs(state.sensed)
         self.parts.append(np.column_stack([np.full(len(pairs), self.count), pairs]).astype(np.int32))
+        self.held += self.parts[-1].nbytes
         self.count += 1
 
     def finalize(self, sim: Simulation) -> dict[str, np.ndarray]:
@@ -225,8 +232,11 @@ class SensedAgents(Probe):
 
     def take(self, sim: Simulation) -> dict[str, np.ndarray]:
         rows = self.finalize(sim)
-        self.parts = []
+        self.parts, self.held = [], 0
         return rows
+
+    def held_bytes(self) -> int:
+        return self.held
 
 
 def sensed_pairs(sensed: sparse.csr_array) -> np.ndarray:

@@ -11,22 +11,33 @@ Saved as one self-describing HDF5 file (`Recording.save`, read back by `load_rec
                      path (k, 2) m, attributes name, radius, speed, loop
     /arrays/<name>   every probe array, attributes unit and description
     /stream/         only while a streamed file is being written (and in one whose run was killed):
-                     rows (k,) int64, the rows of each streamed array at the last flush, attributes names
-                     and per_step (JSON lists: the arrays, in the order of rows; those indexed by control step)
+                     rows (k + 1,) int64, the rows of each streamed array at the last flush, then the slot (0 or
+                     1) that holds the bounded arrays; slot1/<name>, the bounded arrays' second slot (slot 0 is
+                     /arrays/<name>); attributes names, per_step and bounded (JSON lists: the arrays, in the
+                     order of rows; those indexed by control step; those written over in two slots)
 
 A run recorded to a file (`Simulation(..., record_to=path)`, `mjnav run --out`) streams it (`RecordingStream`):
 the file is created when the run starts, under a hidden temporary name, with its head (everything but the arrays'
-rows: complete false, reason `UNFINISHED`) and every array as an empty resizable, chunked dataset; it is renamed to
-`path` and switched to HDF5's single-writer/multiple-reader mode (SWMR), then every `RECORDING_FLUSH_S` simulated
-seconds the rows recorded since (per-step arrays, sensed pairs) are appended, the bounded arrays (close pairs,
-contacts, reach times) written over, `/stream/rows` last, and the file flushed. SWMR keeps the file readable at
-any instant: a reader (`load_recording`) opens it while it is written, or after its process was killed, and
-reads each array up to the last flush (per-step arrays cut to the same control steps), with complete false and a
-reason saying how far it goes. At the end the file is closed and opened again ("r+") for what SWMR cannot
-change: the attributes (complete, reason, sim_s, wall_s, warnings, metrics), the arrays of probes that do not
-stream; `/stream` is deleted, so a finished file reads as a saved one. Disk space is allocated before every write
-(`posix_fallocate`), so a full disk is an error before HDF5 writes (HDF5's own driver crashes on a failed write),
-and the file holds the run up to its last flush.
+rows: complete false, reason `UNFINISHED`, a `run_id` of its own) and every array with rows as an empty resizable,
+chunked dataset (an array of empty rows, no robots' or movers', as a plain dataset given its rows at the end); it
+is switched to HDF5's single-writer/multiple-reader mode (SWMR), its first flush written, then renamed to `path`.
+Every `RECORDING_FLUSH_S` simulated seconds (sooner when the rows held pass `RECORDING_FLUSH_BYTES`) the rows
+recorded since (per-step arrays, sensed pairs) are appended and the bounded arrays (close pairs, contacts, reach
+times) written whole into the slot not in use, the file flushed; then `/stream/rows` (the rows and the slot, one
+write) and the file flushed again. So a kill at any point of a flush leaves the previous flush's rows and slot,
+whose data are on the disk: a reader (`load_recording`) opens the file while it is written, or after its process
+was killed, and reads each array up to the last whole flush (per-step arrays cut to the same control steps; a
+count is never taken beyond a dataset's stored rows), with complete false and a reason saying how far it goes.
+
+At the end the SWMR writer is closed (the file reads as of its final flush, everything included), the metrics
+are computed from the file read-only, a chunk at a time, and one short session opened for writing ("r+", without
+file locking, so a reader holding the file does not stop it) writes what SWMR cannot change: the attributes
+(complete, reason, sim_s, wall_s, warnings, metrics), the arrays of probes that do not stream; `/stream` is
+deleted last, so a finished file reads as a saved one. A kill during that session leaves the file marked "open
+for write" in its superblock, which HDF5 refuses to open: `load_recording` then reads it through a view of the
+file with that mark cleared (what `h5clear -s` does on disk), as of its last flush. Disk space is allocated before
+every write (`posix_fallocate`), so a full disk is an error before HDF5 writes (HDF5's own driver crashes on a
+failed write), and the file holds the run up to its last flush.
 """
 
 from __future__ import annotations
@@ -35,12 +46,14 @@ import contextlib
 import dataclasses
 import errno
 import hashlib
+import io
 import json
 import math
 import os
 import platform
 import shutil
-from collections.abc import Callable, Iterator, Mapping, Sequence
+import uuid
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,7 +61,7 @@ from typing import Any
 
 import numpy as np
 
-from mjnav.outputs import publish, replacing, temporary
+from mjnav.outputs import deferred_signals, publish, replacing, temporary
 from mjnav.params import identifier
 from mjnav.probes import Field
 from mjnav.spec import MoverSpec
@@ -64,6 +77,7 @@ ROBOT_FIELDS = {
 
 
 STREAM = "stream"  # the group of a streamed file's progress, while it is written
+SLOT1 = f"{STREAM}/slot1"  # the bounded arrays' second slot (the first is /arrays)
 UNFINISHED = "the run has not finished: the file is being written, or its run was killed"
 CHUNK_BYTES = 2 << 20  # bytes of the arrays `Recording.chunks` gives at a time
 EVENT_CHUNK_BYTES = 256 << 10  # bytes of a chunk of a streamed event array (sensed pairs) or bounded array
@@ -291,13 +305,17 @@ def load_recording(path: str | Path, *, lazy: bool = False) -> Recording:
     with _open(path) as h5:
         try:
             shapes = _shapes(h5)
-            files = FileArrays(path, shapes)
+            files = FileArrays(path, shapes, run_id=_run_id(h5))
             arrays: Mapping[str, np.ndarray] = files if lazy else files.read_all(h5)
             recording = _read(h5, arrays)
-        except (KeyError, OSError, TypeError, ValueError) as err:  # h5py's errors for missing or damaged parts
-            raise RecordingError(f"{path}: a damaged or truncated recording ({err})") from None
+        except _READ_ERRORS as err:
+            raise RecordingError(f"{path}: a damaged or truncated recording ({type(err).__name__}: {err})") from None
     _check_read(path, recording, check_poses=not lazy)
     return recording
+
+
+# h5py's errors for missing or damaged parts (an index beyond a dataset's stored rows is an IndexError)
+_READ_ERRORS = (KeyError, IndexError, OSError, RuntimeError, TypeError, ValueError)
 
 
 def _check_read(path: Path, rec: Recording, check_poses: bool = True) -> None:
@@ -328,16 +346,132 @@ def _open(path: Path) -> Iterator[Any]:
     if not h5py.is_hdf5(path):
         raise RecordingError(f"{path}: not an mjnav recording (expected HDF5; .npz recordings of mjnav "
                              f"before the self-describing format cannot be read: run the scene again)")
+    with contextlib.ExitStack() as stack:
+        h5 = _open_h5(path, stack)
+        with h5:
+            try:
+                _check_format(path, h5.attrs)
+            except RecordingError:
+                raise
+            except _READ_ERRORS as err:
+                raise RecordingError(f"{path}: a damaged or truncated recording ({err})") from None
+            yield h5
+
+
+def _open_h5(path: Path, stack: contextlib.ExitStack) -> Any:
+    """The HDF5 file at `path` open for reading: as it is; a streamed file still marked open by its SWMR writer
+    (running, or killed) through SWMR; a file marked open for write outside SWMR (its writer killed in the end's
+    short session) through a view of it with that mark cleared (`_Cleared`)."""
+    import h5py
+
     try:
-        h5 = h5py.File(path, "r", rdcc_nbytes=CHUNK_CACHE_BYTES)
+        return h5py.File(path, "r", rdcc_nbytes=CHUNK_CACHE_BYTES)
     except OSError as err:
-        try:  # a streamed file still marked open by its writer (running, or killed): SWMR reads it
-            h5 = h5py.File(path, "r", swmr=True, rdcc_nbytes=CHUNK_CACHE_BYTES)
-        except OSError:
-            raise RecordingError(f"{path}: a damaged or truncated recording ({err})") from None
-    with h5:
-        _check_format(path, h5.attrs)
-        yield h5
+        first = err
+    try:
+        return h5py.File(path, "r", swmr=True, rdcc_nbytes=CHUNK_CACHE_BYTES)
+    except OSError:
+        pass
+    if _marked_open(path):
+        try:
+            view = stack.enter_context(_Cleared(path))
+            return h5py.File(view, "r", rdcc_nbytes=CHUNK_CACHE_BYTES)
+        except OSError as err:
+            raise RecordingError(f"{path}: its writer was killed while the file was open for write, and it cannot "
+                                 f"be read ({err})") from None
+    raise RecordingError(f"{path}: a damaged or truncated recording ({first})") from None
+
+
+_SUPERBLOCK = 48  # bytes of a version 2 or 3 superblock with 8-byte addresses (`libver="latest"`)
+_WRITE_ACCESS, _SWMR_WRITE_ACCESS = 0x1, 0x4  # its file consistency flags (byte 11)
+
+
+def _marked_open(path: Path) -> bool:
+    """Whether the file's superblock says a writer has it open outside SWMR (a version 3 superblock)."""
+    with open(path, "rb") as file:
+        block = file.read(_SUPERBLOCK)
+    return (len(block) == _SUPERBLOCK and block[:8] == _SIGNATURE and block[8] == 3 and block[9] == 8
+            and bool(block[11] & _WRITE_ACCESS) and not block[11] & _SWMR_WRITE_ACCESS)
+
+
+class _Cleared(io.RawIOBase):
+    """A read-only view of an HDF5 file whose superblock reads with its consistency flags cleared (its checksum
+    made again): what `h5clear -s` writes, without writing. The file reads as its last completed write left it."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__()
+        self._file = open(path, "rb")  # noqa: SIM115 (closed with the view)
+        block = bytearray(self._file.read(_SUPERBLOCK))
+        block[11] = 0
+        block[44:48] = _lookup3(bytes(block[:44])).to_bytes(4, "little")
+        self._head = bytes(block)
+        self._file.seek(0)
+
+    def readable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self._file.seek(offset, whence)
+
+    def tell(self) -> int:
+        return self._file.tell()
+
+    def readinto(self, buffer: Any) -> int:
+        start = self._file.tell()
+        count = self._file.readinto(buffer)
+        if start < _SUPERBLOCK and count:
+            end = min(_SUPERBLOCK, start + count)
+            memoryview(buffer).cast("B")[: end - start] = self._head[start:end]
+        return count
+
+    def close(self) -> None:
+        self._file.close()
+        super().close()
+
+
+def _lookup3(data: bytes) -> int:
+    """Bob Jenkins' lookup3 hash (`hashlittle`, seed 0): HDF5's metadata checksum."""
+    mask = 0xFFFFFFFF
+
+    def rot(x: int, k: int) -> int:
+        return ((x << k) | (x >> (32 - k))) & mask
+
+    a = b = c = (0xDEADBEEF + len(data)) & mask
+    words = [int.from_bytes(data[i:i + 4], "little") for i in range(0, len(data), 4)] if data else []
+    i = 0
+    while len(data) - 4 * i > 12:
+        a, b, c = (a + words[i]) & mask, (b + words[i + 1]) & mask, (c + words[i + 2]) & mask
+        a = ((a - c) & mask) ^ rot(c, 4)
+        c = (c + b) & mask
+        b = ((b - a) & mask) ^ rot(a, 6)
+        a = (a + c) & mask
+        c = ((c - b) & mask) ^ rot(b, 8)
+        b = (b + a) & mask
+        a = ((a - c) & mask) ^ rot(c, 16)
+        c = (c + b) & mask
+        b = ((b - a) & mask) ^ rot(a, 19)
+        a = (a + c) & mask
+        c = ((c - b) & mask) ^ rot(b, 4)
+        b = (b + a) & mask
+        i += 3
+    tail = data[4 * i:]
+    if not tail:
+        return c
+    tail += bytes(12 - len(tail))
+    a = (a + int.from_bytes(tail[0:4], "little")) & mask
+    b = (b + int.from_bytes(tail[4:8], "little")) & mask
+    c = (c + int.from_bytes(tail[8:12], "little")) & mask
+    c = ((c ^ b) - rot(b, 14)) & mask
+    a = ((a ^ c) - rot(c, 11)) & mask
+    b = ((b ^ a) - rot(a, 25)) & mask
+    c = ((c ^ b) - rot(b, 16)) & mask
+    a = ((a ^ c) - rot(c, 4)) & mask
+    b = ((b ^ a) - rot(a, 14)) & mask
+    c = ((c ^ b) - rot(b, 24)) & mask
+    return c
 
 
 def _check_format(path: Path, attrs: Any) -> None:
@@ -383,49 +517,87 @@ def _read(h5: Any, arrays: Mapping[str, np.ndarray]) -> Recording:
 
 
 def _streamed(h5: Any) -> dict[str, int]:
-    """Rows of each streamed array at a streamed file's last flush."""
+    """Rows of each streamed array at a streamed file's last flush, each at most the rows its dataset stores."""
     group = h5[STREAM]
-    return dict(zip(json.loads(group.attrs["names"]), (int(r) for r in group["rows"][()]), strict=True))
+    names = json.loads(group.attrs["names"])
+    counts = [int(r) for r in group["rows"][()]][: len(names)]
+    arrays = _Current(h5)
+    return {name: min(rows, arrays[name].shape[0]) for name, rows in zip(names, counts, strict=True)}
+
+
+def _slot(h5: Any) -> int:
+    """The slot that holds a streamed file's bounded arrays as of its last flush: 0 (/arrays) or 1 (`SLOT1`)."""
+    group = h5[STREAM]
+    rows = group["rows"]
+    return int(rows[-1]) if rows.shape[0] > len(json.loads(group.attrs["names"])) else 0
+
+
+def steps_of(rows: Mapping[str, int], per_step: Iterable[str]) -> int:
+    """Control steps a streamed file holds whole: the fewest rows of its per-step arrays."""
+    return min((rows[name] for name in per_step if name in rows), default=0)
 
 
 def _streamed_steps(h5: Any) -> int:
-    """Control steps a streamed file holds whole: the fewest rows of its per-step arrays."""
-    rows = _streamed(h5)
-    per_step = json.loads(h5[STREAM].attrs["per_step"])
-    return min((rows[name] for name in per_step if name in rows), default=0)
+    return steps_of(_streamed(h5), json.loads(h5[STREAM].attrs["per_step"]))
 
 
 def _shapes(h5: Any) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
     """Shape and dtype of every array as it reads: a streamed file's cut at its last flush (per-step arrays to the
     same control steps; an array of empty rows, not streamed, given its rows)."""
-    shapes = {name: (tuple(ds.shape), ds.dtype) for name, ds in h5["arrays"].items()}
+    arrays = _Current(h5)
+    shapes = {name: (tuple(arrays[name].shape), arrays[name].dtype) for name in h5["arrays"]}
     if STREAM not in h5:
         return shapes
-    steps = _streamed_steps(h5)
-    for name, rows in _streamed(h5).items():
+    rows = _streamed(h5)
+    steps = steps_of(rows, json.loads(h5[STREAM].attrs["per_step"]))
+    for name, count in rows.items():
         shape, dtype = shapes[name]
-        shapes[name] = ((min(shape[0], rows), *shape[1:]), dtype)
+        shapes[name] = ((count, *shape[1:]), dtype)
     for name in json.loads(h5[STREAM].attrs["per_step"]):
         shape, dtype = shapes[name]
         shapes[name] = ((steps, *shape[1:]), dtype)
     return shapes
 
 
+class _Current:
+    """A file's arrays by name: in a streamed file, each bounded array from the slot its last flush wrote."""
+
+    def __init__(self, h5: Any) -> None:
+        self._arrays = h5["arrays"]
+        self._slot1 = h5[SLOT1] if STREAM in h5 and SLOT1 in h5 and _slot(h5) == 1 else None
+
+    def __getitem__(self, name: str) -> Any:
+        if self._slot1 is not None and name in self._slot1:
+            return self._slot1[name]
+        return self._arrays[name]
+
+
 class FileArrays(Mapping[str, np.ndarray]):
     """The arrays of a recording file, read from it when asked: whole by name (`arrays["pose"]`), or a slice of
     rows at a time (`Recording.chunks`). A streamed run's `Result.recording` holds these, so its arrays stay on
-    disk; `handle`: an open file to read through (else each read opens the file)."""
+    disk; `handle`: an open file to read through (else each read opens the file); `memory`: arrays held in memory
+    instead (the end of a streamed run's, before they are written); `run_id`: the file's (`_run_id`) when these
+    were read, checked at every read, so a file replaced since (by a later run streamed to the same path) is an
+    error, not another run's arrays."""
 
-    def __init__(self, path: Path, shapes: dict[str, tuple[tuple[int, ...], np.dtype]], handle: Any = None) -> None:
+    def __init__(self, path: Path, shapes: dict[str, tuple[tuple[int, ...], np.dtype]], handle: Any = None,
+                 memory: Mapping[str, np.ndarray] | None = None, run_id: str | None = None) -> None:
         self.path = Path(path)
         self._shapes = shapes
         self._handle = handle
+        self._memory = dict(memory or {})
+        self.run_id = run_id
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name not in self._shapes:
             raise KeyError(name)
+        if name in self._memory:
+            return self._memory[name]
         with self._group() as group:
             return _read_array(group[name], self._shapes[name])
+
+    def __contains__(self, name: object) -> bool:  # without reading the array (Mapping's reads it)
+        return name in self._shapes
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._shapes)
@@ -441,23 +613,36 @@ class FileArrays(Mapping[str, np.ndarray]):
 
     def read_all(self, h5: Any) -> dict[str, np.ndarray]:
         """Every array, read whole through the open file `h5`."""
-        return {name: _read_array(ds, self._shapes[name]) for name, ds in h5["arrays"].items()}
+        arrays = _Current(h5)
+        return {name: _read_array(arrays[name], self._shapes[name]) for name in self._shapes}
 
     def chunks(self, names: Sequence[str], rows: int | None = None) -> Iterator[dict[str, np.ndarray]]:
         with self._group() as group:
-            yield from _slices({name: group[name] for name in names}, {name: self.shape(name) for name in names},
-                               rows, {name: self._shapes[name][1] for name in names})
+            yield from _slices({name: self._memory[name] if name in self._memory else group[name] for name in names},
+                               {name: self.shape(name) for name in names}, rows,
+                               {name: self._shapes[name][1] for name in names})
 
     @contextmanager
     def _group(self) -> Iterator[Any]:
         if self._handle is not None:
-            yield self._handle["arrays"]
+            yield _Current(self._handle)
             return
         with _open(self.path) as h5:
-            yield h5["arrays"]
+            self._check_same(h5)
+            yield _Current(h5)
+
+    def _check_same(self, h5: Any) -> None:
+        if self.run_id is not None and _run_id(h5) != self.run_id:
+            raise RecordingError(
+                f"{self.path} was replaced since this recording was read (by a later run recorded to the same "
+                "path): its arrays are gone; record each run to its own path (record_to), or save (Result.save) or "
+                "load (mjnav.load_recording) this one before the next run starts")
 
     def save(self, path: Path, metrics: Mapping[str, Any] | None) -> Path:
-        """`Recording.save` of a file-backed recording: its metrics written into its own file, or into a copy."""
+        """`Recording.save` of a file-backed recording: its metrics written into its own file (unless it holds
+        them already), or into a copy."""
+        with _open(self.path) as h5:
+            self._check_same(h5)
         if path.exists() and path.resolve() == self.path.resolve():
             _write_metrics(path, metrics)
             return path
@@ -467,13 +652,23 @@ class FileArrays(Mapping[str, np.ndarray]):
         return path
 
 
+def _run_id(h5: Any) -> str:
+    """A streamed file's own id ("" for a saved one)."""
+    return str(h5.attrs.get("run_id", ""))
+
+
 def _read_array(ds: Any, info: tuple[tuple[int, ...], np.dtype]) -> np.ndarray:
     shape, dtype = info
     if not shape:
         return np.asarray(ds[()])
-    if ds.shape[0] < shape[0]:  # rows of no values (an array of no robots' or movers'), not streamed
+    if _no_values(shape):  # rows of no values (an array of no robots' or movers'), not streamed
         return np.zeros(shape, dtype=dtype)
     return np.asarray(ds[: shape[0]])
+
+
+def _no_values(shape: tuple[int, ...]) -> bool:
+    """Rows of no values (an array of no robots' or movers'): only their count is stored."""
+    return len(shape) > 1 and math.prod(shape[1:]) == 0
 
 
 def _slices(arrays: Mapping[str, Any], shapes: Mapping[str, tuple[int, ...]], rows: int | None = None,
@@ -492,17 +687,20 @@ def _slices(arrays: Mapping[str, Any], shapes: Mapping[str, tuple[int, ...]], ro
 
 
 def _rows(array: Any, shape: tuple[int, ...], start: int, stop: int) -> np.ndarray:
-    if len(array) < shape[0]:  # empty rows, not stored (`_read_array`)
+    if _no_values(shape):  # empty rows, not stored (`_read_array`)
         return np.zeros((stop - start, *shape[1:]), dtype=array.dtype)
     return np.asarray(array[start:stop])
 
 
 def _write_metrics(path: Path, metrics: Mapping[str, Any] | None) -> None:
+    """The metrics into a closed recording file, unless it holds them already (a streamed run's, written once)."""
     import h5py
 
     text = _json(dict(metrics or {}))
+    if json.loads(text) == load_metrics(path):
+        return
     _reserve_file(path, len(text.encode()))
-    with h5py.File(path, "r+", rdcc_nbytes=CHUNK_CACHE_BYTES) as h5:
+    with deferred_signals(), h5py.File(path, "r+", locking=False, rdcc_nbytes=CHUNK_CACHE_BYTES) as h5:
         h5.attrs["metrics"] = text
     _trim(path)
 
@@ -540,22 +738,38 @@ class RecordingStream:
     starts, `write` each flush's rows, `finish` it at the end."""
 
     def __init__(self, path: Path, h5: Any, per_step: frozenset[str], names: list[str],
-                 empty: dict[str, tuple[tuple[int, ...], np.dtype]]) -> None:
+                 empty: dict[str, tuple[tuple[int, ...], np.dtype]], bounded: list[str], run_id: str) -> None:
         self.path = path
         self._h5: Any = h5
         self._per_step = per_step
         self._names = names  # the streamed arrays, in the order of /stream/rows
         self._empty = empty  # arrays of empty rows (no robots' or movers'): only their rows are counted
+        self._bounded = bounded  # the streamed arrays written over at each flush, into the slot not in use
+        self.run_id = run_id
+        self.slot = 0  # the slot of the bounded arrays at the last flush
         self.rows = dict.fromkeys([*names, *empty], 0)  # of each array at the last flush
-        self._pending: tuple[dict[str, list[np.ndarray]], dict[str, np.ndarray]] | None = None
+        self._pending: dict[str, list[np.ndarray]] = {}  # rows to append, of flushes not yet written
+        self._latest: dict[str, np.ndarray] = {}  # the bounded arrays as last given
         self.error: StreamError | None = None  # the write that failed, if one did
+        self._end: tuple[Recording, dict[str, Any]] | None = None  # `finish`'s, once the end is written
+
+    @property
+    def open(self) -> bool:
+        """Whether the SWMR writer is still open (flushes can be written)."""
+        return self._h5 is not None
+
+    @property
+    def steps(self) -> int:
+        """Control steps the file holds whole as of the last flush."""
+        return steps_of(self.rows, self._per_step)
 
     @classmethod
     def create(cls, path: str | Path, head: Recording, appended: Mapping[str, np.ndarray],
                bounded: Mapping[str, np.ndarray], per_step: frozenset[str], step_rows: int) -> RecordingStream:
         """The file, with its head and every array: `appended` (empty: their dtype and row shape; per-step ones
-        chunked by `step_rows`, a flush's), `bounded` (as they are now). It is made under a temporary name and
-        renamed to `path` once whole, so an existing file is replaced only by a readable one."""
+        chunked by `step_rows`, a flush's), `bounded` (as they are now). It is made under a temporary name,
+        switched to SWMR and flushed once, then renamed to `path`, so an existing file is replaced only by a
+        readable one."""
         import h5py
 
         path = Path(path)
@@ -594,9 +808,13 @@ class RecordingStream:
     def _layout(cls, path: Path, h5: Any, head: Recording, appended: Mapping[str, np.ndarray],
                 bounded: Mapping[str, np.ndarray], per_step: frozenset[str], step_rows: int) -> RecordingStream:
         head._write_head(h5, None)
+        run_id = uuid.uuid4().hex
+        h5.attrs["run_id"] = run_id
         head._write_robots(h5)
         group = h5.create_group("arrays")
-        names, empty = [], {}
+        stream = h5.create_group(STREAM)
+        slot1 = h5.create_group(SLOT1)
+        names, empty, slotted = [], {}, []
         for name, array in {**appended, **bounded}.items():
             info = head.fields.get(name, Field("", ""))
             shape = array.shape[1:]
@@ -608,32 +826,38 @@ class RecordingStream:
             rows = step_rows if name in per_step else max(1, EVENT_CHUNK_BYTES // row_bytes)
             compress = {"compression": "gzip", "compression_opts": 4} if rows * math.prod(shape) > 1024 else {}
             fill = {"fillvalue": np.nan} if array.dtype.kind == "f" else {}
-            dataset = group.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape), chunks=(rows, *shape),
-                                           dtype=array.dtype, **compress, **fill)
-            dataset.attrs["unit"], dataset.attrs["description"] = info.unit, info.description
+            for where in (group, slot1) if name in bounded else (group,):
+                dataset = where.create_dataset(name, shape=(0, *shape), maxshape=(None, *shape),
+                                               chunks=(rows, *shape), dtype=array.dtype, **compress, **fill)
+                dataset.attrs["unit"], dataset.attrs["description"] = info.unit, info.description
             names.append(name)
-        stream = h5.create_group(STREAM)
+            if name in bounded:
+                slotted.append(name)
         stream.attrs["names"] = json.dumps(names)
         stream.attrs["per_step"] = json.dumps(sorted(per_step & {*appended}))
-        stream.create_dataset("rows", data=np.zeros(len(names), dtype=np.int64))
-        return cls(path, h5, per_step, names, empty)
+        stream.attrs["bounded"] = json.dumps(slotted)
+        stream.create_dataset("rows", data=np.zeros(len(names) + 1, dtype=np.int64))  # the rows, then the slot
+        return cls(path, h5, per_step, names, empty, slotted, run_id)
 
     def write(self, appended: Mapping[str, np.ndarray], bounded: Mapping[str, np.ndarray]) -> None:
-        """One flush: `appended` rows added, `bounded` arrays written over, `/stream/rows` last, the file flushed.
-        A flush that fails (or is interrupted) is done again whole by the next one."""
-        if self._pending is None:
-            self._pending = ({}, {})
-        rows_to_add, latest = self._pending
+        """One flush: `appended` rows added and every bounded array written whole into the slot not in use, the
+        file flushed; then `/stream/rows` (the rows and that slot, in one write) and the file flushed again. A kill
+        at any point leaves the previous flush readable; a flush that fails (or is interrupted) is done again
+        whole by the next one."""
+        if self._h5 is None:
+            raise StreamError(self.path, OSError(errno.EBADF, "the file is closed"))
         for name, array in appended.items():
-            rows_to_add.setdefault(name, []).append(array)
-        latest.update(bounded)
+            self._pending.setdefault(name, []).append(array)
+        self._latest.update(bounded)
         h5 = self._h5
-        size = sum(a.nbytes for parts in rows_to_add.values() for a in parts) + sum(a.nbytes for a in latest.values())
+        size = (sum(a.nbytes for parts in self._pending.values() for a in parts)
+                + sum(a.nbytes for a in self._latest.values()))
+        slot = 1 - self.slot
         try:
             _reserve(h5.id.get_vfd_handle(), h5.id.get_filesize(), 2 * size + RESERVE_BYTES)
             rows = dict(self.rows)
             arrays = h5["arrays"]
-            for name, parts in rows_to_add.items():
+            for name, parts in self._pending.items():
                 added = np.concatenate(parts) if len(parts) > 1 else parts[0]
                 rows[name] = self.rows[name] + len(added)
                 if name in self._empty or not len(added):
@@ -641,20 +865,22 @@ class RecordingStream:
                 dataset = arrays[name]
                 dataset.resize(rows[name], axis=0)
                 dataset[self.rows[name]:rows[name]] = added
-            for name, array in latest.items():
+            into = h5[SLOT1] if slot == 1 else arrays
+            for name, array in self._latest.items():
                 rows[name] = len(array)
                 if name in self._empty:
                     continue
-                dataset = arrays[name]
+                dataset = into[name]
                 dataset.resize(len(array), axis=0)
                 if len(array):
                     dataset[:] = array
-            h5[f"{STREAM}/rows"][:] = [rows[name] for name in self._names]
+            h5.flush()  # the data, and the datasets' extents, before the counts that point into them
+            h5[f"{STREAM}/rows"][:] = [*(rows[name] for name in self._names), slot]
             h5.flush()
         except (OSError, RuntimeError) as err:
             self.error = StreamError(self.path, err)
             raise self.error from None
-        self.rows, self._pending = rows, None
+        self.rows, self.slot, self._pending = rows, slot, {}
 
     def close(self) -> None:
         """Close the file (idempotent); it stays readable, as of the last flush."""
@@ -668,11 +894,13 @@ class RecordingStream:
     def finish(self, head: Recording, extra: Mapping[str, np.ndarray],
                metrics: Callable[[Recording], dict[str, Any]]) -> tuple[Recording, dict[str, Any]]:
         """Close the file and write its end: `head`'s attributes (complete, reason, times, warnings), `extra` (the
-        arrays of probes that do not stream) and the `metrics` of the recording, computed from the file a chunk
-        at a time. Returns the recording (file-backed) and its metrics. When the end cannot be written (a full
-        disk, or a flush failed), the file is left as of its last flush, and the recording read from it says so."""
-        import h5py
-
+        arrays of probes that do not stream) and the `metrics` of the recording, computed from the file (read-only,
+        a chunk at a time) before one short session writes them all. Returns the recording (file-backed) and its
+        metrics; called again (after an interrupted end), it does what is left. When the end cannot be written (a
+        full disk, a flush failed, the file cannot be opened for writing), the file is left as of its last flush,
+        and the recording read from it says so."""
+        if self._end is not None:
+            return self._end
         self.close()
         if self.error is None:
             try:
@@ -681,34 +909,71 @@ class RecordingStream:
                 self.error = StreamError(self.path, err)
         if self.error is not None:
             return self._unfinished(head, metrics)
+        shapes = self._final_shapes(extra)
         try:
-            with h5py.File(self.path, "r+", rdcc_nbytes=CHUNK_CACHE_BYTES) as h5:
-                h5.attrs.update(head._attributes(None))
-                arrays = h5["arrays"]
-                steps = min((self.rows[name] for name in self._per_step if name in self.rows), default=0)
-                for name, (shape, dtype) in self._empty.items():
-                    rows = steps if name in self._per_step else self.rows[name]
-                    info = Field(str(arrays[name].attrs["unit"]), str(arrays[name].attrs["description"]))
-                    del arrays[name]
-                    _dataset(arrays, name, np.zeros((rows, *shape), dtype=dtype), info)
-                for name, array in extra.items():
-                    _dataset(arrays, name, array, head.fields.get(name, Field("", "")))
-                del h5[STREAM]
-                shapes = _shapes(h5)
-                recording = _read(h5, FileArrays(self.path, shapes, handle=h5))
-                values = metrics(recording)
-                h5.attrs["metrics"] = _json(values)
+            with _open(self.path) as h5:  # read-only: a kill while the metrics are computed leaves it as it was
+                if _run_id(h5) != self.run_id:
+                    raise RecordingError(f"{self.path} was replaced while its run was recorded to it")
+                values = metrics(dataclasses.replace(head, arrays=FileArrays(self.path, shapes, handle=h5,
+                                                                                memory=extra)))
+        except (OSError, RuntimeError, RecordingError) as err:
+            self.error = StreamError(self.path, err)
+            return self._unfinished(head, metrics)
+        try:
+            self._write_end(head, extra, values)
         except (OSError, RuntimeError) as err:
             self.error = StreamError(self.path, err)
-            raise self.error from None
+            return self._unfinished(head, metrics)
         _trim(self.path)
-        return dataclasses.replace(recording, arrays=FileArrays(self.path, shapes)), values
+        recording = load_recording(self.path, lazy=True)
+        self._end = recording, values
+        return self._end
+
+    def _final_shapes(self, extra: Mapping[str, np.ndarray]) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+        """The shape and dtype of every array of the finished file."""
+        with _open(self.path) as h5:
+            shapes = _shapes(h5)
+        for name, (shape, dtype) in self._empty.items():
+            shapes[name] = ((self.steps if name in self._per_step else self.rows[name], *shape), dtype)
+        shapes.update({name: (array.shape, array.dtype) for name, array in extra.items()})
+        return shapes
+
+    def _write_end(self, head: Recording, extra: Mapping[str, np.ndarray], values: dict[str, Any]) -> None:
+        """The one session that writes what SWMR cannot: short (every value is ready), signals deferred until it
+        is closed, without file locking (a reader holding the file open does not stop it); `/stream` deleted last,
+        so the file reads as finished only once all is written. Done again whole if interrupted."""
+        import h5py
+
+        with deferred_signals(), h5py.File(self.path, "r+", locking=False, rdcc_nbytes=CHUNK_CACHE_BYTES) as h5:
+            if STREAM not in h5:  # written already
+                return
+            arrays = h5["arrays"]
+            if self.slot == 1:
+                for name in self._bounded:
+                    if f"{SLOT1}/{name}" in h5:
+                        del arrays[name]
+                        h5.move(f"{SLOT1}/{name}", f"arrays/{name}")
+            for name, (shape, dtype) in self._empty.items():
+                rows = self.steps if name in self._per_step else self.rows[name]
+                info = Field(str(arrays[name].attrs["unit"]), str(arrays[name].attrs["description"]))
+                del arrays[name]
+                _dataset(arrays, name, np.zeros((rows, *shape), dtype=dtype), info)
+            for name, array in extra.items():
+                if name in arrays:
+                    del arrays[name]
+                _dataset(arrays, name, array, head.fields.get(name, Field("", "")))
+            h5.attrs.update(head._attributes(values))
+            del h5[STREAM]
 
     def _unfinished(self, head: Recording, metrics: Callable[[Recording], dict[str, Any]],
                     ) -> tuple[Recording, dict[str, Any]]:
         """The recording of a file whose end could not be written: as far as it goes, marked incomplete."""
         assert self.error is not None
-        kept = load_recording(self.path, lazy=True)
+        try:
+            kept = load_recording(self.path, lazy=True)
+        except RecordingError as err:
+            raise StreamError(self.path, OSError(errno.EIO, f"{self.error.strerror}; the file cannot be read "
+                                                            f"either ({err})")) from None
         why = (head.reason if head.reason == str(self.error) else
                f"{head.reason or 'the run finished'}, but the end of its recording could not be written "
                f"({self.error.strerror})")

@@ -35,6 +35,7 @@ from mjnav.compose import CompiledScene, compile_scene
 from mjnav.constants import MAX_RECORDING_BYTES, RECORDING_FLUSH_BYTES, RECORDING_FLUSH_S
 from mjnav.controllers import Controller, make_controller
 from mjnav.controllers.base import Decisions, GroupDecider, Observations
+from mjnav.outputs import deferred_signals
 from mjnav.probes import Arrival, PerStep, Probe, StepState, control_periods, control_steps, default_probes
 from mjnav.recording import SUFFIX as RECORDING_SUFFIX
 from mjnav.recording import UNFINISHED, Recording, RecordingStream, RunInfo, StreamError, versions
@@ -142,7 +143,11 @@ class Simulation:
         self.n_robots = len(scenario.robots)
         self.n_agents = self.n_robots + len(scenario.movers)
         self.make_probes = probes  # a factory: every reset starts fresh probes
-        # control steps between two flushes of a streamed recording: RECORDING_FLUSH_S, or fewer for a large fleet
+        # what a run's result holds as its metrics (and its streamed file stores, once): `metrics.compute`, or
+        # more (the CLI adds `sensed_fraction`)
+        self.measure: Callable[[Recording], dict[str, Any]] = metrics.compute
+        # control steps between two flushes of a streamed recording: RECORDING_FLUSH_S, or fewer for a large fleet;
+        # a flush comes sooner still when the rows held (events such as sensed pairs too) pass RECORDING_FLUSH_BYTES
         step_bytes = sum(p.step_bytes(self) for p in probes() if isinstance(p, PerStep))
         self.flush_steps = max(1, min(round(RECORDING_FLUSH_S / scenario.control_period),
                                       RECORDING_FLUSH_BYTES // max(step_bytes, 1)))
@@ -332,7 +337,7 @@ class Simulation:
         self.arrival.update(world.time, self.reached)
         if self._stream is not None:
             self._unflushed += 1
-            if self._unflushed >= self.flush_steps:
+            if self._unflushed >= self.flush_steps or self._held_bytes() >= RECORDING_FLUSH_BYTES:
                 before = tick()
                 self._flush()
                 stages["record"] += tick() - before
@@ -435,6 +440,7 @@ class Simulation:
         if self._stream is not None:
             self._stream.close()
         self._stream, self._streamed, self._unflushed = None, None, 0
+        self._holding = [p for p in self._streaming() if _overrides(p, Probe, "held_bytes")]
         if self.record_to is None:
             return
         appended: dict[str, np.ndarray] = {}
@@ -454,22 +460,28 @@ class Simulation:
         self._stream = RecordingStream.create(self.record_to, head, appended, bounded, frozenset(per_step),
                                               self.flush_steps)
 
+    def _held_bytes(self) -> int:
+        """Bytes of the events the probes hold for the next flush (sensed pairs: they vary with the crowd)."""
+        return sum(p.held_bytes() for p in self._holding)
+
     def _flush(self) -> None:
         """The rows recorded since the last flush, and the bounded arrays as they are, into the file (between two
-        control periods)."""
+        control periods). Signals are deferred until it is over: every probe's rows are taken and handed to the
+        file, or none (a Ctrl-C halfway would lose the rows of the probes taken)."""
         assert self._stream is not None
-        appended: dict[str, np.ndarray] = {}
-        bounded: dict[str, np.ndarray] = {}
-        for probe in self._streaming():
-            appended.update(probe.take(self))
-            bounded.update(probe.snapshot(self))
-        self._unflushed = 0
-        self._stream.write(appended, bounded)
+        with deferred_signals():
+            appended: dict[str, np.ndarray] = {}
+            bounded: dict[str, np.ndarray] = {}
+            for probe in self._streaming():
+                appended.update(probe.take(self))
+                bounded.update(probe.snapshot(self))
+            self._unflushed = 0
+            self._stream.write(appended, bounded)
 
     def _finish_stream(self, reason: str | None) -> Result:
         assert self._stream is not None
         stream = self._stream
-        if stream.error is None:
+        if stream.error is None and stream.open:
             with contextlib.suppress(StreamError):  # noted in `stream.error`: the file ends at its last flush
                 self._flush()
         streaming = self._streaming()
@@ -478,7 +490,7 @@ class Simulation:
             if probe not in streaming:
                 extra.update(probe.finalize(self))
         head = dataclasses.replace(self._head(), complete=reason is None, reason=reason or "")
-        recording, values = stream.finish(head, extra, metrics.compute)
+        recording, values = stream.finish(head, extra, self.measure)
         return Result(values, recording)
 
     def run_info(self) -> RunInfo:
@@ -492,14 +504,22 @@ class Simulation:
         """Metrics and recording of the run so far (the run need not be done); `reason`: why it stopped early.
 
         A streamed run's file is finished here: its result is the same on every further call, and the run cannot
-        go on (reset() starts a new one)."""
+        go on (reset() starts a new one, whose file replaces this one: this result's arrays, read from the file,
+        are then an error, `RecordingError`; its metrics stay). An end that cannot be written leaves the file as of
+        its last flush, and the result says so (`stream_error`); StreamError only when not even that can be read."""
         self.close()
         if self._stream is not None:
             if self._streamed is None:
                 self._streamed = self._finish_stream(reason)
             return self._streamed
         recording = dataclasses.replace(self.recording(), complete=reason is None, reason=reason or "")
-        return Result(metrics.compute(recording), recording)
+        return Result(self.measure(recording), recording)
+
+    @property
+    def stream_error(self) -> StreamError | None:
+        """The write of the streamed recording that failed, if one did (its file holds the run up to its last
+        flush)."""
+        return None if self._stream is None else self._stream.error
 
     def run(self, *, seed: int | None = None, observers: Iterable[Observer] = ()) -> Result:
         """Reset, step until done, and return the result. A stopwatch times the run."""
@@ -517,8 +537,8 @@ class Simulation:
                 reason = f"interrupted by {signal.Signals(signum).name} at t = {self.time:.3f} s"
                 raise RunInterrupted(reason, self.result(reason), signum) from err
             result = self.result()
-            if self._stream is not None and self._stream.error is not None:  # the end could not be written
-                raise RunStopped(str(self._stream.error), result)
+            if self.stream_error is not None:  # the end could not be written: the result says how far the file goes
+                raise RunStopped(str(self.stream_error), result)
             return result
         finally:
             self.close()

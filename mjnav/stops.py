@@ -15,9 +15,8 @@ import signal
 from collections.abc import Iterator
 from typing import Any
 
+from mjnav.outputs import SIGNALS
 from mjnav.simulation import Observer, Simulation, Terminated
-
-SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
 
 
 class Stops(Observer):

@@ -27,7 +27,8 @@ def attached(scenario):
         ramped = controller_class(robot.controller.type).profile(robot.controller.settings()) == "ramp"
         child = build_robot(robot.body, colors[k], robot.controller.params.get("lookahead"), ramped)
         frame = spec.worldbody.add_frame(pos=[*robot.start, 0.0], quat=list(compose._yaw_quat(robot.yaw)))
-        compose._take_options(child, spec)
+        for name in fleet.option_fields():  # the scene's options on the robot too: no conflict to warn of
+            setattr(child.option, name, getattr(spec.option, name))
         spec.attach(child, frame=frame, prefix=f"{robot.name}/")
     for mover in scenario.movers:
         compose._add_mover(spec, mover)
@@ -92,6 +93,31 @@ def test_a_robot_model_with_assets_classes_and_degrees_is_carried_whole(tmp_path
     paint = mujoco.mj_name2id(built, mujoco.mjtObj.mjOBJ_MATERIAL, "mjnav.kind0/paint")
     assert paint >= 0 and set(built.geom_matid[chassis]) == {paint}
     assert np.allclose(built.geom_quat[chassis], reference.geom_quat[chassis])
+
+
+PYRAMID = "v -0.02 -0.02 0\nv 0.02 -0.02 0\nv 0.02 0.02 0\nv -0.02 0.02 0\nv 0 0 0.03\n" + \
+    "f 1 2 3\nf 1 3 4\nf 1 2 5\nf 2 3 5\nf 3 4 5\nf 4 1 5\n"
+
+
+def test_a_robot_models_mesh_files_are_found_from_its_own_folder_wherever_the_run_starts(tmp_path, monkeypatch):
+    (tmp_path / "robot" / "meshes").mkdir(parents=True)
+    (tmp_path / "robot" / "meshes" / "hat.obj").write_text(PYRAMID)
+    model = Path(MODEL).read_text().replace('autolimits="true"/>', 'autolimits="true" meshdir="meshes"/>'
+                                            '<asset><mesh name="hat" file="hat.obj"/></asset>')
+    model = model.replace('<geom name="chassis"', '<geom name="hat" type="mesh" mesh="hat" class="visual" '
+                          'pos="0 0 0.05"/><geom name="chassis"')
+    (tmp_path / "robot" / "hatted.xml").write_text(model)
+    (tmp_path / "elsewhere").mkdir()
+    monkeypatch.chdir(tmp_path / "elsewhere")  # a hat.obj here must not be the one found
+    (tmp_path / "elsewhere" / "hat.obj").write_text(PYRAMID.replace("0.03", "0.3"))
+    robots = '<robot name="a" pos="0 0" goal="1 0"/><robot name="b" pos="0 1" goal="1 1"/>'
+    scenario = loads(scenario_xml(robots).replace(f'model="{MODEL}"', f'model="{tmp_path / "robot" / "hatted.xml"}"'))
+    built = compose.compile_scene(scenario).model
+    assert built.nmesh == 1  # one mesh for the kind
+    reference = attached(scenario)  # a mesh per robot, each with its own bounding-volume tree
+    assert differences(built, reference, skip=("mesh_", "bvh_", "geom_dataid", "geom_quat", "names", "name_")) == []
+    assert np.allclose(built.geom_quat, reference.geom_quat)
+    assert np.ptp(built.mesh_vert, axis=0).max() < 0.1  # the robot's 3 cm pyramid, not the 30 cm one beside the run
 
 
 def test_a_robot_model_with_a_keyframe_is_refused_naming_what_it_holds(tmp_path):

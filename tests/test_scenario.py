@@ -22,14 +22,14 @@ def test_defaults_and_overrides():
     assert a.controller.params["alpha"] == 1.0 and b.controller.params["alpha"] == 2.0
     assert b.controller.safety_radius == 0.4 and a.controller.safety_radius == 0.3
     assert a.yaw == pytest.approx(0.0) and b.yaw == 0.5  # default yaw faces the goal
-    assert scn.control_rate == 50 and scn.substeps == 5 and scn.timestep == pytest.approx(0.004)
+    assert scn.control_rate == 50 and scn.substeps == 10 and scn.timestep == pytest.approx(0.002)
 
 
-@pytest.mark.parametrize(("rate", "substeps"), [(50, 5), (20, 13), (30, 9), (100, 3), (400, 1), (1000, 1)])
-def test_the_default_timestep_cuts_the_control_period_into_whole_steps_of_at_most_4_ms(rate, substeps):
+@pytest.mark.parametrize(("rate", "substeps"), [(50, 10), (20, 25), (30, 17), (33, 16), (400, 2), (1000, 1)])
+def test_the_default_timestep_cuts_the_control_period_into_whole_steps_of_at_most_2_ms(rate, substeps):
     scn = scenario.loads(scenario_xml(ROBOT, controller=f'rate="{rate}"'))
     assert scn.substeps == substeps and scn.timestep * substeps == pytest.approx(1 / rate)
-    assert scn.timestep <= 0.004 + 1e-12
+    assert scn.timestep <= 0.002 + 1e-12
 
 
 def test_circle_generator_sends_each_robot_to_its_antipode():

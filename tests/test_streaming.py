@@ -296,3 +296,237 @@ def test_memory_is_flat_in_the_length_of_a_streamed_run(tmp_path):
         held.append(sum(math.prod(arrays.shape(name)) * arrays.dtype(name).itemsize for name in arrays))
     grown, would_grow = peaks[1] - peaks[0], held[1] - held[0]
     assert would_grow > 30e6 and grown < 8e6, (grown, would_grow)
+
+
+# -- review fixes: a kill or a signal at any moment, a reader holding the file, a second run to the same path -----
+
+KILLED = textwrap.dedent("""
+    import os, sys
+    import h5py
+    from mjnav import scenario
+    from mjnav.simulation import Simulation
+    from tests.conftest import scenario_xml
+    from tests.test_streaming import MOVER, ROBOTS, CRATE
+
+    where, count = sys.argv[2], int(sys.argv[3])
+    calls = [0]
+
+    def killing(real, match=lambda *args: True, after=False):
+        def call(*args):
+            if match(*args):
+                calls[0] += 1
+                if calls[0] == count and not after:
+                    os._exit(9)  # as a SIGKILL: nothing more of the process runs
+            value = real(*args)
+            if after and match(*args) and calls[0] == count:
+                os._exit(9)
+            return value
+        return call
+
+    if where == "flush":  # the k-th flush of the file by HDF5, not done
+        h5py.File.flush = killing(h5py.File.flush)
+    elif where == "metrics":  # while the end's metrics are computed
+        Simulation.measure = property(lambda self: killing(lambda rec: {}), lambda self, value: None)
+    elif where == "end":  # the end's session, once /stream is deleted, before the file is closed
+        h5py.Group.__delitem__ = killing(h5py.Group.__delitem__, lambda self, name: name == "stream", after=True)
+    elif where == "attrs":  # the end's session, once the attributes are written
+        h5py.AttributeManager.update = killing(h5py.AttributeManager.update, after=True)
+    text = scenario_xml(ROBOTS, head='name="everything" duration="3"', world=CRATE, sensor='radius="2"')
+    sim = Simulation(scenario.loads(text.replace("</robots>", MOVER)), world="unicycle", record_to=sys.argv[1])
+    sim.flush_steps = 20
+    sim.run(seed=3)
+    """)
+
+
+def _killed(tmp_path, where, count):
+    path = tmp_path / f"{where}_{count}.h5"
+    done = subprocess.run([sys.executable, "-c", KILLED, str(path), where, str(count)], capture_output=True,
+                          text=True, timeout=300, cwd=constants.REPO_DIR)
+    assert done.returncode == 9, done.stderr
+    return path
+
+
+def _consistent(rec, step=20):
+    """A killed run's recording as of one flush: per-step arrays of the same steps, the bounded arrays of the same
+    flush (the smallest gap of any close pair is the smallest of the per-step gaps)."""
+    steps = len(rec.time)
+    assert steps % step == 0 and not rec.complete
+    assert np.allclose(np.diff(rec.time), 0.02) and np.isfinite(rec.pose).all()
+    assert len(rec.pose) == len(rec.status) == len(rec.min_gap) == len(rec.mover_position) == steps
+    assert len(rec.close_pairs) == len(rec.close_pair_gap) and len(rec.contact_pairs) == len(rec.contact_time)
+    assert (rec.sensed_pairs[:, 0] < steps).all()
+    if steps:
+        gaps = rec.min_gap[np.isfinite(rec.min_gap)]
+        assert (len(gaps) == 0 and len(rec.close_pair_gap) == 0) or rec.close_pair_gap.min() == gaps.min()
+    return steps
+
+
+def test_a_kill_at_any_point_of_a_flush_leaves_the_previous_flush_readable(tmp_path):
+    """Each flush is two of HDF5's: the data (the rows, the bounded arrays into the slot not in use), then the
+    counts and the slot. Killed before either, the file reads as of the previous flush, whole."""
+    steps = [_consistent(mjnav.load_recording(_killed(tmp_path, "flush", count))) for count in (3, 4, 5, 6, 7)]
+    assert steps == [0, 20, 20, 40, 40]
+
+
+def test_a_kill_at_any_point_of_the_end_leaves_a_readable_file(tmp_path):
+    """While the metrics are computed the file is closed; killed inside the end's short session, it is marked open
+    for write, which HDF5 refuses: mjnav reads it as of its last flush all the same."""
+    for where in ("metrics", "attrs", "end"):
+        path = _killed(tmp_path, where, 1)
+        rec = mjnav.load_recording(path)
+        assert _consistent(rec, step=1) == 150 and "stopped before it finished" in rec.reason, where
+        lazy = mjnav.load_recording(path, lazy=True)
+        np.testing.assert_array_equal(lazy.pose, rec.pose)
+        assert load_metrics(path) == {}
+    with pytest.raises(OSError, match="already open for write"):
+        h5py.File(path, "r")
+
+
+def test_a_damaged_streamed_file_is_a_recording_error(tmp_path):
+    path = tmp_path / "r.h5"
+    sim = Simulation(scenario.loads(scenario_xml('<robot name="a" pos="0 0" goal="9 0"/>')), world="unicycle",
+                     record_to=path)
+    sim.flush_steps = 5
+    sim.reset()
+    for _ in range(12):
+        sim.step()
+    sim._stream.close()
+    with h5py.File(path, "r+") as h5:  # counts beyond the rows stored: capped, never read past a dataset's end
+        h5[f"{STREAM}/rows"][:-1] = 1000
+    rec = mjnav.load_recording(path)
+    assert len(rec.time) == len(rec.pose) == 10
+    with h5py.File(path, "r+") as h5:
+        del h5["arrays/time"]
+    with pytest.raises(recording.RecordingError, match=f"{path}: a damaged or truncated recording"):
+        mjnav.load_recording(path)
+
+
+READER = "import h5py, sys, time; f = h5py.File(sys.argv[1], 'r', swmr=True); print('open', flush=True); time.sleep(60)"
+
+
+def test_a_reader_holding_the_file_open_does_not_stop_its_end(tmp_path):
+    path = tmp_path / "r.h5"
+    sim = mjnav.load("swap_2", world="unicycle", duration=2.0, record_to=path)
+    sim.flush_steps = 20
+    sim.reset()
+    for _ in range(30):
+        sim.step()
+    reader = subprocess.Popen([sys.executable, "-c", READER, str(path)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert reader.stdout.readline().strip() == "open"
+        while not sim.done:
+            sim.step()
+        result = sim.result()
+    finally:
+        reader.kill()
+        reader.wait()
+    assert result.recording.complete and result.metrics["control_steps"] == 200
+    assert mjnav.load_recording(path).complete
+
+
+def test_an_end_that_cannot_be_written_stops_the_run_with_what_was_flushed(tmp_path, monkeypatch, capsys):
+    def refused(self, *args):
+        raise OSError(11, "unable to lock file")
+
+    monkeypatch.setattr(recording.RecordingStream, "_write_end", refused)
+    path = tmp_path / "swap_2.h5"
+    with pytest.raises(RunStopped) as stop:
+        mjnav.load("swap_2", world="unicycle", duration=2.0, record_to=path).run()
+    rec = stop.value.result.recording
+    assert not rec.complete and f"cannot write the recording to {path}: unable to lock file" in rec.reason
+    assert len(rec.time) == 100 and stop.value.result.metrics["complete"] is False
+    assert main(["run", SWAP, "--no-video", "--quiet", "--world", "unicycle", "--duration", "1",
+                 "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "unable to lock file" in err and "nothing was simulated" not in err and "is kept" in err
+
+
+def test_a_signal_during_a_flush_waits_for_its_end(tmp_path, monkeypatch):
+    """SIGINT right after one probe handed its rows over: the flush ends first, so every probe's rows reach the
+    file (none is lost), and the run is then interrupted."""
+    from mjnav import probes
+
+    monkeypatch.setattr(signal, "SIGINT", signal.SIGINT)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    take, calls = probes.PerStep.take, []
+
+    def interrupted(self, sim):
+        rows = take(self, sim)
+        if type(self) is probes.Trajectory:
+            calls.append(1)
+            if len(calls) == 3:  # the second flush after the file's first
+                os.kill(os.getpid(), signal.SIGINT)
+        return rows
+
+    monkeypatch.setattr(probes.PerStep, "take", interrupted)
+    try:
+        with pytest.raises(mjnav.simulation.RunInterrupted) as stop:
+            streamed(scenario.loads(scenario_xml(ROBOTS[:200])), tmp_path / "r.h5", duration=6.0)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    result = stop.value.result
+    rec = mjnav.load_recording(tmp_path / "r.h5")
+    steps = len(rec.time)
+    assert steps == 2 * FLUSH_STEPS and result.metrics["control_steps"] == 2 * steps  # two robots
+    assert len(rec.status) == len(rec.min_gap) == len(rec.pose) == steps and np.allclose(np.diff(rec.time), 0.02)
+
+
+def test_a_second_run_to_the_same_file_makes_the_first_results_arrays_an_error(tmp_path):
+    path = tmp_path / "r.h5"
+    sim = mjnav.load("swap_2", world="unicycle", duration=1.0, record_to=path)
+    first = sim.run(seed=1)
+    pose = first.recording.pose
+    assert first.recording.rows("time") == 50
+    second = sim.run(seed=2)
+    with pytest.raises(recording.RecordingError, match="was replaced since this recording was read"):
+        first.recording.pose  # noqa: B018
+    with pytest.raises(recording.RecordingError, match="was replaced"):
+        first.save(tmp_path / "copy")
+    assert first.metrics["control_steps"] == 100  # held in memory
+    np.testing.assert_array_equal(second.recording.pose[0], pose[0])
+
+
+def test_a_result_after_an_interrupted_end_finishes_the_file(tmp_path):
+    sim = mjnav.load("swap_2", world="unicycle", duration=1.0, record_to=tmp_path / "r.h5")
+    sim.reset()
+    while not sim.done:
+        sim.step()
+    compute, calls = sim.measure, []
+
+    def interrupted(rec):
+        calls.append(1)
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+        return compute(rec)
+
+    sim.measure = interrupted
+    with pytest.raises(KeyboardInterrupt):
+        sim.result()
+    result = sim.result()
+    assert result.recording.complete and result.metrics["control_steps"] == 100
+    assert mjnav.load_recording(tmp_path / "r.h5").complete
+
+
+def test_sensed_pairs_bring_a_flush_sooner(tmp_path, monkeypatch):
+    monkeypatch.setattr(mjnav.simulation, "RECORDING_FLUSH_BYTES", 240)  # ten steps of two robots' pairs
+    path = tmp_path / "r.h5"
+    sim = mjnav.load("swap_2", world="unicycle", duration=2.0, record_to=path)
+    sim.flush_steps = 1000
+    sim.reset()
+    for _ in range(25):
+        sim.step()
+    assert _rows(path) == 20
+
+
+def test_a_run_writes_its_streamed_files_metrics_once(tmp_path, monkeypatch):
+    opened, real = [], h5py.File
+
+    def counting(name, mode="r", *args, **kwargs):
+        opened.append(mode)
+        return real(name, mode, *args, **kwargs)
+
+    monkeypatch.setattr(h5py, "File", counting)
+    assert main(["run", SWAP, "--no-video", "--quiet", "--world", "unicycle", "--duration", "1",
+                 "--out", str(tmp_path), "--metrics", str(tmp_path / "m.json")]) == 0
+    assert opened.count("r+") == 1
+    assert load_metrics(tmp_path / "swap_2.h5") == json.loads((tmp_path / "m.json").read_text())
