@@ -37,7 +37,7 @@ WHEEL_TIME_CONSTANT = 0.01  # s, sets the velocity actuator gain kv = m R^2 / (2
 VISUAL_GROUP = 2
 
 # Limits on what a scenario may ask for, each with the reason it needs one.
-MAX_ROBOTS = 10_000  # robots in a scenario: the largest the scaling benchmark runs (ideal world)
+MAX_ROBOTS = 10_000  # robots in a scenario: the largest the scaling benchmark runs (both worlds)
 MAX_MOVERS = 1_000  # movers in a scenario: each is a MuJoCo body and a sensed agent
 MAX_PILLARS = 10_000  # pillars of one <pillars> field: each is a static geom the routes plan around
 MAX_WORLD_COPIES = 10_000  # copies nested <replicate> elements in <world> make of one element
@@ -45,8 +45,8 @@ MAX_MOVER_RADIUS = 2.0  # m: a mover is an agent the robots sense and pass (a pe
 VALIDATE_BUILDS_UP_TO = 500  # robots `mjnav validate` builds whole; a larger fleet is checked one robot of each kind
 # building a scene's model (`compose.build_seconds`): composing and parsing it is linear (`mjnav.fleet`), MuJoCo's
 # compiler quadratic (mj_setConst; `benchmarks/mujoco_upstream.py`); measured by `benchmarks/scaling.py`
-BUILD_S_PER_ROBOT = 0.4e-3
-BUILD_S_PER_ROBOT_SQUARED = 1.5e-6
+BUILD_S_PER_ROBOT = 0.25e-3  # composing and parsing: 0.32 s for 1000 robots, 2.5 s for 10,000
+BUILD_S_PER_ROBOT_SQUARED = 1.3e-6  # MuJoCo compile(): 1.3 s for 1000 robots, 132 s for 10,000
 # The longest physics step a scenario gets by default (config.default_timestep): any control rate gets whole steps.
 # 4 ms would halve the physics and keeps the open-loop fidelity figures, but doubles the wheel servo's tracking error
 # at the end of a period (7.2 -> 12.5 mm/s), which is outside the filter's margin, and the stress suite then finds

@@ -11,8 +11,10 @@ import contextlib
 import os
 import signal
 import tempfile
+import threading
 from collections.abc import Iterable, Iterator
 from pathlib import Path
+from typing import Any
 
 from mjnav.spec import Scenario
 
@@ -85,18 +87,43 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
 
 @contextlib.contextmanager
 def deferred_signals() -> Iterator[None]:
-    """`SIGNALS` held back inside the block (blocked for this thread) and delivered once it ends, so a handler
-    that raises (Ctrl-C's KeyboardInterrupt, `mjnav.stops`' Terminated) cannot stop a write halfway: a flush of a
-    streamed recording, the end of its file. Where threads cannot block signals (Windows), nothing is deferred."""
-    if not hasattr(signal, "pthread_sigmask"):
+    """`SIGNALS` held back inside the block and delivered again once it ends, so a handler that raises (Ctrl-C's
+    KeyboardInterrupt, `mjnav.stops`' Terminated) cannot stop a write halfway: a flush of a streamed recording,
+    the end of its file. Python runs signal handlers in the main thread only, so elsewhere nothing can stop the
+    block and nothing is deferred. (Blocking the signals would not do: another thread of the process, one of a
+    native library's, may take them, and Python still runs its handler in the main thread.)"""
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, [])  # only asks: an interrupt here changes nothing
+    previous: dict[int, Any] = {int(signum): signal.getsignal(signum) for signum in SIGNALS}  # only asks
+    came: list[int] = []
+    holding = [True]
+
+    def hold(signum: int, frame: Any) -> None:
+        if holding[0]:
+            came.append(signum)
+        else:  # still installed after the block (an interrupt while the handlers were put back): pass it on
+            _deliver(signum, previous[signum], frame)
+
     try:
-        signal.pthread_sigmask(signal.SIG_BLOCK, SIGNALS)
+        for signum in SIGNALS:
+            signal.signal(signum, hold)
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, before)  # a signal that came meanwhile is delivered now
+        holding[0] = False
+        for number, handler in previous.items():
+            signal.signal(number, signal.SIG_DFL if handler is None else handler)
+        for number in dict.fromkeys(came):  # each as it came, to the handler it was meant for
+            signal.raise_signal(number)
+
+
+def _deliver(signum: int, handler: Any, frame: Any) -> None:
+    if callable(handler):
+        handler(signum, frame)
+    elif handler != signal.SIG_IGN:
+        signal.signal(signum, signal.SIG_DFL)
+        signal.raise_signal(signum)
+
 
 TEMP_MARK = ".partial"  # in the hidden temporary name of a file being written: .<stem>.<random>.partial<suffix>
 _STEM_KEPT = 200  # characters of the target's stem kept in a temporary name (a long target's stays within NAME_MAX)

@@ -5,7 +5,10 @@ partial result kept and written. Any later one, and any that comes once the run 
 assembled and its outputs written), is only noted: the outputs are finished whole, then the command exits with the
 first signal's status (128 + its number). SIGKILL cannot be handled; the outputs are written whole or not at all
 (`mjnav.outputs.replacing`), so even it leaves no partial file under an output's name, but for the recording of
-`run --out`: streamed as the run goes, it is left readable up to its last flush, and says it is incomplete.
+`run --out`: streamed as the run goes, it is left readable by `mjnav.load_recording` up to its last flush, and
+says it is incomplete (killed in the milliseconds its end is written, other HDF5 tools need `h5clear -s` first).
+A signal that comes while a flush of that recording, or its end, is written waits for the write to finish
+(`mjnav.outputs.deferred_signals`).
 """
 
 from __future__ import annotations

@@ -330,7 +330,8 @@ KILLED = textwrap.dedent("""
     elif where == "end":  # the end's session, once /stream is deleted, before the file is closed
         h5py.Group.__delitem__ = killing(h5py.Group.__delitem__, lambda self, name: name == "stream", after=True)
     elif where == "attrs":  # the end's session, once the attributes are written
-        h5py.AttributeManager.update = killing(h5py.AttributeManager.update, after=True)
+        h5py.AttributeManager.update = killing(h5py.AttributeManager.update,
+                                               lambda self, values: values.get("metrics", "{}") != "{}", after=True)
     text = scenario_xml(ROBOTS, head='name="everything" duration="3"', world=CRATE, sensor='radius="2"')
     sim = Simulation(scenario.loads(text.replace("</robots>", MOVER)), world="unicycle", record_to=sys.argv[1])
     sim.flush_steps = 20
@@ -384,8 +385,8 @@ def test_a_kill_at_any_point_of_the_end_leaves_a_readable_file(tmp_path):
 
 def test_a_damaged_streamed_file_is_a_recording_error(tmp_path):
     path = tmp_path / "r.h5"
-    sim = Simulation(scenario.loads(scenario_xml('<robot name="a" pos="0 0" goal="9 0"/>')), world="unicycle",
-                     record_to=path)
+    sim = Simulation(scenario.loads(scenario_xml('<robot name="a" pos="0 0" goal="9 0"/>', head='name="one"')),
+                     world="unicycle", record_to=path)
     sim.flush_steps = 5
     sim.reset()
     for _ in range(12):
@@ -433,7 +434,8 @@ def test_an_end_that_cannot_be_written_stops_the_run_with_what_was_flushed(tmp_p
     with pytest.raises(RunStopped) as stop:
         mjnav.load("swap_2", world="unicycle", duration=2.0, record_to=path).run()
     rec = stop.value.result.recording
-    assert not rec.complete and f"cannot write the recording to {path}: unable to lock file" in rec.reason
+    assert stop.value.reason == f"cannot write the recording to {path}: unable to lock file"
+    assert not rec.complete and "could not be written (unable to lock file): the file holds t <= 1.98 s" in rec.reason
     assert len(rec.time) == 100 and stop.value.result.metrics["complete"] is False
     assert main(["run", SWAP, "--no-video", "--quiet", "--world", "unicycle", "--duration", "1",
                  "--out", str(tmp_path)]) == 2
@@ -459,9 +461,11 @@ def test_a_signal_during_a_flush_waits_for_its_end(tmp_path, monkeypatch):
         return rows
 
     monkeypatch.setattr(probes.PerStep, "take", interrupted)
+    sim = mjnav.load("swap_2", world="unicycle", duration=6.0, record_to=tmp_path / "r.h5")
+    sim.flush_steps = FLUSH_STEPS
     try:
         with pytest.raises(mjnav.simulation.RunInterrupted) as stop:
-            streamed(scenario.loads(scenario_xml(ROBOTS[:200])), tmp_path / "r.h5", duration=6.0)
+            sim.run()
     finally:
         signal.signal(signal.SIGINT, previous)
     result = stop.value.result
@@ -510,7 +514,9 @@ def test_a_result_after_an_interrupted_end_finishes_the_file(tmp_path):
 def test_sensed_pairs_bring_a_flush_sooner(tmp_path, monkeypatch):
     monkeypatch.setattr(mjnav.simulation, "RECORDING_FLUSH_BYTES", 240)  # ten steps of two robots' pairs
     path = tmp_path / "r.h5"
-    sim = mjnav.load("swap_2", world="unicycle", duration=2.0, record_to=path)
+    pairs = '<robot name="a" pos="0 0" goal="9 0"/><robot name="b" pos="0 1" goal="9 1"/>'  # each senses the other
+    sim = Simulation(scenario.loads(scenario_xml(pairs, head='name="pairs"', sensor='radius="2"')),
+                     world="unicycle", record_to=path)
     sim.flush_steps = 1000
     sim.reset()
     for _ in range(25):
