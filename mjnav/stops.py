@@ -48,14 +48,18 @@ class Stops(Observer):
 
 @contextlib.contextmanager
 def handled() -> Iterator[Stops]:
-    """`SIGNALS` handled by a fresh `Stops` inside the block; the previous handlers come back after it."""
+    """`SIGNALS` handled by a fresh `Stops` inside the block; the previous handlers come back after it, but that
+    after a signal a default handler (the process would die) comes back as ignored."""
     stops = Stops()
     previous = {signum: signal.signal(signum, stops.handle) for signum in SIGNALS}
     try:
         yield stops
     finally:
         for signum, handler in previous.items():
-            signal.signal(signum, handler)
+            # once a signal has come the command ends with its status: a later one must not end the process
+            # before it returns, as the default handler would (a second SIGTERM right after the first)
+            late = stops.received is not None and handler == signal.SIG_DFL
+            signal.signal(signum, signal.SIG_IGN if late else handler)
 
 
 def ignored() -> None:

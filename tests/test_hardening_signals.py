@@ -140,3 +140,21 @@ def test_a_stopped_sweep_removes_the_temporary_recordings_of_its_runs(tmp_path):
         path.write_text("")
     sweep._remove_partial(items)
     assert not mine.exists() and all(path.exists() for path in others)
+
+
+def test_once_a_signal_has_come_a_default_handler_comes_back_ignored():
+    """A second SIGTERM landing between the handlers' restore and the process's exit must not kill it."""
+    from mjnav import stops
+
+    previous = signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        with stops.handled() as noted:
+            noted.disarm()  # as once the run is over: the signal is only noted
+            os.kill(os.getpid(), signal.SIGTERM)
+        assert noted.received == signal.SIGTERM and signal.getsignal(signal.SIGTERM) == signal.SIG_IGN
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        with stops.handled():
+            pass  # no signal came: the default comes back
+        assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL
+    finally:
+        signal.signal(signal.SIGTERM, previous)
