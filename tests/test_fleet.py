@@ -136,3 +136,23 @@ def test_mujocos_text_of_a_spec_reads_back_to_the_same_numbers():
     body.add_geom(size=[1 / 9, 0, 0])
     again = mujoco.MjSpec.from_string(fleet.to_xml(spec)).compile()
     assert differences(again, spec.compile()) == []
+
+
+def test_a_pile_up_of_robots_stays_well_inside_the_arena_the_rule_reserves():
+    """go-to-goal robots on a circle all drive through its centre and push: the contacts and their rows at their
+    most, against the per-robot part of `compose.arena_bytes` (the rest is the broad phase's pair buffers)."""
+    from mjnav.simulation import Simulation
+
+    robots = '<circle count="30" radius="1.5"/>'
+    text = scenario_xml(robots, controller='rate="20" safety_radius="0.2"', head='duration="4"')
+    scenario = loads(text.replace('type="ma-clf-qp"', 'type="go-to-goal"'))
+    sim = Simulation(scenario, world="mujoco")
+    sim.reset()
+    model, data = sim.world.model, sim.world.data
+    contacts = 0
+    while not sim.done:
+        sim.step()
+        contacts = max(contacts, data.ncon)
+    beyond_pairs = (data.maxuse_arena - 4 * model.nbody**2) / len(scenario.robots)
+    assert contacts > 3 * 30  # robots touched each other, not only the floor
+    assert sim.world.warnings() == {} and beyond_pairs < compose.C.ARENA_BYTES_PER_ROBOT / 3
