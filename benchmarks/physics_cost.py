@@ -22,17 +22,17 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import contact_solver
 import mujoco
 import numpy as np
-from scaling import scene
 from tabulate import tabulate
 
 from mjnav import constants as C
 from mjnav import fidelity
-from mjnav.scenario.parser import load, loads
+from mjnav.scenario.parser import load
 from mjnav.simulation import Simulation
 
-STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+STATE = contact_solver.STATE
 SCENES = Path(__file__).resolve().parents[1] / "scenes"
 Setting = Callable[[mujoco.MjModel, float], None]  # (model, control period) -> the model changed in place
 
@@ -105,20 +105,9 @@ def profile(sim: Simulation, states: list[tuple[float, np.ndarray]], robots: int
 
 
 def sampled_states(robots: int, rate: float, samples: int) -> tuple[Simulation, list[tuple[float, np.ndarray]]]:
-    duration = 2.5 * (max(3.0, robots * 0.65 / (2 * math.pi))) / 0.5  # long enough for the robots to meet
-    sim = Simulation(loads(scene(robots, rate, min(duration, 60.0))), world="mujoco")
-    sim.reset()
-    every = max(1, round(sim.duration * rate / samples))
-    m, d = sim.world.model, sim.world.data
-    states, step = [], 0
-    while not sim.done:
-        sim.step()
-        step += 1
-        if step % every == 0:
-            state = np.empty(mujoco.mj_stateSize(m, STATE))
-            mujoco.mj_getState(m, d, state, STATE)
-            states.append((sim.time, state))
-    return sim, states
+    """`contact_solver.sampled_states` over a run long enough for the robots to meet (at most 60 s)."""
+    duration = 2.5 * max(3.0, robots * 0.65 / (2 * math.pi)) / 0.5
+    return contact_solver.sampled_states(robots, rate, min(duration, 60.0), samples)
 
 
 def period_cost(model: mujoco.MjModel, data: mujoco.MjData, state: np.ndarray, period: float) -> float:

@@ -439,39 +439,28 @@ def _lookup3(data: bytes) -> int:
     def rot(x: int, k: int) -> int:
         return ((x << k) | (x >> (32 - k))) & mask
 
-    a = b = c = (0xDEADBEEF + len(data)) & mask
-    words = [int.from_bytes(data[i:i + 4], "little") for i in range(0, len(data), 4)] if data else []
-    i = 0
-    while len(data) - 4 * i > 12:
-        a, b, c = (a + words[i]) & mask, (b + words[i + 1]) & mask, (c + words[i + 2]) & mask
-        a = ((a - c) & mask) ^ rot(c, 4)
-        c = (c + b) & mask
-        b = ((b - a) & mask) ^ rot(a, 6)
-        a = (a + c) & mask
-        c = ((c - b) & mask) ^ rot(b, 8)
-        b = (b + a) & mask
-        a = ((a - c) & mask) ^ rot(c, 16)
-        c = (c + b) & mask
-        b = ((b - a) & mask) ^ rot(a, 19)
-        a = (a + c) & mask
-        c = ((c - b) & mask) ^ rot(b, 4)
-        b = (b + a) & mask
-        i += 3
-    tail = data[4 * i:]
+    def mix(abc: list[int]) -> list[int]:  # lookup3's mix(a, b, c): six rounds, each on the next of a, b, c
+        for k, shift in enumerate((4, 6, 8, 16, 19, 4)):
+            x, y, z = k % 3, (k + 2) % 3, (k + 1) % 3  # a-=c, a^=rot(c), c+=b; then b on a; then c on b
+            abc[x] = ((abc[x] - abc[y]) & mask) ^ rot(abc[y], shift)
+            abc[y] = (abc[y] + abc[z]) & mask
+        return abc
+
+    abc = [(0xDEADBEEF + len(data)) & mask] * 3
+    blocks, tail = divmod(len(data), 12)
+    if tail == 0 and blocks:  # the last full block is the tail
+        blocks, tail = blocks - 1, 12
+    words = [int.from_bytes(data[i:i + 4].ljust(4, b"\0"), "little") for i in range(0, len(data), 4)]
+    for block in range(blocks):
+        abc = mix([(v + w) & mask for v, w in zip(abc, words[3 * block:3 * block + 3], strict=True)])
     if not tail:
-        return c
-    tail += bytes(12 - len(tail))
-    a = (a + int.from_bytes(tail[0:4], "little")) & mask
-    b = (b + int.from_bytes(tail[4:8], "little")) & mask
-    c = (c + int.from_bytes(tail[8:12], "little")) & mask
-    c = ((c ^ b) - rot(b, 14)) & mask
-    a = ((a ^ c) - rot(c, 11)) & mask
-    b = ((b ^ a) - rot(a, 25)) & mask
-    c = ((c ^ b) - rot(b, 16)) & mask
-    a = ((a ^ c) - rot(c, 4)) & mask
-    b = ((b ^ a) - rot(a, 14)) & mask
-    c = ((c ^ b) - rot(b, 24)) & mask
-    return c
+        return abc[2]
+    last = [*words[3 * blocks:], 0, 0, 0][:3]
+    abc = [(v + w) & mask for v, w in zip(abc, last, strict=True)]
+    for k, shift in enumerate((14, 11, 25, 16, 4, 14, 24)):  # final(a, b, c): c^=b, c-=rot(b); a on c; b on a
+        x, y = (2 + k) % 3, (1 + k) % 3
+        abc[x] = ((abc[x] ^ abc[y]) - rot(abc[y], shift)) & mask
+    return abc[2]
 
 
 def _check_format(path: Path, attrs: Any) -> None:

@@ -536,3 +536,11 @@ def test_a_run_writes_its_streamed_files_metrics_once(tmp_path, monkeypatch):
                  "--out", str(tmp_path), "--metrics", str(tmp_path / "m.json")]) == 0
     assert opened.count("r+") == 1
     assert load_metrics(tmp_path / "swap_2.h5") == json.loads((tmp_path / "m.json").read_text())
+
+
+def test_the_checksum_written_into_a_killed_files_header_is_lookup3():
+    """The header checksum HDF5 checks (`recording._lookup3`), against lookup3.c's published values."""
+    from mjnav.recording import _lookup3
+
+    assert _lookup3(b"") == 0xDEADBEEF
+    assert _lookup3(b"Four score and seven years ago") == 0x17770551
