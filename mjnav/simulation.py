@@ -148,9 +148,9 @@ class Simulation:
         self.measure: Callable[[Recording], dict[str, Any]] = metrics.compute
         # control steps between two flushes of a streamed recording: RECORDING_FLUSH_S, or fewer for a large fleet;
         # a flush comes sooner still when the rows held (events such as sensed pairs too) pass RECORDING_FLUSH_BYTES
-        step_bytes = sum(p.step_bytes(self) for p in probes() if isinstance(p, PerStep))
+        self.step_bytes = sum(p.step_bytes(self) for p in probes() if isinstance(p, PerStep))  # a control step's rows
         self.flush_steps = max(1, min(round(RECORDING_FLUSH_S / scenario.control_period),
-                                      RECORDING_FLUSH_BYTES // max(step_bytes, 1)))
+                                      RECORDING_FLUSH_BYTES // max(self.step_bytes, 1)))
         self._check_recording(own_duration=duration is None)
         self._wheel_radius = np.array([r.body.wheel_radius for r in scenario.robots])
         self._track_width = np.array([r.body.track_width for r in scenario.robots])
@@ -165,8 +165,7 @@ class Simulation:
 
     def recording_bytes(self) -> int:
         """Bytes the per-step probes preallocate for the whole run, when it is recorded in memory."""
-        steps = control_steps(self.duration, self.scenario.control_period)
-        return steps * sum(p.step_bytes(self) for p in self.make_probes() if isinstance(p, PerStep))
+        return control_steps(self.duration, self.scenario.control_period) * self.step_bytes
 
     def _check_recording(self, own_duration: bool) -> None:
         if not (math.isfinite(self.duration) and self.duration > 0):
